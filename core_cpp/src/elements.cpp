@@ -90,8 +90,11 @@ Status cartesian_to_classical(const CartesianState& s, const double mu,
 
   // Eccentricity vector (Vallado Algorithm 9).
   const Vec3 e_vec = ((s.v_eci.squaredNorm() - mu / r) * s.r_eci - s.r_eci.dot(s.v_eci) * s.v_eci) / mu;
-  const double e = e_vec.norm();
+  double e = e_vec.norm();
   if (!(e < 1.0)) return Status::kBadEccentricity;
+  // The e-vector of an exactly circular state comes out as rounding noise of a few ulp; below
+  // kCircularEccentricity argp carries no information, so report the circular convention.
+  if (e < kCircularEccentricity) e = 0.0;
 
   const Vec3 h_hat = h / h_norm;
   // atan2 form of the inclination keeps full precision near 0 and pi, where acos does not.

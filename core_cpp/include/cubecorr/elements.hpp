@@ -48,6 +48,10 @@ struct MeanElements {
   double u{0.0};     // mean argument of latitude argp + M [rad]
 };
 
+// Eccentricity below which cartesian_to_classical reports a circular orbit (e = 0, argp = 0):
+// about 50 ulp, the rounding noise of the eccentricity vector of an exactly circular state.
+inline constexpr double kCircularEccentricity = 1e-14;
+
 // Validation of user/ground input. Checks finiteness, a > 0, 0 <= e < 1, 0 <= i <= pi and
 // perigee radius a(1-e) >= r_min (default: the Earth's surface).
 Status check_classical(const ClassicalElements& el, double r_min = kREarth);
@@ -60,7 +64,7 @@ Status classical_to_cartesian(const ClassicalElements& el, double mu, CartesianS
 
 // Vallado Algorithm 9 RV2COE, written with atan2 throughout so that it is accurate near
 // e = 0 and i = 0 or pi. Conventions for the undefined angles: raan = 0 when the orbit is
-// exactly equatorial (node line taken along +x), argp = 0 when exactly circular.
+// exactly equatorial (node line taken along +x), e = 0 and argp = 0 when e < kCircularEccentricity.
 // Rejects unbound (e >= 1) and degenerate states.
 Status cartesian_to_classical(const CartesianState& s, double mu, ClassicalElements* out);
 

@@ -1,0 +1,60 @@
+"""The ``cubecorr`` command line.
+
+Every subcommand accepts ``--json`` (one JSON object on stdout, nothing else there). Bad input
+exits with code 2 and a single line on stderr that names the problem.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+
+from flight.errors import InputError
+from ground.cli import propagate_cmd
+
+EXIT_OK = 0
+EXIT_BAD_INPUT = 2
+
+#: Subcommand modules: each has ``add_parser(subparsers)``, ``run(args) -> dict`` and
+#: ``render(result) -> str``.
+COMMANDS = {"propagate": propagate_cmd}
+
+
+class OneLineErrorParser(argparse.ArgumentParser):
+    """argparse prints usage plus an error; the CLI contract is one line and exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = OneLineErrorParser(
+        prog="cubecorr",
+        description="Onboard orbit correction for CubeSats: J2-optimised planning, EKF, LSTM.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineErrorParser)
+    for module in COMMANDS.values():
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    module = COMMANDS[args.command]
+    try:
+        result = module.run(args)
+    except InputError as err:
+        sys.stderr.write(f"cubecorr {args.command}: error: {err}\n")
+        return EXIT_BAD_INPUT
+    if args.json:
+        sys.stdout.write(json.dumps(result, allow_nan=False) + "\n")
+    else:
+        sys.stdout.write(module.render(result) + "\n")
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
