@@ -7,7 +7,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from references import coe_to_rv_reference
 from flight import constants
 from flight.elements import (
     CartesianState,
@@ -18,6 +17,8 @@ from flight.elements import (
     qns_to_cartesian,
 )
 from flight.errors import InputError
+
+from references import coe_to_rv_reference
 
 R_E = constants.R_EARTH
 MU = constants.MU_EARTH

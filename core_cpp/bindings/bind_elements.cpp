@@ -77,7 +77,8 @@ void bind_status(py::module_& m) {
       .value("bad_tolerance", Status::kBadTolerance)
       .value("step_size_underflow", Status::kStepSizeUnderflow)
       .value("max_steps_exceeded", Status::kMaxStepsExceeded)
-      .value("bad_radius", Status::kBadRadius);
+      .value("bad_radius", Status::kBadRadius)
+      .value("mean_osc_no_convergence", Status::kMeanOscNoConvergence);
   m.def("status_message", &status_message, py::arg("status"));
 }
 

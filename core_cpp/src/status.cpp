@@ -17,6 +17,7 @@ const char* status_message(Status s) {
     case Status::kStepSizeUnderflow: return "integrator step size fell below its minimum (dynamics too stiff or state degenerate)";
     case Status::kMaxStepsExceeded: return "integrator step budget max_steps exhausted before the end time";
     case Status::kBadRadius: return "position r_eci must have a norm >= half the Earth's radius (3189068 m)";
+    case Status::kMeanOscNoConvergence: return "osculating-to-mean iteration did not converge within kMeanOscMaxIter = 20 corrections: eccentricity e must be well below 1 (e < 0.99)";
     case Status::kCount: break;
   }
   return "unknown status";

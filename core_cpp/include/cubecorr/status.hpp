@@ -20,6 +20,7 @@ enum class Status : std::uint8_t {
   kStepSizeUnderflow,    // integrator step fell below its minimum
   kMaxStepsExceeded,     // integrator step budget exhausted
   kBadRadius,            // position vector of zero length or inside the Earth
+  kMeanOscNoConvergence, // osculating -> mean fixed point exceeded its iteration budget
   kCount
 };
 
