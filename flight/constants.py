@@ -11,6 +11,7 @@ J4: float = _core.J4
 J5: float = _core.J5
 J6: float = _core.J6
 G0: float = _core.G0  #: standard gravity [m/s^2]
+OMEGA_EARTH: float = _core.OMEGA_EARTH  #: Earth rotation rate [rad/s], WGS-84
 
 
 def as_dict() -> dict[str, float]:

@@ -91,6 +91,7 @@ void bind_constants(py::module_& m) {
   m.attr("J5") = kJ5;
   m.attr("J6") = kJ6;
   m.attr("G0") = kG0;
+  m.attr("OMEGA_EARTH") = kOmegaEarth;
 }
 
 void bind_elements(py::module_& m) {

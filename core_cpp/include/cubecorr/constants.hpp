@@ -23,6 +23,10 @@ inline constexpr double kJ4 = -1.6198975999169731e-6;
 inline constexpr double kJ5 = -2.2775359073083618e-7;
 inline constexpr double kJ6 = 5.406665762838132e-7;
 
+// Earth rotation rate [rad/s], WGS-84 (NIMA TR8350.2) / IERS nominal value. Used for the
+// atmosphere's co-rotation in drag (v_rel = v - omega x r).
+inline constexpr double kOmegaEarth = 7.292115e-5;
+
 // Standard gravity [m/s^2], for Isp (CGPM 1901, exact by definition).
 inline constexpr double kG0 = 9.80665;
 
