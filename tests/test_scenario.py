@@ -1,0 +1,117 @@
+"""Scenario files: defaults, SI conversion, and bad files that must name the key."""
+
+import math
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from flight import constants
+from ground.scenario import (
+    DEFAULT_SCENARIO,
+    ScenarioError,
+    load_scenario,
+    scenario_from_dict,
+)
+from ground.schema import SCHEMA
+
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "scenario.md"
+
+
+def default_doc():
+    return tomllib.loads(DEFAULT_SCENARIO.read_text())
+
+
+def test_default_scenario_is_the_papers_setting():
+    s = load_scenario()
+    assert s.initial.elements.a == pytest.approx(constants.R_EARTH + 747e3)
+    assert s.target.elements.a == pytest.approx(constants.R_EARTH + 750e3)
+    assert math.degrees(s.target.elements.raan - s.initial.elements.raan) == pytest.approx(0.5)
+    assert math.degrees(s.target.elements.u - s.initial.elements.u) == pytest.approx(60.0)
+    assert s.window_s == 30 * 86400.0
+    assert s.thruster.thrust_n == pytest.approx(0.05)
+    assert s.spacecraft.mass_kg == 12.0
+    e = math.hypot(s.initial.elements.ex, s.initial.elements.ey)
+    assert e == pytest.approx(0.001)
+    assert s.epoch.isoformat() == "2027-03-01T00:00:00+00:00"
+
+
+def test_a_km_is_accepted_instead_of_altitude():
+    doc = default_doc()
+    del doc["initial"]["altitude_km"]
+    doc["initial"]["a_km"] = 7100.0
+    assert scenario_from_dict(doc).initial.elements.a == 7.1e6
+
+
+@pytest.mark.parametrize(
+    ("section", "key", "value", "fragment"),
+    [
+        ("spacecraft", "mass_kg", -1.0, "spacecraft.mass_kg must be in (0, 1000] kg"),
+        ("spacecraft", "mass_kg", "heavy", "spacecraft.mass_kg must be a number"),
+        ("spacecraft", "speed", 1.0, "unknown key spacecraft.speed"),
+        ("thruster", "mode", "warp", "thruster.mode must be one of"),
+        ("initial", "e", 1.0, "initial.e must be in [0, 1)"),
+        ("initial", "e", float("nan"), "initial.e must be in"),
+        ("initial", "i_deg", 181.0, "initial.i_deg"),
+        ("environment", "srp", "yes", "environment.srp must be true or false"),
+        ("window", "days", 0.0, "window.days must be in (0, 365]"),
+        ("run", "seed", 1.5, "run.seed must be an integer"),
+    ],
+)
+def test_bad_values_name_the_key_and_range(section, key, value, fragment):
+    doc = default_doc()
+    doc[section][key] = value
+    with pytest.raises(ScenarioError) as err:
+        scenario_from_dict(doc)
+    assert fragment in str(err.value)
+    assert isinstance(err.value, ValueError)
+
+
+def test_unknown_section_is_rejected():
+    doc = default_doc()
+    doc["propulsion"] = {"thrust_mN": 1.0}
+    with pytest.raises(ScenarioError, match=r"unknown section \[propulsion\]"):
+        scenario_from_dict(doc)
+
+
+def test_perigee_inside_the_earth_is_rejected():
+    doc = default_doc()
+    doc["initial"]["e"] = 0.3
+    with pytest.raises(ScenarioError, match="initial: perigee"):
+        scenario_from_dict(doc)
+
+
+def test_both_altitude_and_a_km_is_rejected():
+    doc = default_doc()
+    doc["target"]["a_km"] = 7100.0
+    with pytest.raises(ScenarioError, match="altitude_km or a_km, not both"):
+        scenario_from_dict(doc)
+
+
+def test_zero_thrust_is_valid_until_burns_are_planned():
+    doc = default_doc()
+    doc["thruster"]["thrust_mN"] = 0.0
+    s = scenario_from_dict(doc)
+    with pytest.raises(ScenarioError, match=r"thruster.thrust_mN must be > 0 when burns"):
+        s.require_thrust()
+
+
+def test_malformed_files(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[initial\naltitude_km = 1")
+    with pytest.raises(ScenarioError, match="not valid TOML"):
+        load_scenario(bad)
+    with pytest.raises(ScenarioError, match="cannot read"):
+        load_scenario(tmp_path / "missing.toml")
+    epoch = tmp_path / "epoch.toml"
+    epoch.write_text('[initial]\nepoch = "yesterday"\n')
+    with pytest.raises(ScenarioError, match=r"initial\.epoch must be ISO 8601"):
+        load_scenario(epoch)
+
+
+def test_docs_list_every_key():
+    text = DOCS.read_text()
+    for section, keys in SCHEMA.items():
+        assert f"[{section}]" in text, section
+        for name in keys:
+            assert f"`{name}`" in text, f"{section}.{name} undocumented"
