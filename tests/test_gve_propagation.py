@@ -26,8 +26,12 @@ def propagate_qns(q0, dt_s, accel_rtn):
     return np.asarray(cartesian_to_qns(prop.state()).to_array())
 
 
-def central_rate(q0, accel_rtn, h=10.0):
-    """(x(+h) - x(-h)) / 2h with angles unwrapped; truncation (n h)^2 / 6 ~ 2e-5 relative."""
+def central_rate(q0, accel_rtn, h=1.0):
+    """(x(+h) - x(-h)) / 2h with angles unwrapped.
+
+    The truncation error scales as h^2 (measured worst relative error of the thrust part:
+    5e-4 at h = 10 s, 2e-5 at 2 s, 4e-6 at 1 s, on the small u row); rounding stays far below.
+    """
     fwd, bwd = propagate_qns(q0, h, accel_rtn), propagate_qns(q0, -h, accel_rtn)
     d = fwd - bwd
     d[4] = math.remainder(d[4], 2 * math.pi)
@@ -44,11 +48,9 @@ def test_gve_rates_match_finite_differences_of_cartesian_propagation(e, u):
     # The thrust part: difference of thrusting and coasting finite differences.
     fd_thrust = central_rate(q0, f_rtn) - central_rate(q0, np.zeros(3))
     gve_thrust = np.asarray(gve_control_matrix(q0)) @ f_rtn
-    scale = np.abs(gve_thrust).max(axis=None)
     for k in range(6):
-        assert abs(fd_thrust[k] - gve_thrust[k]) <= 1e-4 * abs(gve_thrust[k]) + 1e-6 * scale * (
-            1.0 if k == 0 else 1.0 / A
-        ), f"row {k}"
+        # 5e-5: ten times the measured truncation at h = 1 s; a wrong term would be O(1).
+        assert abs(fd_thrust[k] - gve_thrust[k]) <= 5e-5 * abs(gve_thrust[k]), f"row {k}"
     # Total u rate (Keplerian h/r^2 plus thrust) too.
     total = central_rate(q0, f_rtn)
     assert gve_derivative(q0, f_rtn)[5] == pytest.approx(total[5], rel=1e-6)

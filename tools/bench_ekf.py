@@ -1,0 +1,280 @@
+"""Benchmark: one EKF predict + GNSS update cycle, C++ flight core vs filterpy, same model.
+
+Three figures, measured in the same run on the same data (2000 cycles, 10 s steps, 750 km):
+
+- ``filterpy (NumPy model)``: filterpy's ExtendedKalmanFilter with the same process model
+  (J2, drag, biased thrust, RK4 + STM) written in NumPy, as a ground-side Python filter would
+  run it; before timing, its f and F are checked against the C++ ones (max relative
+  difference printed, must be < 1e-10). This is the like-for-like figure for the >= 50x target.
+- ``filterpy (C++ model)``: the same filterpy filter fed f and F from the bindings (one
+  ekf_propagate call per cycle), as in tests/test_ekf_filterpy.py: it times filterpy's numpy
+  filter arithmetic alone, with the model already in C++.
+  Both: per-cycle wall time with time.perf_counter_ns, median.
+- ``C++ via Python``: Ekf.predict + Ekf.update_gnss called from Python, per-cycle median.
+  Includes the pybind11 call and numpy conversion overhead.
+- ``C++ native``: Ekf.time_cycles runs all N cycles in one native loop and times it with
+  std::chrono::steady_clock inside the call, so no Python runs between cycles; the figure is
+  the loop time / N, median over repeats (each repeat restarts from the same reset state).
+
+Ratios filterpy / C++ are printed for every pair.
+
+Usage: python tools/bench_ekf.py [--cycles N] [--repeats R] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import time
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from flight import _core
+from flight.ekf import (
+    EkfSettings,
+    ekf_measurement_noise,
+    ekf_process,
+    ekf_process_noise,
+    make_ekf,
+)
+
+NS = 1_000_000_000
+DT = 10.0
+H = np.hstack([np.eye(6), np.zeros((6, 3))])
+
+
+def scenario(n: int, cfg):
+    rng = np.random.default_rng(7)
+    el = _core.ClassicalElements(_core.R_EARTH + 750e3, 0.001, math.radians(98.4), 0.5, 1.5, 0.0)
+    s = _core.classical_to_cartesian(el, _core.MU_EARTH)
+    x = np.concatenate([s.r_eci, s.v_eci, [0.05, -0.03, 1.0]])
+    u = np.zeros((n, 3))
+    u[: n // 10, 1] = 4.2e-3  # 10 % of the cycles thrusting
+    meas = np.zeros((n, 6))
+    for k in range(n):
+        x = ekf_process(x, DT, u[k], cfg)
+        meas[k] = x[:6] + np.array([5.0] * 3 + [0.05] * 3) * rng.standard_normal(6)
+    x0 = np.concatenate([s.r_eci, s.v_eci, [0.0, 0.0, 1.0]])
+    p0 = np.diag([100.0] * 3 + [0.01] * 3 + [math.radians(3.0) ** 2] * 2 + [0.25])
+    t = np.arange(1, n + 1, dtype=np.int64) * 10 * NS
+    return x0, p0, t, u, meas
+
+
+def _skew(a):
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+class NumpyModel:
+    """The EKF's process model re-implemented in NumPy from the equations of docs/ekf.md
+    (what a ground-side Python filter would run). Checked against the C++ f and F before timing."""
+
+    def __init__(self, cfg) -> None:
+        self.c = cfg
+        self.bands = np.array(_core.EXPONENTIAL_BANDS)
+
+    def thrust(self, u, b):
+        mag = float(np.linalg.norm(u))
+        if mag == 0.0:
+            return np.zeros(3), np.zeros((3, 2))
+        z = u / mag
+        xt = np.cross(z, [0.0, 0.0, 1.0])
+        if np.linalg.norm(xt) < 1e-3:
+            xt = np.cross(z, [1.0, 0.0, 0.0])
+        xt /= np.linalg.norm(xt)
+        yt = np.cross(z, xt)
+        c1, s1, c2, s2 = math.cos(b[0]), math.sin(b[0]), math.cos(b[1]), math.sin(b[1])
+        w = mag * (z * c1 * c2 + xt * s1 * c2 + yt * s2)
+        dw = mag * np.column_stack([z * (-s1 * c2) + xt * (c1 * c2),
+                                    z * (-c1 * s2) + xt * (-s1 * s2) + yt * c2])
+        return w, dw
+
+    def deriv(self, x, u):
+        c = self.c
+        r, v, b, k = x[:3], x[3:6], x[6:8], x[8]
+        rn = float(np.linalg.norm(r))
+        r2 = rn * rn
+        zc = r[2]
+        s = zc * zc / r2
+        cj = -1.5 * c.j2 * c.mu * c.r_ref**2
+        d = np.array([1 - 5 * s, 1 - 5 * s, 3 - 5 * s])
+        g = d * r
+        a = -c.mu / rn**3 * r + cj / rn**5 * g
+        rh = r / rn
+        grad_s = -2 * zc * zc / r2**2 * r
+        grad_s[2] += 2 * zc / r2
+        grav_grad = (c.mu / rn**3 * (3 * np.outer(rh, rh) - np.eye(3))
+                     + cj / rn**5 * (np.diag(d) - 5 * np.outer(r, grad_s))
+                     - 5 * cj / rn**7 * np.outer(g, r))
+        om = np.array([0.0, 0.0, c.omega_earth])
+        vr = v - np.cross(om, r)
+        vn = float(np.linalg.norm(vr))
+        h0, rho0, scale_h = self.bands[_core.exponential_band(rn - c.r_ref)]
+        rho = rho0 * math.exp(-(rn - c.r_ref - h0) / scale_h)
+        hb = 0.5 * c.ballistic_m2kg
+        dn = -hb * rho * vn * vr
+        a = a + k * dn
+        h = np.cross(r, v)
+        hn = float(np.linalg.norm(h))
+        n_hat = h / hn
+        t_hat = np.cross(n_hat, rh)
+        w, dw = self.thrust(u, b)
+        c_rtn = np.column_stack([rh, t_hat, n_hat])
+        a = a + c_rtn @ w
+        dq = vn * np.eye(3) + np.outer(vr, vr) / vn
+        dad_dv = -k * hb * rho * dq
+        dad_dr = -k * hb * (-rho / scale_h) * vn * np.outer(vr, rh) - dad_dv @ _skew(om)
+        dr_hat = (np.eye(3) - np.outer(rh, rh)) / rn
+        proj_n = (np.eye(3) - np.outer(n_hat, n_hat)) / hn
+        dn_dr, dn_dv = -proj_n @ _skew(v), proj_n @ _skew(r)
+        dt_dr = -_skew(rh) @ dn_dr + _skew(n_hat) @ dr_hat
+        dt_dv = -_skew(rh) @ dn_dv
+        jac = np.zeros((6, 9))
+        jac[:3, 3:6] = np.eye(3)
+        jac[3:, :3] = grav_grad + dad_dr + w[0] * dr_hat + w[1] * dt_dr + w[2] * dn_dr
+        jac[3:, 3:6] = dad_dv + w[1] * dt_dv + w[2] * dn_dv
+        jac[3:, 6:8] = c_rtn @ dw
+        jac[3:, 8] = dn
+        xd = np.zeros(9)
+        xd[:3], xd[3:6] = v, a
+        return xd, jac
+
+    def propagate(self, x, dt, u):
+        n = math.ceil(dt / self.c.h_max_s)
+        h = dt / n if n else 0.0
+        phi = np.eye(9)
+
+        def rhs(xx, pp):
+            xd, jac = self.deriv(xx, u)
+            dp = np.zeros((9, 9))
+            dp[:6] = jac @ pp
+            return xd, dp
+
+        for _ in range(n):  # classic RK4 on (x, Phi)
+            k1 = rhs(x, phi)
+            k2 = rhs(x + 0.5 * h * k1[0], phi + 0.5 * h * k1[1])
+            k3 = rhs(x + 0.5 * h * k2[0], phi + 0.5 * h * k2[1])
+            k4 = rhs(x + h * k3[0], phi + h * k3[1])
+            x = x + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+            phi = phi + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        return x, phi
+
+
+def check_numpy_model(model: NumpyModel, cfg, x0, u) -> float:
+    """Max relative difference of the NumPy f and F against the C++ ones (thrusting state)."""
+    worst = 0.0
+    for uk in (np.zeros(3), u[0], np.array([1e-3, 0.0, 3e-3])):
+        x = x0 + np.array([0.0] * 6 + [0.04, -0.02, 0.3])
+        xn, fn = model.propagate(x, DT, uk)
+        xc, fc = _core.ekf_propagate(x, DT, uk, cfg)
+        worst = max(worst, float(np.max(np.abs(xn - xc) / np.abs(xc))),
+                    float(np.linalg.norm(fn - fc) / np.linalg.norm(fc)))
+    return worst
+
+
+def bench_filterpy(cfg, x0, p0, u, meas, model: NumpyModel | None = None) -> list[int]:
+    """filterpy with the model from the C++ bindings (model None) or from NumPy."""
+    prop = ((lambda x, uk: _core.ekf_propagate(x, DT, uk, cfg)) if model is None
+            else (lambda x, uk: model.propagate(x, DT, uk)))
+
+    class ModelEkf(ExtendedKalmanFilter):
+        def predict_x(self, uk=0):
+            self.x = self.x_next[:, None]
+
+    f = ModelEkf(dim_x=9, dim_z=6)
+    f.x = x0[:, None].copy()
+    f.P = p0.copy()
+    f.R = ekf_measurement_noise(cfg)
+    hj = lambda _x: H  # noqa: E731
+    hx = lambda x: H @ x  # noqa: E731
+    times = []
+    for k in range(len(u)):
+        z = meas[k][:, None]
+        t0 = time.perf_counter_ns()
+        f.x_next, f.F = prop(f.x[:, 0], u[k])  # f(x) and F = df/dx at the prior, one RK4 pass
+        f.Q = ekf_process_noise(DT, cfg)
+        f.predict(u[k])
+        f.update(z, HJacobian=hj, Hx=hx)
+        times.append(time.perf_counter_ns() - t0)
+    return times
+
+
+def bench_cpp_python(settings, x0, p0, t, u, meas) -> list[int]:
+    ekf = make_ekf(settings)
+    ekf.reset(x0, p0, 0)
+    r = np.ascontiguousarray(meas[:, :3])
+    v = np.ascontiguousarray(meas[:, 3:])
+    times = []
+    for k in range(len(t)):
+        tk, uk, rk, vk = int(t[k]), u[k], r[k], v[k]
+        t0 = time.perf_counter_ns()
+        ekf.predict(tk, uk)
+        ekf.update_gnss(tk, rk, vk)
+        times.append(time.perf_counter_ns() - t0)
+    return times
+
+
+def bench_cpp_native(settings, x0, p0, t, u, meas, repeats: int) -> list[float]:
+    ekf = make_ekf(settings)
+    per_cycle = []
+    for _ in range(repeats):
+        ekf.reset(x0, p0, 0)
+        per_cycle.append(ekf.time_cycles(t, u, meas) / len(t))
+    return per_cycle
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cycles", type=int, default=2000)
+    ap.add_argument("--repeats", type=int, default=21)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+
+    settings = EkfSettings(gate_nis=math.inf)  # filterpy has no gate: same work on both sides
+    cfg = settings.to_core()
+    x0, p0, t, u, meas = scenario(args.cycles, cfg)
+
+    native_s = statistics.median(bench_cpp_native(settings, x0, p0, t, u, meas, args.repeats))
+    cpp_py_us = statistics.median(bench_cpp_python(settings, x0, p0, t, u, meas)) / 1e3
+    fp_us = statistics.median(bench_filterpy(cfg, x0, p0, u, meas)) / 1e3
+    model = NumpyModel(cfg)
+    model_diff = check_numpy_model(model, cfg, x0, u)
+    if not model_diff < 1e-10:
+        raise SystemExit(f"NumPy model disagrees with the C++ model: {model_diff:.2e}")
+    fpn_us = statistics.median(bench_filterpy(cfg, x0, p0, u, meas, model)) / 1e3
+    native_us = native_s * 1e6
+    out = {
+        "cycles": args.cycles,
+        "filterpy_us": fp_us,
+        "filterpy_numpy_model_us": fpn_us,
+        "numpy_vs_cpp_model_max_rel_diff": model_diff,
+        "ratio_filterpy_numpy_model_over_cpp_native": fpn_us / native_us,
+        "cpp_via_python_us": cpp_py_us,
+        "cpp_native_us": native_us,
+        "ratio_filterpy_over_cpp_via_python": fp_us / cpp_py_us,
+        "ratio_filterpy_over_cpp_native": fp_us / native_us,
+        "native_target_us": 5.0,
+        "ratio_target": 50.0,
+    }
+    if args.json:
+        print(json.dumps(out))
+        return
+    print(f"EKF predict+update, median per cycle over {args.cycles} cycles (750 km, dt 10 s):")
+    print(f"  filterpy EKF, model f/F in NumPy (rel. diff to C++ {model_diff:.1e}): "
+          f"{fpn_us:9.2f} us")
+    print(f"  filterpy EKF, model f/F from the C++ bindings:           {fp_us:9.2f} us")
+    print(f"  C++ core called from Python (predict + update_gnss):     {cpp_py_us:9.2f} us")
+    print(f"  C++ core native loop (Ekf.time_cycles, steady_clock):    {native_us:9.2f} us")
+    print(f"  ratio filterpy (NumPy model) / C++ native:     {fpn_us / native_us:7.1f}x"
+          "   (target >= 50x)")
+    print(f"  ratio filterpy (NumPy model) / C++ via Python: {fpn_us / cpp_py_us:7.1f}x")
+    print(f"  ratio filterpy (C++ model) / C++ native:       {fp_us / native_us:7.1f}x"
+          "   (filter arithmetic only)")
+    print(f"  ratio filterpy (C++ model) / C++ via Python:   {fp_us / cpp_py_us:7.1f}x")
+    print(f"  native under 5 us: {'yes' if native_us < 5.0 else 'NO'}")
+
+
+if __name__ == "__main__":
+    main()
