@@ -23,6 +23,10 @@ from flight.elements import (
 from flight.errors import InputError
 from flight.mean_osc import osculating_to_mean
 
+#: The core's default integrator tolerances (core_cpp/sim/propagator.hpp documents them).
+DEFAULT_RTOL: float = _core.PropagatorOptions().rtol
+DEFAULT_ATOL: float = _core.PropagatorOptions().atol
+
 #: Gravity model names as users type them, mapped to the core's enum.
 GRAVITY_MODELS: dict[str, _core.GravityModel] = {
     "point": _core.GravityModel.point,
@@ -38,8 +42,8 @@ class PropagationRequest:
     initial: ClassicalElements
     duration_s: float
     gravity: str = "j2-j6"
-    rtol: float = 1e-12
-    atol: float = 1e-9
+    rtol: float = DEFAULT_RTOL
+    atol: float = DEFAULT_ATOL
 
     def __post_init__(self) -> None:
         if self.gravity not in GRAVITY_MODELS:

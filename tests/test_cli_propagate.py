@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from ground.cli import main
+
 from references import coe_to_rv_reference
 
 

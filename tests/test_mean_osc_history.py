@@ -159,8 +159,6 @@ def test_array_helpers_reject_bad_input():
         _core.osculating_to_mean_array(bad)
 
 
-@pytest.mark.skipif(not hasattr(_core, "propagate_many"),
-                    reason="C++ propagator flight._core.propagate_many not built yet")
 def test_same_bounds_with_the_cpp_propagator():
     s0 = _core.qns_to_cartesian(initial_qns())
     force = _core.ForceModel()

@@ -14,4 +14,8 @@ PYBIND11_MODULE(_core, m) {
   cubecorr::bind::bind_elements(m);
   cubecorr::bind::bind_gve(m);
   // -- registration of further concepts below this line --
+  cubecorr::bind::bind_environment(m);
+  cubecorr::bind::bind_ekf(m);
+  cubecorr::bind::bind_propagator(m);
+  cubecorr::bind::bind_mean_osc(m);
 }

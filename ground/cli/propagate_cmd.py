@@ -35,8 +35,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default="j2-j6",
         help="gravity model (default j2-j6)",
     )
-    p.add_argument("--rtol", type=float, default=1e-12, help="integrator relative tolerance")
-    p.add_argument("--atol", type=float, default=1e-9, help="integrator absolute tolerance")
+    p.add_argument("--rtol", type=float, default=propagation.DEFAULT_RTOL,
+                   help="integrator relative tolerance (default %(default)g)")
+    p.add_argument("--atol", type=float, default=propagation.DEFAULT_ATOL,
+                   help="integrator absolute tolerance, m and m/s (default %(default)g)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 

@@ -1,0 +1,174 @@
+#include "propagator.hpp"
+
+#include <cmath>
+
+namespace cubecorr::sim {
+
+namespace {
+
+// Constant RTN acceleration rotated to ECI. RTN triad of the current osculating state (Vallado
+// Sec. 3.3, "RSW"): R along r, N along the angular momentum, T = N x R completes the
+// right-handed set (along-track for e = 0).
+Vec3 rtn_to_eci(const Vec3& r_eci, const Vec3& v_eci, const Vec3& a_rtn) noexcept {
+  const Vec3 r_hat = r_eci.normalized();
+  const Vec3 n_hat = r_eci.cross(v_eci).normalized();
+  const Vec3 t_hat = n_hat.cross(r_hat);
+  return a_rtn.x() * r_hat + a_rtn.y() * t_hat + a_rtn.z() * n_hat;
+}
+
+}  // namespace
+
+Vec3 force_acceleration(const ForceModel& force, const Vec3& r_eci, const Vec3& v_eci) noexcept {
+  Vec3 a_eci = zonal_acceleration(r_eci, zonal_degree(force.gravity), force.mu, force.r_ref);
+  if (!force.accel_rtn_mps2.isZero(0.0)) a_eci += rtn_to_eci(r_eci, v_eci, force.accel_rtn_mps2);
+  return a_eci;
+}
+
+Propagator::Rhs::Rhs(const ForceModel& f) noexcept
+    : degree(zonal_degree(f.gravity)),
+      mu(f.mu),
+      r_ref(f.r_ref),
+      accel_rtn_mps2(f.accel_rtn_mps2),
+      thrust(!f.accel_rtn_mps2.isZero(0.0)) {}
+
+Vec6 Propagator::Rhs::operator()(const double /*t*/, const Vec6& y) const noexcept {
+  Vec6 dy;
+  dy.head<3>() = y.tail<3>();
+  dy.tail<3>() = zonal_acceleration(y.head<3>(), degree, mu, r_ref);
+  if (thrust) dy.tail<3>() += rtn_to_eci(y.head<3>(), y.tail<3>(), accel_rtn_mps2);
+  return dy;
+}
+
+Propagator::Propagator() noexcept = default;
+
+Propagator::Propagator(const ForceModel& force, const PropagatorOptions& options) noexcept
+    : force_(force), options_(options) {}
+
+Status Propagator::reset(const CartesianState& s0, const double t0_s) noexcept {
+  ready_ = false;
+  if (!std::isfinite(t0_s) || !std::isfinite(force_.mu) || !std::isfinite(force_.r_ref) ||
+      !force_.accel_rtn_mps2.allFinite()) {
+    return Status::kNonFinite;
+  }
+  const Status sc = check_cartesian(s0, force_.mu);  // finiteness, |r| >= R_E / 2
+  if (!ok(sc)) return sc;
+  const Status so = dop_.configure(options_.rtol, options_.atol, options_.max_steps);
+  if (!ok(so)) return so;
+  Vec6 y0;
+  y0 << s0.r_eci, s0.v_eci;
+  const Status sr = dop_.reset(t0_s, y0);
+  if (!ok(sr)) return sr;
+  ready_ = true;
+  return Status::kOk;
+}
+
+Status Propagator::check_state() const noexcept {
+  const Vec6& y = dop_.state();
+  if (!y.allFinite()) return Status::kNonFinite;
+  if (!(y.head<3>().norm() >= 0.5 * kREarth)) return Status::kBadRadius;
+  return Status::kOk;
+}
+
+Status Propagator::propagate_to(const double t_s) noexcept {
+  if (!ready_) return Status::kBadRadius;
+  if (!std::isfinite(t_s)) return Status::kNonFinite;
+  const Rhs rhs(force_);
+  const Status sb = dop_.begin(rhs, t_s);
+  if (!ok(sb)) return sb;
+  // One accepted step per iteration, each using at least one attempt of the max_steps budget
+  // (advance() returns kMaxStepsExceeded when it is spent), so max_steps bounds the loop.
+  // The radius is checked after every step: a trajectory that dives below R_E/2 has left the
+  // domain of the gravity model even if it would come out again.
+  for (long i = 0; i < options_.max_steps && !dop_.done(); ++i) {
+    const Status s = dop_.advance(rhs);
+    if (!ok(s)) return s;
+    const Status sc = check_state();
+    if (!ok(sc)) return sc;
+  }
+  return dop_.done() ? Status::kOk : Status::kMaxStepsExceeded;
+}
+
+Status Propagator::propagate_through(const double* const t_s, const std::size_t n,
+                                     CartesianState* const out) noexcept {
+  if (!ready_) return Status::kBadRadius;
+  if (n == 0) return Status::kOk;
+  if (t_s == nullptr || out == nullptr) return Status::kBadDuration;
+  // Validate the whole grid first so that bad input changes nothing.
+  const double t0 = dop_.time();
+  const double dir = t_s[n - 1] >= t0 ? 1.0 : -1.0;
+  double prev = t0;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!std::isfinite(t_s[i])) return Status::kNonFinite;
+    if ((t_s[i] - prev) * dir < 0.0) return Status::kBadDuration;
+    prev = t_s[i];
+  }
+  const Rhs rhs(force_);
+  const double t_end = t_s[n - 1];
+  std::size_t next = 0;
+  Vec6 y;
+  // Samples at the start time need no step.
+  while (next < n && t_s[next] == t0) {
+    out[next].r_eci = dop_.state().head<3>();
+    out[next].v_eci = dop_.state().tail<3>();
+    ++next;
+  }
+  // The same steps as propagate_to(t_end), one accepted step at a time; every advance() uses
+  // at least one attempt of the max_steps budget, so the loop is bounded by it.
+  const Status sb = dop_.begin(rhs, t_end);
+  if (!ok(sb)) return sb;
+  while (next < n) {
+    const Status s = dop_.advance(rhs);
+    if (!ok(s)) return s;
+    const Status sc = check_state();
+    if (!ok(sc)) return sc;
+    const double t_now = dop_.time();
+    while (next < n && (t_now - t_s[next]) * dir >= 0.0) {
+      const Status si = dop_.interpolate(rhs, t_s[next], &y);
+      if (!ok(si)) return si;
+      out[next].r_eci = y.head<3>();
+      out[next].v_eci = y.tail<3>();
+      ++next;
+    }
+  }
+  return Status::kOk;
+}
+
+Status Propagator::interpolate(const double t_s, CartesianState* const out) noexcept {
+  if (!ready_) return Status::kBadRadius;
+  if (out == nullptr) return Status::kBadDuration;
+  const Rhs rhs(force_);
+  Vec6 y;
+  const Status s = dop_.interpolate(rhs, t_s, &y);
+  if (!ok(s)) return s;
+  out->r_eci = y.head<3>();
+  out->v_eci = y.tail<3>();
+  return Status::kOk;
+}
+
+CartesianState Propagator::state() const noexcept {
+  CartesianState s;
+  s.r_eci = dop_.state().head<3>();
+  s.v_eci = dop_.state().tail<3>();
+  return s;
+}
+
+PropagatorStats Propagator::stats() const noexcept {
+  const Dop853Stats& d = dop_.stats();
+  return PropagatorStats{d.steps_accepted, d.steps_rejected, d.rhs_evals};
+}
+
+Status propagate(const CartesianState& s0, const double duration_s, const ForceModel& force,
+                 const PropagatorOptions& options, CartesianState* const out,
+                 PropagatorStats* const stats) {
+  if (!std::isfinite(duration_s) || duration_s < 0.0) return Status::kBadDuration;
+  if (out == nullptr) return Status::kBadDuration;
+  Propagator prop(force, options);
+  Status s = prop.reset(s0, 0.0);
+  if (ok(s)) s = prop.propagate_to(duration_s);
+  if (stats != nullptr) *stats = prop.stats();
+  if (!ok(s)) return s;
+  *out = prop.state();
+  return Status::kOk;
+}
+
+}  // namespace cubecorr::sim
