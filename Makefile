@@ -46,7 +46,7 @@ sysdeps:
 
 $(DEPS_STAMP): pyproject.toml | sysdeps
 	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
-	$(PIP) install -q scikit-build-core pybind11 ninja "cmake>=3.20" numpy
+	$(PIP) install -q scikit-build-core pybind11 ninja "cmake>=3.20" numpy setuptools wheel
 	$(PIP) install -q $(EDITABLE_FLAGS) -e '.[ground,dev]'
 	touch $@
 
