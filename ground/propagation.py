@@ -1,13 +1,15 @@
 """Cartesian orbit propagation with the truth model (C++: ``core_cpp/sim/propagator.hpp``).
 
-Point mass plus zonal J2..J6 (EGM2008), integrated with DOP853 (Hairer, Norsett & Wanner,
-*Solving ODEs I*, §II.5) with step control; the end time is hit exactly.
+Point mass plus zonal J2..J6 (EGM2008), optional drag, SRP and Sun/Moon, integrated with DOP853
+(Hairer, Norsett & Wanner, *Solving ODEs I*, §II.5) with step control; the end time is hit
+exactly.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from datetime import datetime
 
 import numpy as np
 
@@ -22,17 +24,24 @@ from flight.elements import (
 )
 from flight.errors import InputError
 from flight.mean_osc import osculating_to_mean
+from ground.force_model import build_force_model
+from ground.timescales import parse_utc
 
 #: The core's default integrator tolerances (core_cpp/sim/propagator.hpp documents them).
 DEFAULT_RTOL: float = _core.PropagatorOptions().rtol
 DEFAULT_ATOL: float = _core.PropagatorOptions().atol
+#: Default epoch, the default scenario's.
+DEFAULT_EPOCH: datetime = parse_utc("2027-03-01T00:00:00Z")
 
-#: Gravity model names as users type them, mapped to the core's enum.
-GRAVITY_MODELS: dict[str, _core.GravityModel] = {
-    "point": _core.GravityModel.point,
-    "j2": _core.GravityModel.j2,
-    "j2-j6": _core.GravityModel.j2_j6,
-}
+
+@dataclass(frozen=True)
+class Spacecraft:
+    """Drag and SRP properties (defaults: the default scenario's 6U CubeSat)."""
+
+    mass_kg: float = 12.0
+    area_m2: float = 0.06
+    cd: float = 2.2
+    cr: float = 1.3
 
 
 @dataclass(frozen=True)
@@ -42,14 +51,15 @@ class PropagationRequest:
     initial: ClassicalElements
     duration_s: float
     gravity: str = "j2-j6"
+    drag: str = "none"
+    srp: bool = False
+    third_body: bool = False
+    spacecraft: Spacecraft = field(default_factory=Spacecraft)
+    epoch: datetime = DEFAULT_EPOCH
     rtol: float = DEFAULT_RTOL
     atol: float = DEFAULT_ATOL
 
     def __post_init__(self) -> None:
-        if self.gravity not in GRAVITY_MODELS:
-            raise InputError(
-                f"gravity must be one of {', '.join(GRAVITY_MODELS)} (got {self.gravity!r})"
-            )
         if not math.isfinite(self.duration_s) or self.duration_s < 0.0:
             raise InputError(f"duration_s must be finite and >= 0 s (got {self.duration_s})")
         for name in ("rtol", "atol"):
@@ -59,6 +69,13 @@ class PropagationRequest:
         status = check_classical(self.initial)
         if status != _core.Status.ok:
             raise InputError(f"initial elements: {_core.status_message(status)}")
+        self.force_model()  # validates the model names and the spacecraft
+
+    def force_model(self) -> _core.ForceModel:
+        sc = self.spacecraft
+        return build_force_model(gravity=self.gravity, drag=self.drag, srp=self.srp,
+                                 third_body=self.third_body, mass_kg=sc.mass_kg,
+                                 area_m2=sc.area_m2, cd=sc.cd, cr=sc.cr, epoch=self.epoch)
 
 
 @dataclass(frozen=True)
@@ -74,20 +91,6 @@ class PropagationResult:
     rhs_evaluations: int
 
 
-def force_model(gravity: str) -> _core.ForceModel:
-    """The core's force model for a gravity model name (``point``, ``j2`` or ``j2-j6``)."""
-    force = _core.ForceModel()
-    force.gravity = GRAVITY_MODELS[gravity]
-    return force
-
-
-def options(rtol: float, atol: float) -> _core.PropagatorOptions:
-    opts = _core.PropagatorOptions()
-    opts.rtol = rtol
-    opts.atol = atol
-    return opts
-
-
 def propagate(request: PropagationRequest) -> PropagationResult:
     """Propagate ``request.initial`` over ``request.duration_s`` seconds."""
     start = classical_to_cartesian(request.initial)
@@ -95,8 +98,8 @@ def propagate(request: PropagationRequest) -> PropagationResult:
         np.asarray(start.r_eci),
         np.asarray(start.v_eci),
         request.duration_s,
-        force_model(request.gravity),
-        options(request.rtol, request.atol),
+        request.force_model(),
+        _core.PropagatorOptions(rtol=request.rtol, atol=request.atol),
     )
     final = CartesianState(np.asarray(r), np.asarray(v))
     osc = cartesian_to_classical(final)

@@ -67,6 +67,10 @@ def test_human_output_names_the_elements(capsys):
         (["--i-deg", "200"], "inclination"),
         (["--gravity", "j7"], "gravity"),
         (["--a-km", "abc"], "a-km"),
+        (["--drag", "jacchia"], "drag"),
+        (["--mass-kg", "-1"], "mass_kg"),
+        (["--mass-kg", "nan"], "mass_kg"),
+        (["--epoch", "yesterday"], "epoch"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(capsys, argv, fragment):
@@ -87,3 +91,22 @@ def test_console_script_exit_code():
     assert proc.returncode == 2
     assert proc.stdout == ""
     assert proc.stderr.count("\n") == 1
+
+
+def test_each_force_model_can_be_switched_on_alone(capsys):
+    base = ["propagate", "--duration-s", "5400", "--gravity", "point", "--json"]
+    _, out, _ = run_cli(capsys, *base)
+    r_point = np.asarray(json.loads(out)["r_eci_m"])
+    shifts = {}
+    for extra in (["--drag", "harris-priester"], ["--drag", "exponential"], ["--srp"],
+                  ["--third-body"]):
+        code, out, err = run_cli(capsys, *base, *extra)
+        assert code == 0, err
+        doc = json.loads(out)
+        shifts[extra[-1]] = np.linalg.norm(np.asarray(doc["r_eci_m"]) - r_point)
+    # One orbit at 750 km: each perturbation moves the spacecraft, by metres or less.
+    assert all(0.0 < s < 100.0 for s in shifts.values()), shifts
+    # A heavier spacecraft feels less drag.
+    _, out, _ = run_cli(capsys, *base, "--drag", "exponential", "--mass-kg", "120")
+    heavy = np.linalg.norm(np.asarray(json.loads(out)["r_eci_m"]) - r_point)
+    assert heavy == pytest.approx(shifts["exponential"] / 10.0, rel=0.05)

@@ -78,7 +78,25 @@ void bind_status(py::module_& m) {
       .value("step_size_underflow", Status::kStepSizeUnderflow)
       .value("max_steps_exceeded", Status::kMaxStepsExceeded)
       .value("bad_radius", Status::kBadRadius)
-      .value("mean_osc_no_convergence", Status::kMeanOscNoConvergence);
+      .value("mean_osc_no_convergence", Status::kMeanOscNoConvergence)
+      .value("bad_force_model", Status::kBadForceModel)
+      .value("plan_bad_config", Status::kPlanBadConfig)
+      .value("plan_bad_window", Status::kPlanBadWindow)
+      .value("plan_no_transfer_inclination", Status::kPlanNoTransferInclination)
+      .value("plan_perigee_too_low", Status::kPlanPerigeeTooLow)
+      .value("plan_window_too_short", Status::kPlanWindowTooShort)
+      .value("plan_too_many_arcs", Status::kPlanTooManyArcs)
+      .value("plan_no_convergence", Status::kPlanNoConvergence)
+      .value("nn_blob_truncated", Status::kNnBlobTruncated)
+      .value("nn_blob_bad_magic", Status::kNnBlobBadMagic)
+      .value("nn_blob_bad_version", Status::kNnBlobBadVersion)
+      .value("nn_blob_bad_crc", Status::kNnBlobBadCrc)
+      .value("nn_blob_bad_kind", Status::kNnBlobBadKind)
+      .value("nn_blob_bad_dims", Status::kNnBlobBadDims)
+      .value("nn_blob_bad_size", Status::kNnBlobBadSize)
+      .value("nn_blob_bad_value", Status::kNnBlobBadValue)
+      .value("nn_not_loaded", Status::kNnNotLoaded)
+      .value("nn_bad_shape", Status::kNnBadShape);
   m.def("status_message", &status_message, py::arg("status"));
 }
 

@@ -92,7 +92,24 @@ void bind_propagator(py::module_& m) {
       py::arg("r_eci"), py::arg("max_degree"), py::arg("mu") = kMuEarth,
       py::arg("r_ref") = kREarth, "Potential U [m^2/s^2] with a = +grad U");
 
+  py::enum_<sim::DragModel>(m, "DragModel", "Truth drag model")
+      .value("none", sim::DragModel::kNone)
+      .value("exponential", sim::DragModel::kExponential)
+      .value("harris_priester", sim::DragModel::kHarrisPriester);
+
+  py::class_<sim::ThrustArc>(m, "ThrustArc",
+                             "Finite burn arc: constant thrust along a fixed RTN direction")
+      .def(py::init<>())
+      .def_readwrite("active", &sim::ThrustArc::active)
+      .def_readwrite("inertial", &sim::ThrustArc::inertial, "dir_rtn is a fixed ECI direction")
+      .def_readwrite("dir_rtn", &sim::ThrustArc::dir_rtn, "unit direction in RTN")
+      .def_readwrite("thrust_n", &sim::ThrustArc::thrust_n, "[N]")
+      .def_readwrite("isp_s", &sim::ThrustArc::isp_s, "[s]")
+      .def_readwrite("t_start_s", &sim::ThrustArc::t_start_s, "[s since epoch]")
+      .def_readwrite("mass_start_kg", &sim::ThrustArc::mass_start_kg, "[kg]");
+
   py::class_<ForceModel>(m, "ForceModel", "Truth force model of the propagator")
+      .def(py::init<const ForceModel&>(), py::arg("other"), "copy")
       .def(py::init([](GravityModel g, const Vec3& a_rtn, double mu, double r_ref) {
              ForceModel f;
              f.gravity = g;
@@ -108,8 +125,28 @@ void bind_propagator(py::module_& m) {
                      "constant acceleration [m/s^2] in the instantaneous RTN frame")
       .def_readwrite("mu", &ForceModel::mu, "gravitational parameter [m^3/s^2]")
       .def_readwrite("r_ref", &ForceModel::r_ref, "zonal reference radius [m]")
-      .def("acceleration", &sim::force_acceleration, py::arg("r_eci"), py::arg("v_eci"),
-           "Total acceleration [m/s^2, ECI] at (r, v)");
+      .def_readwrite("drag", &ForceModel::drag)
+      .def_readwrite("srp", &ForceModel::srp)
+      .def_readwrite("third_body", &ForceModel::third_body, "Sun and Moon point masses")
+      .def_readwrite("mass_kg", &ForceModel::mass_kg, "mass outside thrust arcs [kg]")
+      .def_readwrite("area_m2", &ForceModel::area_m2, "cross-section [m^2]")
+      .def_readwrite("cd", &ForceModel::cd)
+      .def_readwrite("cr", &ForceModel::cr)
+      .def_readwrite("jd_tt_epoch", &ForceModel::jd_tt_epoch, "TT Julian date of t = 0")
+      .def_readwrite("hp_exponent", &ForceModel::hp_exponent)
+      .def_readwrite("arc", &ForceModel::arc)
+      .def(
+          "acceleration",
+          [](const ForceModel& f, const Vec3& r, const Vec3& v, double t_s) {
+            return sim::force_acceleration(f, t_s, r, v);
+          },
+          py::arg("r_eci"), py::arg("v_eci"), py::arg("t_s") = 0.0,
+          "Total acceleration [m/s^2, ECI] at time t [s] and state (r, v)")
+      .def("mass_at", &sim::mass_at, py::arg("t_s"), "mass [kg] at time t [s]")
+      .def(
+          "check",
+          [](const ForceModel& f) { raise_if_error(sim::check_force_model(f), "ForceModel"); },
+          "raise InputError unless the parameters are valid");
 
   py::class_<PropagatorOptions>(m, "PropagatorOptions",
                                 "DOP853 tolerances and step budget (see propagator.hpp)")
@@ -173,6 +210,12 @@ void bind_propagator(py::module_& m) {
             return s;
           },
           py::arg("t_s"), "Dense output inside the last accepted step")
+      .def(
+          "change_force_model",
+          [](Propagator& p, const ForceModel& f) {
+            raise_if_error(p.change_force_model(f), "Propagator.change_force_model");
+          },
+          py::arg("force"), "switch the force model now and restart from the current state")
       .def("state", &Propagator::state)
       .def("time", &Propagator::time)
       .def("stats", &Propagator::stats)

@@ -1,5 +1,7 @@
-// Cartesian truth propagator: point mass + zonal J2..J6 gravity and an optional constant thrust
-// acceleration in the instantaneous RTN frame, integrated with DOP853 (dop853.hpp).
+// Cartesian truth propagator, integrated with DOP853 (dop853.hpp). Force model: point mass +
+// zonal J2..J6 gravity, drag (exponential or Harris-Priester, co-rotating atmosphere), cannonball
+// SRP with conical shadow, Sun and Moon point masses, a finite thrust arc with mass depletion,
+// and a constant RTN acceleration (a test hook for the GVE checks).
 //
 // Contract (Basilisk-like): reset() with a state and epoch, then propagate_to() any target time,
 // forward or backward. No heap allocation after construction; failures are Status codes.
@@ -16,14 +18,49 @@
 
 namespace cubecorr::sim {
 
+enum class DragModel : int { kNone = 0, kExponential, kHarrisPriester };
+
+// One finite burn arc: constant thrust along a direction fixed in the RTN frame of the current
+// state (the attitude tracks the orbit frame), with the mass depleting linearly,
+// m(t) = m0 - F/(Isp g0) (t - t0), so the achieved dV is Isp g0 ln(m0/m1) (Tsiolkovsky).
+// The arc is active for every t the propagator evaluates: the caller switches it on at the
+// burn start and off at the burn end, which are exact integration stops.
+struct ThrustArc {
+  bool active{false};
+  // If true, dir_rtn is read as a fixed ECI direction instead (an inertially held attitude).
+  bool inertial{false};
+  Vec3 dir_rtn{Vec3::UnitY()};  // unit thrust direction in RTN (or ECI, see inertial) [-]
+  double thrust_n{0.0};         // [N]
+  double isp_s{0.0};            // [s]
+  double t_start_s{0.0};        // arc start [s since epoch]
+  double mass_start_kg{0.0};    // mass at the arc start [kg]
+};
+
 struct ForceModel {
   GravityModel gravity{GravityModel::kJ2J6};
   // Constant acceleration [m/s^2] in the RTN frame of the current state: R = r/|r|,
-  // N = (r x v)/|r x v|, T = N x R. Zero means no thrust.
+  // N = (r x v)/|r x v|, T = N x R. Zero means none.
   Vec3 accel_rtn_mps2{Vec3::Zero()};
   double mu{kMuEarth};     // gravitational parameter [m^3/s^2] (EGM2008)
   double r_ref{kREarth};   // reference radius of the zonal coefficients [m] (EGM2008)
+  DragModel drag{DragModel::kNone};
+  bool srp{false};
+  bool third_body{false};  // Sun and Moon
+  double mass_kg{1.0};     // spacecraft mass outside thrust arcs [kg]
+  double area_m2{0.0};     // cross-section for drag and SRP [m^2]
+  double cd{2.2};          // drag coefficient [-]
+  double cr{1.3};          // radiation-pressure coefficient [-]
+  double jd_tt_epoch{2451545.0};  // TT Julian date of t = 0 (ephemerides, the diurnal bulge)
+  int hp_exponent{6};      // Harris-Priester cosine exponent (M&G: 2 low inclination, 6 polar)
+  ThrustArc arc{};
 };
+
+// Validates a force model: finite values, mass > 0, area >= 0, cd, cr >= 0, and for an active
+// arc thrust > 0, Isp > 0, a unit direction and a start mass > 0. Returns kBadForceModel.
+Status check_force_model(const ForceModel& force) noexcept;
+
+// Spacecraft mass [kg] at time t [s]: the arc's depleting mass while it is active.
+double mass_at(const ForceModel& force, double t_s) noexcept;
 
 // Integrator settings. The error test scales each state component by
 // atol + rtol max(|y_old|, |y_new|) with the state [r (m), v (m/s)], so one atol applies to metres
@@ -50,8 +87,9 @@ struct PropagatorStats {
   long rhs_evals{0};
 };
 
-// Acceleration [m/s^2, ECI] of the force model at state (r, v); noexcept, no validation.
-Vec3 force_acceleration(const ForceModel& force, const Vec3& r_eci, const Vec3& v_eci) noexcept;
+// Acceleration [m/s^2, ECI] of the force model at time t [s] and state (r, v); no validation.
+Vec3 force_acceleration(const ForceModel& force, double t_s, const Vec3& r_eci,
+                        const Vec3& v_eci) noexcept;
 
 class Propagator {
  public:
@@ -59,6 +97,11 @@ class Propagator {
 
   Propagator() noexcept;
   Propagator(const ForceModel& force, const PropagatorOptions& options) noexcept;
+
+  // Switch the force model at the current time and restart the integrator from the current
+  // state: a burn start or end is a discontinuity of the right-hand side, so the step history
+  // (FSAL stage, step size) must not cross it. Counters restart too.
+  Status change_force_model(const ForceModel& force) noexcept;
 
   // Replace force model / options (takes effect at the next reset()).
   void set_force_model(const ForceModel& force) noexcept { force_ = force; }
@@ -92,13 +135,8 @@ class Propagator {
  private:
   // y' = [v, a(r, v)] with the force model unpacked once per call of the integrator.
   struct Rhs {
-    explicit Rhs(const ForceModel& f) noexcept;
+    const ForceModel* force;
     Vec6 operator()(double t, const Vec6& y) const noexcept;
-    int degree;
-    double mu;
-    double r_ref;
-    Vec3 accel_rtn_mps2;
-    bool thrust;
   };
   Status check_state() const noexcept;
 

@@ -18,6 +18,24 @@ const char* status_message(Status s) {
     case Status::kMaxStepsExceeded: return "integrator step budget max_steps exhausted before the end time";
     case Status::kBadRadius: return "position r_eci must have a norm >= half the Earth's radius (3189068 m)";
     case Status::kMeanOscNoConvergence: return "osculating-to-mean iteration did not converge within kMeanOscMaxIter = 20 corrections: eccentricity e must be well below 1 (e < 0.99)";
+    case Status::kPlanBadConfig: return "planner configuration: mass_kg, thrust_n and isp_s must be finite and > 0, max_arc_half_angle_rad in (0, pi/2), start_delay_s, end_margin_s, min_arc_gap_s and min_perigee_altitude_m finite and >= 0, energy_degree in 2..6";
+    case Status::kPlanBadWindow: return "window must be finite and > 0 s";
+    case Status::kPlanNoTransferInclination: return "no transfer inclination closes the RAAN gap within the window: the required node rate needs |cos i_t| > 1 (window too short for J2 drift)";
+    case Status::kPlanPerigeeTooLow: return "transfer orbit perigee below the minimum altitude (min_perigee_altitude_m, default 300 km): the phase gap needs too low a transfer orbit for this window";
+    case Status::kPlanWindowTooShort: return "window shorter than the burns: the initial and final burns (arcs at thrust/mass, at their arguments of latitude) do not fit in the window";
+    case Status::kPlanTooManyArcs: return "a burn needs more than kPlanMaxArcsPerManeuver = 48 thrust arcs (dv too large for the thrust and window)";
+    case Status::kPlanNoConvergence: return "planner Newton iteration on (a_t, i_t) did not converge within kPlanMaxNewtonIter = 20 steps";
+    case Status::kBadForceModel: return "force model: mass_kg must be > 0, area_m2, cd, cr >= 0, all finite; a thrust arc needs thrust_n > 0, isp_s > 0, a unit dir_rtn and mass_start_kg > 0";
+    case Status::kNnBlobTruncated: return "flight blob truncated: it must hold the 64-byte header, the payload its dimensions imply and the 4-byte CRC-32 (total_size bytes)";
+    case Status::kNnBlobBadMagic: return "flight blob magic must be the 4 bytes \"CCNN\" (not a cubecorr network blob)";
+    case Status::kNnBlobBadVersion: return "flight blob version must be 1 (this loader reads format version 1 only)";
+    case Status::kNnBlobBadCrc: return "flight blob CRC-32 mismatch: the file is corrupted (CRC over all bytes before the trailer must equal the trailer)";
+    case Status::kNnBlobBadKind: return "flight blob kind: cell must be 1 (LSTM) or 2 (GRU), weight type 1 (int8, fixed-point engine) or 3 (float32, float engine), only flag bits 0-1 set, reserved bytes zero";
+    case Status::kNnBlobBadDims: return "flight blob dimensions: layers must be in 1..3, input_size 1..32, hidden_size 1..128, output_size 1..8, LSTM cell fraction bits 0..15 (0 otherwise)";
+    case Status::kNnBlobBadSize: return "flight blob size: total_size must equal the buffer length and 64 + payload(dimensions) + 4 bytes";
+    case Status::kNnBlobBadValue: return "flight blob values: scales must be finite and > 0, offsets and float weights finite, multipliers in [0, 2^31), shifts in 16..62, |head bias| <= 2^30";
+    case Status::kNnNotLoaded: return "network not loaded: load() a valid flight blob before reset() or step()";
+    case Status::kNnBadShape: return "network input must have input_size values and the output buffer output_size values (see the blob header)";
     case Status::kCount: break;
   }
   return "unknown status";

@@ -203,9 +203,9 @@ TEST_CASE("propagator: constant RTN thrust is applied in the instantaneous RTN f
   const Vec3 n_hat = s.r_eci.cross(s.v_eci).normalized();
   const Vec3 t_hat = n_hat.cross(r_hat);
   ForceModel f = force(GravityModel::kJ2J6);
-  const Vec3 a_grav = sim::force_acceleration(f, s.r_eci, s.v_eci);
+  const Vec3 a_grav = sim::force_acceleration(f, 0.0, s.r_eci, s.v_eci);
   f.accel_rtn_mps2 = Vec3(1e-4, 2e-4, -3e-4);
-  const Vec3 a_thrust = sim::force_acceleration(f, s.r_eci, s.v_eci) - a_grav;
+  const Vec3 a_thrust = sim::force_acceleration(f, 0.0, s.r_eci, s.v_eci) - a_grav;
   // (Rounding: the thrust is recovered from a difference with the ~8 m/s^2 gravity.)
   CHECK((a_thrust - (1e-4 * r_hat + 2e-4 * t_hat - 3e-4 * n_hat)).norm() < 1e-14);
   // T is along the velocity up to the flight-path angle (e = 0.001: below 1e-3 rad).
@@ -348,7 +348,16 @@ TEST_CASE("propagator: bad input gives status codes, not crashes or NaN") {
 
   ForceModel fbad = f;
   fbad.accel_rtn_mps2.x() = nan;
-  CHECK(propagate(good, 100.0, fbad, PropagatorOptions{}, &out, nullptr) == Status::kNonFinite);
+  CHECK(propagate(good, 100.0, fbad, PropagatorOptions{}, &out, nullptr) ==
+        Status::kBadForceModel);
+  ForceModel fmass = f;
+  fmass.mass_kg = 0.0;
+  CHECK(propagate(good, 100.0, fmass, PropagatorOptions{}, &out, nullptr) ==
+        Status::kBadForceModel);
+  ForceModel farc = f;
+  farc.arc.active = true;  // thrust 0, Isp 0: an arc that cannot fly
+  CHECK(propagate(good, 100.0, farc, PropagatorOptions{}, &out, nullptr) ==
+        Status::kBadForceModel);
 
   // Zero duration is valid and returns the start state.
   REQUIRE(propagate(good, 0.0, f, PropagatorOptions{}, &out, nullptr) == Status::kOk);

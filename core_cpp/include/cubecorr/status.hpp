@@ -21,6 +21,26 @@ enum class Status : std::uint8_t {
   kMaxStepsExceeded,     // integrator step budget exhausted
   kBadRadius,            // position vector of zero length or inside the Earth
   kMeanOscNoConvergence, // osculating -> mean fixed point exceeded its iteration budget
+  kBadForceModel,        // truth force model parameters out of range
+  // Planner (planner.hpp)
+  kPlanBadConfig,              // mass, thrust, Isp, arc angle, margins or energy degree invalid
+  kPlanBadWindow,              // window tau not finite or not > 0
+  kPlanNoTransferInclination,  // |cos i_t| > 1: no inclination gives the needed RAAN rate
+  kPlanPerigeeTooLow,          // every transfer candidate has its perigee below the minimum
+  kPlanWindowTooShort,         // the burns do not fit in the window
+  kPlanTooManyArcs,            // a burn needs more than kPlanMaxArcsPerManeuver arcs
+  kPlanNoConvergence,          // Newton on (a_t, i_t) exhausted its iteration budget
+  // Inference core (flight_blob.hpp, lstm_fixed.hpp, rnn_float.hpp)
+  kNnBlobTruncated,   // blob shorter than its header + CRC or than its declared total size
+  kNnBlobBadMagic,    // first 4 bytes are not "CCNN"
+  kNnBlobBadVersion,  // format version is not the one this loader reads
+  kNnBlobBadCrc,      // CRC-32 over the blob does not match its trailer
+  kNnBlobBadKind,     // unknown cell type, weight type, flag bits or non-zero reserved bytes
+  kNnBlobBadDims,     // layers/input/hidden/output outside 1..kMax*, cell fraction outside 0..15
+  kNnBlobBadSize,     // declared size differs from the buffer or from the dimensions' payload
+  kNnBlobBadValue,    // non-finite or non-positive scale, shift outside 16..62, bias out of range
+  kNnNotLoaded,       // reset()/step() before a successful load()
+  kNnBadShape,        // input or output length differs from the loaded network's dimensions
   kCount
 };
 

@@ -1,0 +1,102 @@
+"""The truth model of a scenario: the C++ force model and propagator, flown arc by arc.
+
+A burn's start and end are exact integration stops (the force model switches there), mass
+depletes by the rocket equation during each arc, and every arc's execution error is drawn from
+the run's generator (:mod:`ground.thrust_errors`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flight import _core
+from flight.elements import CartesianState, MeanElements, qns_to_cartesian
+from flight.mean_osc import mean_to_osculating
+from ground.force_model import build_force_model
+from ground.scenario import Scenario
+from ground.thrust_errors import ArcExecution, draw_arc
+
+
+def state_from_mean(mean: MeanElements) -> CartesianState:
+    """The osculating Cartesian state of mean elements (first-order J2 mapping)."""
+    return qns_to_cartesian(mean_to_osculating(mean))
+
+
+def force_model_for(scenario: Scenario) -> _core.ForceModel:
+    """The coasting force model of a scenario (no thrust arc active)."""
+    env, sc = scenario.environment, scenario.spacecraft
+    return build_force_model(gravity=env.gravity, drag=env.drag, srp=env.srp,
+                             third_body=env.third_body, mass_kg=sc.mass_kg, area_m2=sc.area_m2,
+                             cd=sc.cd, cr=sc.cr, epoch=scenario.epoch)
+
+
+@dataclass
+class BurnRecord:
+    t_start_s: float
+    duration_s: float
+    mass_start_kg: float
+    mass_end_kg: float
+    execution: ArcExecution
+
+
+@dataclass
+class TruthModel:
+    """A spacecraft flying in the scenario's environment."""
+
+    scenario: Scenario
+    rng: np.random.Generator
+    options: _core.PropagatorOptions = field(default_factory=_core.PropagatorOptions)
+    burns: list[BurnRecord] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.force = force_model_for(self.scenario)
+        self.propagator = _core.Propagator(self.force, self.options)
+        self.propagator.reset(state_from_mean(self.scenario.initial.elements), 0.0)
+
+    @property
+    def t_s(self) -> float:
+        return self.propagator.time()
+
+    @property
+    def mass_kg(self) -> float:
+        return self.force.mass_kg
+
+    def state(self) -> CartesianState:
+        return self.propagator.state()
+
+    def coast_to(self, t_s: float) -> CartesianState:
+        self.propagator.propagate_to(t_s)
+        return self.propagator.state()
+
+    def burn(self, duration_s: float, commanded_dir_rtn: np.ndarray) -> BurnRecord:
+        """Fly one finite arc from now, with this arc's execution error."""
+        sc, th, er = self.scenario, self.scenario.thruster, self.scenario.errors
+        sc.require_thrust()
+        execution = draw_arc(commanded_dir_rtn, er.pointing_sigma_rad, er.misalignment_rad,
+                             er.magnitude_sigma, self.rng)
+        t0, m0 = self.t_s, self.force.mass_kg
+        thrust_n = th.thrust_n * execution.magnitude_factor
+        if thrust_n <= 0.0:  # a magnitude error of -100 % or worse: the thruster did not fire
+            self.coast_to(t0 + duration_s)
+            record = BurnRecord(t0, duration_s, m0, m0, execution)
+            self.burns.append(record)
+            return record
+        arc = _core.ThrustArc()
+        arc.active = True
+        arc.dir_rtn = execution.dir_rtn
+        arc.thrust_n = thrust_n
+        arc.isp_s = th.isp_s
+        arc.t_start_s = t0
+        arc.mass_start_kg = m0
+        burning = _core.ForceModel(self.force)
+        burning.arc = arc
+        self.propagator.change_force_model(burning)
+        self.propagator.propagate_to(t0 + duration_s)
+        m1 = burning.mass_at(t0 + duration_s)
+        self.force.mass_kg = m1
+        self.propagator.change_force_model(self.force)
+        record = BurnRecord(t0, duration_s, m0, m1, execution)
+        self.burns.append(record)
+        return record
