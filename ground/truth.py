@@ -7,12 +7,14 @@ the run's generator (:mod:`ground.thrust_errors`).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from flight import _core
+from flight import _core, constants
 from flight.elements import CartesianState, MeanElements, qns_to_cartesian
+from flight.errors import InputError
 from flight.mean_osc import mean_to_osculating
 from ground.force_model import build_force_model
 from ground.scenario import Scenario
@@ -98,5 +100,36 @@ class TruthModel:
         self.force.mass_kg = m1
         self.propagator.change_force_model(self.force)
         record = BurnRecord(t0, duration_s, m0, m1, execution)
+        self.burns.append(record)
+        return record
+
+    def impulse(self, dv_rtn_mps: np.ndarray) -> BurnRecord:
+        """Apply an impulsive dV now (the paper's formulation), with this arc's execution error.
+
+        The commanded vector's direction and magnitude are perturbed like a finite arc's; the
+        mass drops by the rocket equation m1 = m0 exp(-|dv| / (Isp g0)).
+        """
+        sc, th, er = self.scenario, self.scenario.thruster, self.scenario.errors
+        sc.require_thrust()
+        dv_cmd = np.asarray(dv_rtn_mps, dtype=float)
+        size = float(np.linalg.norm(dv_cmd))
+        t0, m0 = self.t_s, self.force.mass_kg
+        if size == 0.0:
+            raise InputError("impulse: dv_rtn_mps must be non-zero")
+        execution = draw_arc(dv_cmd / size, er.pointing_sigma_rad, er.misalignment_rad,
+                             er.magnitude_sigma, self.rng)
+        dv_flown = size * execution.magnitude_factor
+        s = self.propagator.state()
+        r, v = np.asarray(s.r_eci), np.asarray(s.v_eci)
+        n_hat = np.cross(r, v)
+        n_hat /= np.linalg.norm(n_hat)
+        r_hat = r / np.linalg.norm(r)
+        rtn = np.column_stack([r_hat, np.cross(n_hat, r_hat), n_hat])
+        v_new = v + rtn @ (dv_flown * execution.dir_rtn)
+        m1 = m0 * math.exp(-dv_flown / (th.isp_s * constants.G0))
+        self.force.mass_kg = m1
+        self.propagator.reset(CartesianState(r, v_new), t0)
+        self.propagator.change_force_model(self.force)
+        record = BurnRecord(t0, 0.0, m0, m1, execution)
         self.burns.append(record)
         return record

@@ -137,3 +137,19 @@ def test_bad_force_model_is_rejected_by_the_core():
     prop = _core.Propagator(force)
     with pytest.raises(ValueError, match="force model"):
         prop.reset(_core.CartesianState(np.array([7e6, 0, 0]), np.array([0, 7.5e3, 0])), 0.0)
+
+
+def test_impulsive_burn_adds_the_commanded_dv_and_spends_rocket_equation_mass():
+    doc = default_doc()
+    doc["thruster"]["mode"] = "impulsive"
+    tm = TruthModel(scenario_from_dict(doc), np.random.default_rng(4))
+    before = tm.state()
+    rec = tm.impulse(np.array([0.0, 1.5, 0.0]))
+    after = tm.state()
+    dv = np.asarray(after.v_eci) - np.asarray(before.v_eci)
+    assert np.linalg.norm(dv) == pytest.approx(1.5, rel=1e-14)
+    along = np.asarray(before.v_eci) / np.linalg.norm(before.v_eci)
+    assert np.dot(dv, along) == pytest.approx(1.5, rel=1e-5)  # e = 0.001: T is almost v_hat
+    assert np.array_equal(np.asarray(after.r_eci), np.asarray(before.r_eci))
+    assert rec.mass_end_kg == pytest.approx(12.0 * math.exp(-1.5 / (220.0 * constants.G0)))
+    assert tm.mass_kg == rec.mass_end_kg
