@@ -12,14 +12,14 @@ import sys
 from collections.abc import Sequence
 
 from flight.errors import InputError
-from ground.cli import propagate_cmd
+from ground.cli import plan_cmd, propagate_cmd
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
 
 #: Subcommand modules: each has ``add_parser(subparsers)``, ``run(args) -> dict`` and
 #: ``render(result) -> str``.
-COMMANDS = {"propagate": propagate_cmd}
+COMMANDS = {"propagate": propagate_cmd, "plan": plan_cmd}
 
 
 class OneLineErrorParser(argparse.ArgumentParser):

@@ -1,0 +1,1292 @@
+// J2-optimised manoeuvre planner and direct baseline (see planner.hpp and docs/planner.md).
+//
+// Structure of a solve:
+//  1. Drift-consistent initial and target states (exact zonal energy -> mean a).
+//  2. For each revolution candidate j (the phase to gain is du_j = u_f - u_0 + 2 pi j): the
+//     closed-form transfer orbit of the paper's eqs. 5-7 (corrected), its feasibility and an
+//     eq. 8 dv estimate; keep the cheapest feasible j.
+//  3. Anchor the thrust arcs in (unwrapped) mean argument of latitude: M1 pairs at u = pi/2 +
+//     m pi right after the start, M2 at the nodes after M1, M4 at the last nodes before tau,
+//     M3 pairs before M4.
+//  4. Newton on (a_t, i_t) for the RAAN and u residuals at tau in an inner model whose arc jumps
+//     are linear in dv with frozen per-arc coefficients, corrected by the defect of the full
+//     model (GL quadrature of the GVE over each arc); refresh the coefficients and repeat until
+//     the full model's residual is below kPlanClosureTol.
+#include "cubecorr/planner.hpp"
+
+#include <cmath>
+#include <limits>
+
+#include "cubecorr/gravity_zonal.hpp"
+#include "cubecorr/gve.hpp"
+#include "cubecorr/j2_secular.hpp"
+#include "cubecorr/mean_osc.hpp"
+
+namespace cubecorr {
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kHalfPi = 0.5 * kPi;
+// Gauss-Legendre 2-point abscissa 1/sqrt(3) on [-1, 1] (Abramowitz & Stegun 25.4.29).
+constexpr double kGl2 = 0.57735026918962576451;
+// Margins of the arc schedule: arc counts are chosen for 90 % of the largest arc, and the
+// angular gaps between arcs are computed with durations inflated by 20 %, so that the few-%
+// changes of the durations during Newton keep the anchors valid.
+constexpr double kArcFill = 0.9;
+constexpr double kGapInflate = 1.2;
+// Newton step limits (a safeguard, never active on a converging solve): 50 km and 0.1 rad.
+constexpr double kMaxStepA = 50.0e3;
+constexpr double kMaxStepI = 0.1;
+// Forward-difference steps of the Newton Jacobian: 1 m and 1e-7 rad. The residuals are
+// linear in (a_t, i_t) to ~1e-4 relative over such steps, so the Jacobian is accurate to 1e-4
+// and Newton converges linearly at that rate (3-4 steps to 1e-12 rad).
+constexpr double kFdStepA = 1.0;
+constexpr double kFdStepI = 1.0e-7;
+// Bisection of the shortest window stops at this relative width.
+constexpr double kWindowRelTol = 1e-9;
+
+// The model state: drift-consistent mean elements with unwrapped RAAN and u, exact energy,
+// mass and time.
+struct State {
+  double t{0.0};       // [s]
+  double a{0.0};       // drift-consistent mean a [m]
+  double ex{0.0};
+  double ey{0.0};
+  double i{0.0};       // [rad]
+  double raan{0.0};    // unwrapped [rad]
+  double u{0.0};       // unwrapped mean argument of latitude [rad]
+  double energy{0.0};  // exact specific energy [J/kg]
+  double mass{0.0};    // [kg]
+};
+
+double ecc(const State& s) { return std::sqrt(s.ex * s.ex + s.ey * s.ey); }
+
+MeanElements to_mean(const State& s) {
+  MeanElements m;
+  m.a = s.a;
+  m.ex = s.ex;
+  m.ey = s.ey;
+  m.i = s.i;
+  m.raan = wrap_two_pi(s.raan);
+  m.u = wrap_two_pi(s.u);
+  return m;
+}
+
+bool finite_mean(const MeanElements& m) {
+  return std::isfinite(m.a) && std::isfinite(m.ex) && std::isfinite(m.ey) &&
+         std::isfinite(m.i) && std::isfinite(m.raan) && std::isfinite(m.u);
+}
+
+Status rates_of(const State& s, J2Rates* r) { return j2_secular_rates(s.a, ecc(s), s.i, r); }
+
+// Kozai secular motion (j2_secular.hpp) from s.t to t: RAAN and u advance linearly, the
+// e-vector turns rigidly at argp_dot.
+void coast_with(State* s, const double t, const J2Rates& r) {
+  const double dt = t - s->t;
+  const double dw = r.argp_dot * dt;
+  const double c = std::cos(dw), sn = std::sin(dw);
+  const double ex = c * s->ex - sn * s->ey;
+  const double ey = sn * s->ex + c * s->ey;
+  s->ex = ex;
+  s->ey = ey;
+  s->raan += r.raan_dot * dt;
+  s->u += r.u_dot * dt;
+  s->t = t;
+}
+
+Status coast(State* s, const double t) {
+  J2Rates r{};
+  const Status st = rates_of(*s, &r);
+  if (!ok(st)) return st;
+  coast_with(s, t, r);
+  return Status::kOk;
+}
+
+// sin(x)/x, with its Taylor series near 0.
+double sinc(const double x) {
+  const double x2 = x * x;
+  if (x2 < 1e-8) return 1.0 - x2 / 6.0;
+  return std::sin(x) / x;
+}
+
+double sign_of(const double x) { return x < 0.0 ? -1.0 : 1.0; }
+
+// Energy gained by a tangential arc of constant acceleration f and duration D beyond
+// f * integral(v_t) along the unperturbed orbit: the thrust's own velocity change. In Hill's
+// frame (Clohessy-Wiltshire, Vallado 4th ed. §6.8) a constant along-track f from rest gives an
+// inertial transverse velocity change f t - f n^2 t^3 / 3 + O(t^5), so the extra energy is
+// integral f dv_t = (f D)^2 / 2 (1 - (n D)^2 / 6) = kappa dv^2 / 2. Without it a 443 s arc at
+// 50 mN / 12 kg is 0.063 J/kg (1.6 cm of a) off, 0.1 m of transfer a over six arcs.
+double tangential_kappa(const double rate, const double duration) {
+  const double x = rate * duration;
+  return 1.0 - x * x / 6.0;
+}
+
+// Anchors: the smallest value >= u_min (largest <= u_max) congruent to phase modulo pi.
+double next_anchor(const double u_min, const double phase) {
+  return phase + kPi * std::ceil((u_min - phase) / kPi);
+}
+double prev_anchor(const double u_max, const double phase) {
+  return phase + kPi * std::floor((u_max - phase) / kPi);
+}
+
+// GVE columns (gve.hpp) of T and N at one point of the coasting trajectory, per unit dv, on
+// the osculating orbit of the mean state (mean_to_osculating), and the transverse speed h/r.
+// The u row is turned into a mean-u rate with the equation of the centre: mean u = true u -
+// 2 (ex sin u - ey cos u) + O(e^2) (Vallado 4th ed. eq. 2-28 to first order), so an e-vector
+// change at fixed true u shifts the mean u.
+// Considered and measured: mapping the osculating rates through the first-order mean map
+// (mean rate = g - d(sp)/dx . g, one more mean_to_osculating per node) changed the J2-J6 truth
+// miss of the default scenario by 7 m (339 -> 332 m) at twice the cost; it is not used.
+struct NodeTerms {
+  double vt{0.0};
+  double vt_e{0.0};  // the e-vector part n a (ex cos u + ey sin u) of v_t (mean elements)
+  Vec6 col_t{Vec6::Zero()};
+  Vec6 col_n{Vec6::Zero()};
+};
+
+Status node_terms(const State& s, NodeTerms* out) {
+  const MeanElements m = to_mean(s);
+  QnsElements osc;
+  Status st = mean_to_osculating(m, &osc);
+  if (!ok(st)) return st;
+  Mat63 B;
+  st = gve_control_matrix(osc, &B);
+  if (!ok(st)) return st;
+  const double e2 = osc.ex * osc.ex + osc.ey * osc.ey;
+  const double p = osc.a * (1.0 - e2);
+  const double h = std::sqrt(kMuEarth * p);
+  const double su = std::sin(osc.u), cu = std::cos(osc.u);
+  const double r = p / (1.0 + osc.ex * cu + osc.ey * su);
+  out->vt = h / r;
+  // The e-vector term from the MEAN elements: the osculating e-vector carries J2 short-period
+  // terms as large as e itself, which are not antisymmetric half an orbit later.
+  out->vt_e = std::sqrt(kMuEarth / m.a) * (m.ex * std::cos(m.u) + m.ey * std::sin(m.u));
+  for (int row = 0; row < 6; ++row) {
+    out->col_t(row) = B(row, 1);
+    out->col_n(row) = B(row, 2);
+  }
+  out->col_t(5) -= 2.0 * (out->col_t(1) * su - out->col_t(2) * cu);
+  out->col_n(5) -= 2.0 * (out->col_n(1) * su - out->col_n(2) * cu);
+  return Status::kOk;
+}
+
+Status drift_a_newton(double energy_jpkg, double e, double i, double a0, double* a_m);
+
+// Apply a jump of the mean elements and the energy; a follows from the energy.
+Status apply_jump(State* s, const Vec6& dx, const double d_energy) {
+  s->ex += dx(1);
+  s->ey += dx(2);
+  s->i += dx(3);
+  s->raan += dx(4);
+  s->u += dx(5);
+  s->energy += d_energy;
+  if (!(s->i > 0.0 && s->i < kPi)) return Status::kBadInclination;
+  return drift_a_newton(s->energy, ecc(*s), s->i, s->a, &s->a);
+}
+
+// Everything the arc simulation needs about one solve.
+struct Targets {
+  double energy_t{0.0};  // M1 target energy (transfer orbit)
+  double i_t{0.0};       // M2 target inclination
+  double energy_f{0.0};  // M3 target energy (target slot)
+  double i_f{0.0};       // M4 target inclination
+};
+
+struct Goal {
+  double raan_end{0.0};  // unwrapped RAAN the spacecraft must have at tau
+  double u_end{0.0};     // unwrapped u the spacecraft must have at tau
+  double raan_rate_f{0.0};
+  double u_rate_f{0.0};
+};
+
+// Closed-form candidate (eqs. 5-7 corrected) for one revolution choice.
+struct Candidate {
+  Status status{Status::kOk};
+  int j{0};
+  double a_t{0.0};
+  double i_t{0.0};
+  double dv_estimate{0.0};
+  double u_end{0.0};
+  int k{0};
+};
+
+}  // namespace
+
+// --- Energy and the drift-consistent semi-major axis -------------------------------------------
+
+double energy_from_drift_a(const double a_m, const double e, const double i) {
+  // Brouwer's first-order mean Hamiltonian: the Keplerian energy plus the orbit average of the
+  // J2 term of U, <(a/r)^3 P2(sin(lat))> = -(1 - 3/2 sin^2 i) / (2 eta^3)
+  // (Vallado 4th ed. §9.6 averaging; Brouwer 1959, AJ 64, eq. 9).
+  const double eta2 = (1.0 - e) * (1.0 + e);
+  const double eta3 = eta2 * std::sqrt(eta2);
+  const double s2 = std::sin(i) * std::sin(i);
+  const double c = kMuEarth * kJ2 * kREarth * kREarth * (1.0 - 1.5 * s2) / (2.0 * eta3);
+  return -kMuEarth / (2.0 * a_m) - c / (a_m * a_m * a_m);
+}
+
+namespace {
+
+// Newton on E(a) = energy for the drift-consistent a, from the guess a0 (the Keplerian
+// -mu / (2E) is within 1e-3; the a before a burn arc within 1e-3 as well); quadratic, so 2-3
+// of the kPlanEnergyIter steps reach 1e-10 relative.
+Status drift_a_newton(const double energy_jpkg, const double e, const double i, const double a0,
+                      double* const a_m) {
+  if (!std::isfinite(energy_jpkg) || !std::isfinite(e) || !std::isfinite(i)) {
+    return Status::kNonFinite;
+  }
+  if (!(energy_jpkg < 0.0)) return Status::kBadSemiMajorAxis;  // unbound
+  if (!(e >= 0.0 && e < 1.0)) return Status::kBadEccentricity;
+  const double eta2 = (1.0 - e) * (1.0 + e);
+  const double eta3 = eta2 * std::sqrt(eta2);
+  const double si = std::sin(i);
+  const double c = kMuEarth * kJ2 * kREarth * kREarth * (1.0 - 1.5 * si * si) / (2.0 * eta3);
+  double a = a0 > 0.0 ? a0 : -kMuEarth / (2.0 * energy_jpkg);
+  for (int it = 0; it < kPlanEnergyIter; ++it) {
+    const double inv = 1.0 / a;
+    const double inv3 = inv * inv * inv;
+    const double f = -0.5 * kMuEarth * inv - c * inv3 - energy_jpkg;
+    const double df = 0.5 * kMuEarth * inv * inv + 3.0 * c * inv3 * inv;
+    const double da = f / df;
+    a -= da;
+    if (std::fabs(da) < 1e-10 * a) break;
+  }
+  if (!std::isfinite(a) || !(a > 0.0)) return Status::kBadSemiMajorAxis;
+  *a_m = a;
+  return Status::kOk;
+}
+
+}  // namespace
+
+Status drift_a_from_energy(const double energy_jpkg, const double e, const double i,
+                           double* const a_m) {
+  return drift_a_newton(energy_jpkg, e, i, 0.0, a_m);
+}
+
+Status plan_energy(const MeanElements& mean, const int degree, double* const energy_jpkg) {
+  QnsElements osc;
+  Status st = mean_to_osculating(mean, &osc);
+  if (!ok(st)) return st;
+  CartesianState cs;
+  st = qns_to_cartesian(osc, kMuEarth, &cs);
+  if (!ok(st)) return st;
+  // Specific energy v^2/2 - U, U with a = +grad U (gravity_zonal.hpp).
+  *energy_jpkg = 0.5 * cs.v_eci.squaredNorm() - zonal_potential(cs.r_eci, degree);
+  return Status::kOk;
+}
+
+Status plan_drift_elements(const MeanElements& mean, const int degree, MeanElements* const drift,
+                           double* const energy_jpkg) {
+  if (!finite_mean(mean)) return Status::kNonFinite;
+  if (degree < 2 || degree > kMaxZonalDegree) return Status::kPlanBadConfig;
+  ClassicalElements ce;
+  ce.a = mean.a;
+  ce.e = std::hypot(mean.ex, mean.ey);
+  ce.i = mean.i;
+  Status st = check_classical(ce);
+  if (!ok(st)) return st;
+  if (std::fabs(std::sin(mean.i)) < kMinSinInclination) return Status::kEquatorial;
+  double energy = 0.0;
+  st = plan_energy(mean, degree, &energy);
+  if (!ok(st)) return st;
+  MeanElements d = mean;
+  st = drift_a_from_energy(energy, ce.e, mean.i, &d.a);
+  if (!ok(st)) return st;
+  *drift = d;
+  if (energy_jpkg != nullptr) *energy_jpkg = energy;
+  return Status::kOk;
+}
+
+// --- The arc model shared by the planner and propagate_plan ------------------------------------
+
+namespace {
+
+// Coefficients of one arc centred at state c (the state the secular model has at the arc
+// centre): the mean-element rates per unit dv averaged over the arc.
+//  - Tangential finite arc: 2-point Gauss-Legendre nodes at t_c -+ quad_half_s / sqrt(3)
+//    (quad_half_s: the arc's half-duration of the previous planner pass, so that the nodes do
+//    not move while the arc is sized). The integrand (v_t and the e-vector rows) carries
+//    J2 short-period terms in 2u that no closed form removes.
+//  - Normal finite arc: every row is (r/h) x {sin u, cos u} x slowly varying factors, whose mean
+//    over the arc is the centre value times sinc(u_dot D / 2): one node at the centre.
+//  - Impulse: the centre value.
+Status eval_coeffs(const State& c, const BurnArc& arc, const bool impulsive,
+                   Planner::ArcCoeffs* co) {
+  J2Rates r{};
+  Status st = rates_of(c, &r);
+  if (!ok(st)) return st;
+  NodeTerms nt[2];
+  int n_nodes = 1;
+  if (!impulsive && arc.axis == ArcAxis::kTransverse && arc.quad_half_s > 0.0) {
+    for (int k = 0; k < 2; ++k) {
+      State x = c;
+      st = coast(&x, c.t + (k == 0 ? -1.0 : 1.0) * kGl2 * arc.quad_half_s);
+      if (!ok(st)) return st;
+      st = node_terms(x, &nt[k]);
+      if (!ok(st)) return st;
+    }
+    n_nodes = 2;
+  } else {
+    st = node_terms(c, &nt[0]);
+    if (!ok(st)) return st;
+  }
+  double vt = 0.0, vt_e = 0.0;
+  Vec6 col = Vec6::Zero(), other = Vec6::Zero();
+  for (int k = 0; k < n_nodes; ++k) {
+    vt += nt[k].vt / n_nodes;
+    vt_e += nt[k].vt_e / n_nodes;
+    col += (arc.axis == ArcAxis::kTransverse ? nt[k].col_t : nt[k].col_n) / n_nodes;
+    other += nt[k].col_t / n_nodes;
+  }
+  co->rate = r.u_dot;
+  co->vt = vt;
+  co->vt_e = vt_e;
+  co->a_ref = c.a;
+  co->dex = col(1);
+  co->dey = col(2);
+  co->du = col(5);
+  if (arc.axis == ArcAxis::kTransverse) {
+    co->primary = vt;
+    co->draan = 0.0;
+    co->t_dex = 0.0;
+    co->t_dey = 0.0;
+    co->t_du = 0.0;
+  } else {
+    co->primary = col(3);
+    co->draan = col(4);
+    // The tangential part v_t (cos delta - 1) of an exact impulsive plane rotation.
+    co->t_dex = other(1);
+    co->t_dey = other(2);
+    co->t_du = other(5);
+  }
+  return Status::kOk;
+}
+
+// Jump of the mean elements and energy for an arc of dv (RTN) and duration D with coefficients
+// co; the same function sizes the arcs (planner) and replays them (propagate_plan).
+void jump_of(const Planner::ArcCoeffs& co, const ArcAxis axis, const bool impulsive,
+             const Vec3& dv, const double duration, Vec6* dx, double* de) {
+  dx->setZero();
+  if (axis == ArcAxis::kTransverse) {
+    (*dx)(1) = co.dex * dv(1);
+    (*dx)(2) = co.dey * dv(1);
+    (*dx)(5) = co.du * dv(1);
+    // T thrust: dE/dt = v_t f; the velocity the arc itself adds gives kappa (f D)^2 / 2.
+    *de = co.primary * dv(1) + 0.5 * tangential_kappa(co.rate, duration) * dv(1) * dv(1);
+    return;
+  }
+  const double shape = impulsive ? 1.0 : sinc(0.5 * co.rate * duration);
+  const double q = shape * dv(2);
+  (*dx)(1) = co.dex * q + co.t_dex * dv(1);
+  (*dx)(2) = co.dey * q + co.t_dey * dv(1);
+  (*dx)(3) = co.primary * q;
+  (*dx)(4) = co.draan * q;
+  (*dx)(5) = co.du * q + co.t_du * dv(1);
+  // Normal thrust does no work; an impulse's v.dv + |dv|^2/2 vanishes for an exact rotation.
+  *de = impulsive ? co.vt * dv(1) + 0.5 * (dv(1) * dv(1) + dv(2) * dv(2)) : 0.0;
+}
+
+}  // namespace
+
+Status propagate_plan(const Plan& plan, const double t_s, MeanElements* const out) {
+  if (!std::isfinite(t_s)) return Status::kNonFinite;
+  if (t_s < 0.0 || t_s > plan.window_s) return Status::kBadDuration;
+  if (plan.n_arcs < 0 || plan.n_arcs > kPlanMaxArcs) return Status::kPlanBadConfig;
+  State s;
+  s.t = 0.0;
+  s.a = plan.initial_drift.a;
+  s.ex = plan.initial_drift.ex;
+  s.ey = plan.initial_drift.ey;
+  s.i = plan.initial_drift.i;
+  s.raan = plan.initial_drift.raan;
+  s.u = plan.initial_drift.u;
+  s.energy = plan.initial_energy_jpkg;
+  const bool impulsive = plan.mode == ThrustMode::kImpulsive;
+  Status st = Status::kOk;
+  for (int k = 0; k < plan.n_arcs; ++k) {
+    const BurnArc& arc = plan.arcs[static_cast<std::size_t>(k)];
+    if (arc.t_center_s > t_s) break;
+    st = coast(&s, arc.t_center_s);
+    if (!ok(st)) return st;
+    Planner::ArcCoeffs co;
+    st = eval_coeffs(s, arc, impulsive, &co);
+    if (!ok(st)) return st;
+    Vec6 dx;
+    double de = 0.0;
+    jump_of(co, arc.axis, impulsive, arc.dv_rtn_mps, arc.duration_s, &dx, &de);
+    st = apply_jump(&s, dx, de);
+    if (!ok(st)) return st;
+  }
+  st = coast(&s, t_s);
+  if (!ok(st)) return st;
+  *out = to_mean(s);
+  return Status::kOk;
+}
+
+// --- Planner ---------------------------------------------------------------------------------------
+
+Status Planner::init(const PlannerConfig& cfg) {
+  initialised_ = false;
+  const bool finite = std::isfinite(cfg.mass_kg) && std::isfinite(cfg.thrust_n) &&
+                      std::isfinite(cfg.isp_s) && std::isfinite(cfg.min_perigee_altitude_m) &&
+                      std::isfinite(cfg.max_arc_half_angle_rad) &&
+                      std::isfinite(cfg.start_delay_s) && std::isfinite(cfg.end_margin_s) &&
+                      std::isfinite(cfg.min_arc_gap_s);
+  if (!finite || !(cfg.mass_kg > 0.0) || !(cfg.thrust_n > 0.0) || !(cfg.isp_s > 0.0) ||
+      !(cfg.max_arc_half_angle_rad > 0.0) || !(cfg.max_arc_half_angle_rad < kHalfPi) ||
+      cfg.min_perigee_altitude_m < 0.0 || cfg.start_delay_s < 0.0 || cfg.end_margin_s < 0.0 ||
+      cfg.min_arc_gap_s < 0.0 || cfg.energy_degree < 2 || cfg.energy_degree > kMaxZonalDegree ||
+      (cfg.mode != ThrustMode::kFinite && cfg.mode != ThrustMode::kImpulsive)) {
+    return Status::kPlanBadConfig;
+  }
+  cfg_ = cfg;
+  initialised_ = true;
+  return Status::kOk;
+}
+
+namespace {
+
+// Working context of one solve (lives on the stack of Planner::plan: ~200 bytes).
+struct Context {
+  const PlannerConfig* cfg{nullptr};
+  State s0{};         // spacecraft at the epoch
+  State f0{};         // target slot at the epoch
+  double tau{0.0};
+  double d_raan{0.0}; // RAAN gap wrap_pi(raan_f - raan_0)
+  J2Rates rates_f{};
+  bool impulsive{false};
+};
+
+double accel_of(const Context& cx, const double mass) { return cx.cfg->thrust_n / mass; }
+
+// Largest arc duration [s] at mean-u rate `rate`.
+double max_arc_s(const Context& cx, const double rate) {
+  return 2.0 * cx.cfg->max_arc_half_angle_rad / rate;
+}
+
+// The closed-form transfer orbit of one revolution candidate: eq. 5 (corrected) for i_t with
+// the exact Kozai node rate, eq. 6-7 (corrected) for a_t, swept kPlanGuessIter times because
+// they are coupled (n_t, p_t in eq. 5; i_t in eq. 7).
+Candidate closed_form(const Context& cx, const int j) {
+  Candidate c;
+  c.j = j;
+  const State& f = cx.f0;
+  const double e0 = ecc(cx.s0);
+  const double e_f = ecc(f);
+  const double tau = cx.tau;
+  // Phase the spacecraft must gain on the target slot over tau.
+  const double du = (f.u - cx.s0.u) + kTwoPi * j;
+  c.u_end = cx.s0.u + du + cx.rates_f.u_dot * tau;
+  c.k = static_cast<int>(std::floor((du + cx.rates_f.u_dot * tau) / kTwoPi));
+  // Eq. 4: the transfer node rate equals the target's plus the gap over tau.
+  const double raan_rate_t = cx.rates_f.raan_dot + cx.d_raan / tau;
+  const double n_f = std::sqrt(kMuEarth / (f.a * f.a * f.a));
+  const double revs_f = n_f * tau / kTwoPi;  // the paper's k: target revolutions in tau
+  // First-order J2 part of the u rate, u_dot - n (Kozai), and its partials at the target
+  // (derived from j2_secular.hpp's rates: d/da of n (R/p)^2 ~ a^-7/2).
+  const double p_f = f.a * (1.0 - e_f * e_f);
+  const double eta_f = std::sqrt(1.0 - e_f * e_f);
+  const double kf = kJ2 * (kREarth / p_f) * (kREarth / p_f);
+  const double sf = std::sin(f.i), cf = std::cos(f.i);
+  const double udot_j2 = cx.rates_f.u_dot - n_f;
+  const double dudot_da = -3.5 * udot_j2 / f.a;
+  const double dudot_di = 0.75 * n_f * kf * (-6.0 * eta_f - 10.0) * sf * cf;
+  double a_t = f.a, i_t = f.i;
+  for (int it = 0; it < kPlanGuessIter; ++it) {
+    J2Rates rt{};
+    const Status st = j2_secular_rates(a_t, e0, i_t, &rt);
+    if (!ok(st)) {
+      c.status = st;
+      return c;
+    }
+    // Eq. 5 corrected: cos i_t = -2 p_t^2 (raan_dot_f + dRAAN/tau) / (3 J2 R^2 nbar_t).
+    const double p_t = a_t * (1.0 - e0 * e0);
+    const double cos_it =
+        -2.0 * p_t * p_t * raan_rate_t / (3.0 * kJ2 * kREarth * kREarth * rt.mean_motion);
+    if (!(std::fabs(cos_it) <= 1.0)) {
+      c.status = Status::kPlanNoTransferInclination;
+      return c;
+    }
+    i_t = std::acos(cos_it);
+    // Eq. 7 corrected: the J2 phase the transfer gains on the target, to first order.
+    const double du_j2 = (dudot_da * (a_t - f.a) + dudot_di * (i_t - f.i)) * tau;
+    // Eq. 6 corrected: (a_t / a_f)^(-3/2) = 1 + (du - du_J2) / (2 pi k).
+    const double ratio = 1.0 + (du - du_j2) / (kTwoPi * revs_f);
+    if (!(ratio > 0.0)) {
+      c.status = Status::kPlanPerigeeTooLow;
+      return c;
+    }
+    a_t = f.a * std::pow(ratio, -2.0 / 3.0);
+  }
+  c.a_t = a_t;
+  c.i_t = i_t;
+  if (std::fabs(std::sin(i_t)) < kMinSinInclination) {
+    c.status = Status::kEquatorial;
+    return c;
+  }
+  if (a_t * (1.0 - e0) - kREarth < cx.cfg->min_perigee_altitude_m) {
+    c.status = Status::kPlanPerigeeTooLow;
+    return c;
+  }
+  // Eq. 8 estimate: tangential dv ~ |dE| / v, normal dv ~ v |di|.
+  const double e_t = energy_from_drift_a(a_t, e0, i_t);
+  const double v0 = std::sqrt(kMuEarth / cx.s0.a), vt = std::sqrt(kMuEarth / a_t);
+  c.dv_estimate = std::fabs(e_t - cx.s0.energy) / v0 + std::fabs(f.energy - e_t) / vt +
+                  vt * (std::fabs(i_t - cx.s0.i) + std::fabs(f.i - i_t));
+  return c;
+}
+
+// Estimated dv [m/s] and arc counts of the four manoeuvres of a transfer (a_t, i_t).
+struct Layout {
+  double dv[kPlanManeuvers]{};
+  int n_arcs[kPlanManeuvers]{};
+  double arc_s[kPlanManeuvers]{};  // estimated duration of one arc [s]
+};
+
+Status layout_for(const Context& cx, const double a_t, const double i_t, Layout* lay) {
+  const double e0 = ecc(cx.s0);
+  const double e_t = energy_from_drift_a(a_t, e0, i_t);
+  const double v0 = std::sqrt(kMuEarth / cx.s0.a), vt = std::sqrt(kMuEarth / a_t);
+  lay->dv[0] = std::fabs(e_t - cx.s0.energy) / v0;
+  lay->dv[1] = vt * std::fabs(i_t - cx.s0.i);
+  lay->dv[2] = std::fabs(cx.f0.energy - e_t) / vt;
+  lay->dv[3] = vt * std::fabs(cx.f0.i - i_t);
+  J2Rates rt{};
+  const Status st = j2_secular_rates(a_t, e0, i_t, &rt);
+  if (!ok(st)) return st;
+  const double f = accel_of(cx, cx.cfg->mass_kg);  // initial mass: the longest durations
+  const double d_max = max_arc_s(cx, rt.u_dot);
+  for (int m = 0; m < kPlanManeuvers; ++m) {
+    const bool tangential = (m % 2) == 0;
+    if (cx.impulsive) {
+      lay->n_arcs[m] = tangential ? 2 : 1;
+      lay->arc_s[m] = 0.0;
+      continue;
+    }
+    if (tangential) {
+      // Pairs of equal arcs half an orbit apart (their e-vector changes cancel).
+      const double pairs = std::ceil(lay->dv[m] / (2.0 * f * d_max * kArcFill));
+      const double np = pairs < 1.0 ? 1.0 : pairs;
+      if (2.0 * np > kPlanMaxArcsPerManeuver) return Status::kPlanTooManyArcs;
+      lay->n_arcs[m] = 2 * static_cast<int>(np);
+      lay->arc_s[m] = lay->dv[m] / (2.0 * np * f);
+    } else {
+      // A normal arc of half-width phi changes i by (2 f / (v u_dot)) sin(phi).
+      const double per_arc_max = f * d_max * sinc(cx.cfg->max_arc_half_angle_rad) * kArcFill;
+      const double narcs = std::ceil(lay->dv[m] / per_arc_max);
+      const double na = narcs < 1.0 ? 1.0 : narcs;
+      if (na > kPlanMaxArcsPerManeuver) return Status::kPlanTooManyArcs;
+      lay->n_arcs[m] = static_cast<int>(na);
+      const double s = lay->dv[m] / na * rt.u_dot / (2.0 * f);
+      lay->arc_s[m] = 2.0 * std::asin(s < 1.0 ? s : 1.0) / rt.u_dot;
+    }
+  }
+  return Status::kOk;
+}
+
+// Anchor the arcs in mean argument of latitude (see the file comment). Writes maneuver, axis
+// and u_anchor_rad of plan->arcs[0 .. n) and the manoeuvre index ranges.
+Status build_schedule(const Context& cx, const Candidate& cand, Plan* plan) {
+  Layout lay;
+  Status st = layout_for(cx, cand.a_t, cand.i_t, &lay);
+  if (!ok(st)) return st;
+  J2Rates r0{}, rt{};
+  st = rates_of(cx.s0, &r0);
+  if (!ok(st)) return st;
+  st = j2_secular_rates(cand.a_t, ecc(cx.s0), cand.i_t, &rt);
+  if (!ok(st)) return st;
+  const double gap_s = cx.cfg->min_arc_gap_s;
+  const double ud0 = r0.u_dot, udt = rt.u_dot, udf = cx.rates_f.u_dot;
+  const double inflate = kGapInflate;
+  double anchors[kPlanManeuvers][kPlanMaxArcsPerManeuver];
+  // M1: tangential pairs at u = pi/2 + m pi from the earliest start on.
+  {
+    const double u_min =
+        cx.s0.u + (cx.cfg->start_delay_s + 0.5 * lay.arc_s[0] * inflate) * ud0;
+    const double first = next_anchor(u_min, kHalfPi);
+    for (int k = 0; k < lay.n_arcs[0]; ++k) anchors[0][k] = first + kPi * k;
+  }
+  // M2: normal arcs at the nodes after M1.
+  {
+    const double last1 = anchors[0][lay.n_arcs[0] - 1];
+    const double u_min =
+        last1 + (0.5 * (lay.arc_s[0] + lay.arc_s[1]) * inflate + gap_s) * udt;
+    const double first = next_anchor(u_min, 0.0);
+    for (int k = 0; k < lay.n_arcs[1]; ++k) anchors[1][k] = first + kPi * k;
+  }
+  // M4: the last nodes whose arcs end end_margin_s before tau.
+  {
+    const double u_max =
+        cand.u_end - (0.5 * lay.arc_s[3] * inflate + cx.cfg->end_margin_s) * udf;
+    const double last = prev_anchor(u_max, 0.0);
+    for (int k = 0; k < lay.n_arcs[3]; ++k) {
+      anchors[3][k] = last - kPi * (lay.n_arcs[3] - 1 - k);
+    }
+  }
+  // M3: tangential pairs before M4.
+  {
+    const double u_max =
+        anchors[3][0] - (0.5 * (lay.arc_s[2] + lay.arc_s[3]) * inflate + gap_s) * udf;
+    const double last = prev_anchor(u_max, kHalfPi);
+    for (int k = 0; k < lay.n_arcs[2]; ++k) {
+      anchors[2][k] = last - kPi * (lay.n_arcs[2] - 1 - k);
+    }
+  }
+  // The coast between M2 and M3 must not be negative.
+  const double end2 = anchors[1][lay.n_arcs[1] - 1] + 0.5 * lay.arc_s[1] * inflate * udt;
+  const double start3 = anchors[2][0] - (0.5 * lay.arc_s[2] * inflate + gap_s) * udt;
+  if (!(start3 > end2)) return Status::kPlanWindowTooShort;
+  int n = 0;
+  for (int m = 0; m < kPlanManeuvers; ++m) {
+    plan->maneuvers[static_cast<std::size_t>(m)].first_arc = n;
+    plan->maneuvers[static_cast<std::size_t>(m)].n_arcs = lay.n_arcs[m];
+    for (int k = 0; k < lay.n_arcs[m]; ++k) {
+      BurnArc& arc = plan->arcs[static_cast<std::size_t>(n)];
+      arc = BurnArc{};
+      arc.maneuver = m;
+      arc.axis = (m % 2) == 0 ? ArcAxis::kTransverse : ArcAxis::kNormal;
+      arc.u_anchor_rad = anchors[m][k];
+      arc.quad_half_s = 0.5 * lay.arc_s[m];
+      ++n;
+    }
+  }
+  plan->n_arcs = n;
+  return Status::kOk;
+}
+
+// Initial (analytic, circular-orbit) coefficients of every arc, before any quadrature.
+void init_coeffs(const Context& cx, const Plan& plan, Planner::ArcCoeffs* co) {
+  const double v = std::sqrt(kMuEarth / cx.f0.a);
+  for (int k = 0; k < plan.n_arcs; ++k) {
+    const BurnArc& arc = plan.arcs[static_cast<std::size_t>(k)];
+    Planner::ArcCoeffs c;
+    c.vt = v;
+    c.rate = cx.rates_f.u_dot;
+    c.a_ref = cx.f0.a;
+    if (arc.axis == ArcAxis::kTransverse) {
+      c.primary = v;
+    } else {
+      // di/dv = r cos u / h = cos u / v: +1/v at the ascending node, -1/v at the descending.
+      const double node = std::round(arc.u_anchor_rad / kPi);
+      c.primary = (std::fmod(std::fabs(node), 2.0) < 0.5 ? 1.0 : -1.0) / v;
+    }
+    co[k] = c;
+  }
+}
+
+// dv and duration of one arc for the change `want` (energy [J/kg] for a tangential arc,
+// inclination [rad] for a normal arc) with the arc's coefficients.
+Status size_arc(const Planner::ArcCoeffs& c, const double want, const bool tangential,
+                const bool impulsive, const double f, Vec3* dv, double* duration) {
+  dv->setZero();
+  *duration = 0.0;
+  if (tangential) {
+    // Root of vbar dv + kappa dv^2 / 2 = want, in the form without cancellation; kappa depends
+    // on the duration (tangential_kappa), so three sweeps (the third changes dv by < 1e-12).
+    const double vbar = c.primary;
+    double kappa = 1.0;
+    for (int sweep = 0; sweep < 3; ++sweep) {
+      const double disc = vbar * vbar + 2.0 * kappa * want;
+      if (!(disc > 0.0)) return Status::kPlanNoConvergence;
+      (*dv)(1) = 2.0 * want / (vbar + std::sqrt(disc));
+      *duration = impulsive ? 0.0 : std::fabs((*dv)(1)) / f;
+      kappa = tangential_kappa(c.rate, *duration);
+    }
+    return Status::kOk;
+  }
+  if (impulsive) {
+    // Exact plane rotation by delta about r: dv = v_t ((cos delta - 1) T + sin delta N), which
+    // keeps the speed (and the energy) unchanged; di = (r cos u / h) v_t sin delta.
+    const double sd = want / (c.primary * c.vt);
+    if (!(std::fabs(sd) < 1.0)) return Status::kPlanTooManyArcs;
+    const double cd = std::sqrt(1.0 - sd * sd);
+    (*dv)(1) = c.vt * (cd - 1.0);
+    (*dv)(2) = c.vt * sd;
+    return Status::kOk;
+  }
+  // di = c0 sinc(u_dot D / 2) f D = (2 c0 f / u_dot) sin(u_dot D / 2).
+  const double sarg = std::fabs(want) * c.rate / (2.0 * f * std::fabs(c.primary));
+  if (!(sarg < 1.0)) return Status::kPlanTooManyArcs;
+  *duration = 2.0 * std::asin(sarg) / c.rate;
+  (*dv)(2) = sign_of(want / c.primary) * f * *duration;
+  return Status::kOk;
+}
+
+// dv of both arcs of a tangential pair for the pair's energy change `want`. The second arc
+// flies half an orbit later (mean u + pi), where v_t = n a (1 + e cos nu) + J2 terms in 2u has
+//  - the opposite sign of the e-vector term v1_e of the first arc,
+//  - minus n a (de . (cos u1, sin u1)) for the e-vector de = (dex, dey) dv the first arc added
+//    (-2 dv for an impulse: the far side of the new ellipse is slower),
+//  - minus v da / (2a), da = 2 a^2 v1 dv / mu, for the a it added (vis-viva; -dv),
+// so v2 = w0 - g dv with w0 = v1 - 2 v1_e, g = n a (dex cos u1 + dey sin u1) + w0 a v1 / mu,
+// and the pair gains dv (v1 + w0) + ((kappa1 + kappa2) / 2 - g) dv^2 = want. The prediction
+// comes from the first arc alone, so the sizing does not depend on an earlier pass; what it
+// misses (e J2 terms, ~1e-6 of v_t) stays in the model as a small energy error of the pair.
+Status size_pair(const Planner::ArcCoeffs& c1, const double want, const double a,
+                 const double u1, const bool impulsive, const double f, Vec3* dv,
+                 double* duration) {
+  dv->setZero();
+  *duration = 0.0;
+  const double v1 = c1.primary;
+  const double w0 = v1 - 2.0 * c1.vt_e;
+  const double na = std::sqrt(kMuEarth / a);
+  const double g = na * (c1.dex * std::cos(u1) + c1.dey * std::sin(u1)) + w0 * a * v1 / kMuEarth;
+  const double lin = v1 + w0;
+  double ksum = 2.0;
+  for (int sweep = 0; sweep < 3; ++sweep) {
+    const double quad = 0.5 * ksum - g;  // coefficient of dv^2
+    const double disc = lin * lin + 4.0 * quad * want;
+    if (!(disc > 0.0)) return Status::kPlanNoConvergence;
+    (*dv)(1) = 2.0 * want / (lin + std::sqrt(disc));
+    *duration = impulsive ? 0.0 : std::fabs((*dv)(1)) / f;
+    ksum = 2.0 * tangential_kappa(c1.rate, *duration);
+  }
+  return Status::kOk;
+}
+
+// Inner model: carry the coefficients to the mean a the trajectory now has at the arc (Newton
+// moves a by metres to kilometres): speeds scale as a^-1/2, the per-dv rates (r/h ~ 1/v) as
+// a^1/2, the mean motion as a^-3/2 (vis-viva, Kepler's third law).
+Planner::ArcCoeffs scaled(const Planner::ArcCoeffs& c, const double a) {
+  if (!(c.a_ref > 0.0)) return c;
+  const double q = std::sqrt(a / c.a_ref);
+  Planner::ArcCoeffs o = c;
+  o.vt = c.vt / q;
+  o.vt_e = c.vt_e / q;
+  o.rate = c.rate / (q * q * q);
+  o.dex = c.dex * q;
+  o.dey = c.dey * q;
+  o.du = c.du * q;
+  o.t_dex = c.t_dex * q;
+  o.t_dey = c.t_dey * q;
+  o.t_du = c.t_du * q;
+  o.draan = c.draan * q;
+  o.primary = c.primary * q;
+  o.a_ref = a;
+  return o;
+}
+
+// Fly the schedule through the model for the transfer (a_t, i_t). full: quadrature jumps (and
+// refreshed coefficients); else: jumps linear in dv with the stored coefficients. Fills the
+// arcs (times, durations, dv, mass, waypoints) and returns the residuals at tau.
+// check: enforce the timing rules (arcs apart by min_arc_gap_s, the last one ending
+// end_margin_s before tau). Off while Newton explores (a guess ends the burns at the wrong
+// time); on for the evaluation that is accepted.
+Status simulate(const Context& cx, const double a_t, const double i_t, const Goal& goal,
+                const bool full, Plan* plan, Planner::ArcCoeffs* co, double res[2],
+                State* final_state, const bool check = false) {
+  Targets tg;
+  tg.energy_t = energy_from_drift_a(a_t, ecc(cx.s0), i_t);
+  tg.i_t = i_t;
+  tg.energy_f = cx.f0.energy;
+  tg.i_f = cx.f0.i;
+  State s = cx.s0;
+  s.mass = cx.cfg->mass_kg;
+  const double gap_s = cx.cfg->min_arc_gap_s;
+  double prev_end = cx.cfg->start_delay_s - gap_s;
+  double pair_energy = 0.0;  // energy the current pair must reach [J/kg]
+  const double ve = cx.cfg->isp_s * kG0;  // effective exhaust speed [m/s]
+  Status st = Status::kOk;
+  for (int k = 0; k < plan->n_arcs; ++k) {
+    BurnArc& arc = plan->arcs[static_cast<std::size_t>(k)];
+    Planner::ArcCoeffs& c = co[k];
+    const ManeuverSummary& man = plan->maneuvers[static_cast<std::size_t>(arc.maneuver)];
+    const int remaining = man.first_arc + man.n_arcs - k;
+    // Time of the arc centre: where the secular motion reaches the anchor.
+    J2Rates r{};
+    st = rates_of(s, &r);
+    if (!ok(st)) return st;
+    if (!(arc.u_anchor_rad > s.u)) return Status::kPlanWindowTooShort;
+    coast_with(&s, s.t + (arc.u_anchor_rad - s.u) / r.u_dot, r);
+    const double f = accel_of(cx, s.mass);
+    // Size the arc for its share of the manoeuvre's remaining change (the share absorbs what
+    // earlier arcs of the manoeuvre missed). The full model first evaluates the arc's
+    // coefficients on the current trajectory, so the share is met exactly.
+    const bool tangential = arc.axis == ArcAxis::kTransverse;
+    const double want = tangential
+        ? ((arc.maneuver == 0 ? tg.energy_t : tg.energy_f) - s.energy) / remaining
+        : ((arc.maneuver == 1 ? tg.i_t : tg.i_f) - s.i) / remaining;
+    Planner::ArcCoeffs cc;
+    if (full) {
+      st = eval_coeffs(s, arc, cx.impulsive, &c);
+      if (!ok(st)) return st;
+      cc = c;
+    } else {
+      cc = scaled(c, s.a);
+      if (tangential) cc.primary = cc.vt;  // a speed for T arcs, not a per-dv rate
+    }
+    Vec3 dv = Vec3::Zero();
+    double duration = 0.0;
+    const bool first_of_pair = tangential && ((k - man.first_arc) % 2) == 0;
+    if (tangential && !first_of_pair) {
+      // Second arc of a pair: it closes the pair's energy share with its own coefficients.
+      // The first arc was sized so that both need the same dv; the prediction error (O(dv^2/v)
+      // and e J2 terms, < 1e-5 of dv) is all the asymmetry left, so the pair's e-vector
+      // changes cancel and its energy does not depend on the model's e-vector, which by the
+      // end of a window differs from a J3 frozen orbit's by ~e (v_t = n a (1 + e cos nu) takes
+      // opposite e-terms half an orbit apart; equal-energy arcs would leave ~1e-6 of e per
+      // pair at the end of the default scenario).
+      st = size_arc(cc, pair_energy - s.energy, true, cx.impulsive, f, &dv, &duration);
+      if (!ok(st)) return st;
+    } else if (first_of_pair) {
+      st = size_pair(cc, 2.0 * want, s.a, arc.u_anchor_rad, cx.impulsive, f, &dv, &duration);
+      if (!ok(st)) return st;
+      pair_energy = s.energy + 2.0 * want;
+    } else {
+      st = size_arc(cc, want, tangential, cx.impulsive, f, &dv, &duration);
+      if (!ok(st)) return st;
+    }
+    Vec6 dx = Vec6::Zero();
+    double de = 0.0;
+    jump_of(cc, arc.axis, cx.impulsive, dv, duration, &dx, &de);
+    const double t_start = s.t - 0.5 * duration;
+    if (check && t_start < prev_end + gap_s) return Status::kPlanWindowTooShort;
+    prev_end = t_start + duration;
+    if (full) {
+      arc.t_center_s = s.t;
+      arc.t_start_s = t_start;
+      arc.duration_s = duration;
+      arc.dv_rtn_mps = dv;
+      arc.accel_mps2 = cx.impulsive ? 0.0 : f;
+      arc.mass_kg = s.mass;
+    }
+    st = apply_jump(&s, dx, de);
+    if (!ok(st)) return st;
+    s.mass *= std::exp(-dv.norm() / ve);  // rocket equation (Tsiolkovsky)
+    if (full) {
+      State w = s;
+      st = coast(&w, t_start + duration);
+      if (!ok(st)) return st;
+      arc.waypoint = to_mean(w);
+    }
+  }
+  if (check && prev_end > cx.tau - cx.cfg->end_margin_s) return Status::kPlanWindowTooShort;
+  st = coast(&s, cx.tau);
+  if (!ok(st)) return st;
+  res[0] = s.raan - goal.raan_end;
+  res[1] = s.u - goal.u_end;
+  if (final_state != nullptr) *final_state = s;
+  return Status::kOk;
+}
+
+double res_norm(const double r[2]) { return std::fmax(std::fabs(r[0]), std::fabs(r[1])); }
+
+// Newton on the inner model, as a chord method: the forward-difference Jacobian is kept while
+// each step contracts the residual at least 4-fold, and refreshed otherwise.
+struct Jacobian {
+  double j00{0.0}, j01{0.0}, j10{0.0}, j11{0.0};
+  bool valid{false};
+};
+
+Status newton(const Context& cx, const Goal& goal, Plan* plan, Planner::ArcCoeffs* co,
+              double* a_t, double* i_t, Jacobian* jac, int* iterations) {
+  double x0 = *a_t, x1 = *i_t;
+  double prev = 0.0;
+  // The unwrapped u reaches ~8000 rad after 90 days, where one ulp is 1.8e-12 rad: the
+  // tolerance is kPlanNewtonTol or 8 ulp of the goal, whichever is larger.
+  const double tol = std::fmax(kPlanNewtonTol,
+                               8.0 * std::numeric_limits<double>::epsilon() *
+                                   std::fmax(std::fabs(goal.u_end), std::fabs(goal.raan_end)));
+  for (int it = 0; it < kPlanMaxNewtonIter; ++it) {
+    double r[2];
+    Status st = simulate(cx, x0, x1, goal, false, plan, co, r, nullptr);
+    if (!ok(st)) return st;
+    const double norm = res_norm(r);
+    if (norm < tol) {
+      *a_t = x0;
+      *i_t = x1;
+      return Status::kOk;
+    }
+    if (it > 0 && norm > 0.25 * prev) jac->valid = false;
+    prev = norm;
+    ++*iterations;
+    if (!jac->valid) {
+      double ra[2], ri[2];
+      st = simulate(cx, x0 + kFdStepA, x1, goal, false, plan, co, ra, nullptr);
+      if (!ok(st)) return st;
+      st = simulate(cx, x0, x1 + kFdStepI, goal, false, plan, co, ri, nullptr);
+      if (!ok(st)) return st;
+      jac->j00 = (ra[0] - r[0]) / kFdStepA;
+      jac->j10 = (ra[1] - r[1]) / kFdStepA;
+      jac->j01 = (ri[0] - r[0]) / kFdStepI;
+      jac->j11 = (ri[1] - r[1]) / kFdStepI;
+      jac->valid = true;
+    }
+    const double det = jac->j00 * jac->j11 - jac->j01 * jac->j10;
+    if (!(std::fabs(det) > 0.0) || !std::isfinite(det)) return Status::kPlanNoConvergence;
+    double da = -(jac->j11 * r[0] - jac->j01 * r[1]) / det;
+    double di = -(-jac->j10 * r[0] + jac->j00 * r[1]) / det;
+    da = std::fmax(-kMaxStepA, std::fmin(kMaxStepA, da));
+    di = std::fmax(-kMaxStepI, std::fmin(kMaxStepI, di));
+    x0 += da;
+    x1 += di;
+    if (!(x1 > 0.0 && x1 < kPi)) return Status::kPlanNoConvergence;
+  }
+  return Status::kPlanNoConvergence;
+}
+
+// Closed-form stage: pick the cheapest feasible revolution candidate. On failure returns the
+// status of the candidate nearest the smallest phase gap.
+Status best_candidate(const Context& cx, Candidate* best) {
+  // j0: the candidate whose phase gap u_f - u_0 + 2 pi j lies in (-pi, pi].
+  const double gap = cx.f0.u - cx.s0.u;
+  const int j0 = -static_cast<int>(std::round(gap / kTwoPi));
+  bool found = false;
+  Status first_fail = Status::kOk;
+  for (int dj = -kPlanRevSearch; dj <= kPlanRevSearch; ++dj) {
+    Candidate c = closed_form(cx, j0 + dj);
+    if (ok(c.status)) {
+      Layout lay;
+      c.status = layout_for(cx, c.a_t, c.i_t, &lay);
+    }
+    if (!ok(c.status)) {
+      if (dj == 0 || ok(first_fail)) first_fail = c.status;
+      continue;
+    }
+    if (!found || c.dv_estimate < best->dv_estimate) {
+      *best = c;
+      found = true;
+    }
+  }
+  return found ? Status::kOk : first_fail;
+}
+
+// Is a window feasible in the closed-form stage (candidate + schedule)?
+Status closed_form_feasible(Context cx, const double tau, Plan* scratch) {
+  cx.tau = tau;
+  Candidate c;
+  const Status st = best_candidate(cx, &c);
+  if (!ok(st)) return st;
+  return build_schedule(cx, c, scratch);
+}
+
+bool window_status(const Status s) {
+  return s == Status::kPlanNoTransferInclination || s == Status::kPlanPerigeeTooLow ||
+         s == Status::kPlanWindowTooShort || s == Status::kPlanTooManyArcs;
+}
+
+State state_from(const MeanElements& d, const double energy) {
+  State s;
+  s.a = d.a;
+  s.ex = d.ex;
+  s.ey = d.ey;
+  s.i = d.i;
+  s.raan = d.raan;
+  s.u = d.u;
+  s.energy = energy;
+  return s;
+}
+
+// Validated drift-consistent states of a request.
+struct Prepared {
+  MeanElements d0{};
+  MeanElements df{};
+  double e0{0.0};
+  double ef{0.0};
+};
+
+Status prepare(const PlanRequest& req, const PlannerConfig& cfg, Context* cx, Prepared* pp) {
+  if (!std::isfinite(req.window_s)) return Status::kPlanBadWindow;
+  if (!(req.window_s > 0.0)) return Status::kPlanBadWindow;
+  Status st = plan_drift_elements(req.initial, cfg.energy_degree, &pp->d0, &pp->e0);
+  if (!ok(st)) return st;
+  st = plan_drift_elements(req.target, cfg.energy_degree, &pp->df, &pp->ef);
+  if (!ok(st)) return st;
+  cx->cfg = &cfg;
+  cx->s0 = state_from(pp->d0, pp->e0);
+  cx->f0 = state_from(pp->df, pp->ef);
+  cx->tau = req.window_s;
+  cx->d_raan = wrap_pi(pp->df.raan - pp->d0.raan);
+  cx->impulsive = cfg.mode == ThrustMode::kImpulsive;
+  return rates_of(cx->f0, &cx->rates_f);
+}
+
+// Direct baseline on a prepared context.
+Status baseline(const Context& cx, BaselinePlan* out) {
+  const State& s0 = cx.s0;
+  const State& f = cx.f0;
+  // Unit orbit normals h = R3(-raan) R1(-i) z = (sin i sin raan, -sin i cos raan, cos i)
+  // (the rotation of Vallado 4th ed. Algorithm 10, applied to the perifocal z axis).
+  const Vec3 h0(std::sin(s0.i) * std::sin(s0.raan), -std::sin(s0.i) * std::cos(s0.raan),
+                std::cos(s0.i));
+  const Vec3 hf(std::sin(f.i) * std::sin(f.raan), -std::sin(f.i) * std::cos(f.raan),
+                std::cos(f.i));
+  const double c = std::fmax(-1.0, std::fmin(1.0, h0.dot(hf)));
+  const double theta = std::acos(c);
+  out->plane_angle_rad = theta;
+  // Line of intersection; its argument of latitude on the initial orbit.
+  const Vec3 node0(std::cos(s0.raan), std::sin(s0.raan), 0.0);
+  const Vec3 l = h0.cross(hf);
+  out->u_burn_rad = l.norm() > 0.0 ? wrap_two_pi(std::atan2(l.dot(h0.cross(node0)),
+                                                            l.dot(node0)))
+                                   : 0.0;
+  const double v0 = std::sqrt(kMuEarth / s0.a);
+  // Impulsive plane change of a circular orbit by theta: dv = 2 v sin(theta / 2)
+  // (Vallado 4th ed. §6.5, the inclination-only change with zero flight-path angle).
+  double dv_plane = 2.0 * v0 * std::sin(0.5 * theta);
+  J2Rates r0{};
+  Status st = rates_of(s0, &r0);
+  if (!ok(st)) return st;
+  if (!cx.impulsive && dv_plane > 0.0) {
+    // Same arc split as the J2 plan's normal arcs: n arcs of half-width phi cost phi/sin(phi).
+    const double accel = accel_of(cx, cx.cfg->mass_kg);
+    const double per_arc_max =
+        accel * max_arc_s(cx, r0.u_dot) * sinc(cx.cfg->max_arc_half_angle_rad) * kArcFill;
+    const double na = std::fmax(1.0, std::ceil(dv_plane / per_arc_max));
+    const double s = std::fmin(1.0, dv_plane / na * r0.u_dot / (2.0 * accel));
+    dv_plane /= sinc(std::asin(s));
+  }
+  out->plane_change_dv_mps = dv_plane;
+  // Phasing: after the plane change the spacecraft flies at i_f; find a_ph with
+  // (u_dot(a_ph, i_f) - u_dot_f) tau = phase gap (1-D Newton on the Kozai rate), best j.
+  const double e0 = ecc(s0);
+  const double gap = f.u - s0.u;
+  const int j0 = -static_cast<int>(std::round(gap / kTwoPi));
+  bool found = false;
+  for (int dj = -kPlanRevSearch; dj <= kPlanRevSearch; ++dj) {
+    const int j = j0 + dj;
+    const double du = gap + kTwoPi * j;
+    const double udot_req = cx.rates_f.u_dot + du / cx.tau;
+    double a = f.a;
+    bool good = true;
+    for (int it = 0; it < kPlanEnergyIter && good; ++it) {
+      J2Rates r{};
+      if (!ok(j2_secular_rates(a, e0, f.i, &r))) {
+        good = false;
+        break;
+      }
+      // d(u_dot)/da ~ -3/2 u_dot / a (Keplerian part dominates).
+      const double step = (r.u_dot - udot_req) / (-1.5 * r.u_dot / a);
+      a -= step;
+      if (!(a > kREarth)) good = false;
+    }
+    if (!good || a * (1.0 - e0) - kREarth < cx.cfg->min_perigee_altitude_m) continue;
+    const double e_ph = energy_from_drift_a(a, e0, f.i);
+    const double v_ph = std::sqrt(kMuEarth / a);
+    const double dv = std::fabs(e_ph - s0.energy) / v0 + std::fabs(f.energy - e_ph) / v_ph;
+    if (!found || dv < out->phasing_dv_mps) {
+      found = true;
+      out->phasing_dv_mps = dv;
+      out->phasing_a_m = a;
+      out->k = static_cast<int>(std::floor((du + cx.rates_f.u_dot * cx.tau) / kTwoPi));
+    }
+  }
+  if (!found) return Status::kPlanPerigeeTooLow;
+  out->total_dv_mps = out->plane_change_dv_mps + out->phasing_dv_mps;
+  return Status::kOk;
+}
+
+// Summaries, totals and residuals of a solved plan from its final full-model state.
+void finish(const Context& cx, const Goal& goal, const State& fin, Plan* plan) {
+  double total = 0.0;
+  for (int m = 0; m < kPlanManeuvers; ++m) {
+    ManeuverSummary& man = plan->maneuvers[static_cast<std::size_t>(m)];
+    man.burn_time_s = 0.0;
+    man.dv_mps = 0.0;
+    for (int k = man.first_arc; k < man.first_arc + man.n_arcs; ++k) {
+      const BurnArc& arc = plan->arcs[static_cast<std::size_t>(k)];
+      man.burn_time_s += arc.duration_s;
+      man.dv_mps += arc.dv_rtn_mps.norm();
+    }
+    const BurnArc& first = plan->arcs[static_cast<std::size_t>(man.first_arc)];
+    const BurnArc& last = plan->arcs[static_cast<std::size_t>(man.first_arc + man.n_arcs - 1)];
+    man.t_start_s = first.t_start_s;
+    man.t_end_s = last.t_start_s + last.duration_s;
+    man.waypoint = last.waypoint;
+    total += man.dv_mps;
+  }
+  plan->total_dv_mps = total;
+  plan->final_mass_kg = fin.mass;
+  plan->residuals.raan_rad = fin.raan - goal.raan_end;
+  plan->residuals.u_rad = fin.u - goal.u_end;
+  State tgt = cx.f0;
+  (void)coast(&tgt, cx.tau);
+  plan->residuals.a_m = fin.a - tgt.a;
+  plan->residuals.i_rad = fin.i - tgt.i;
+  plan->residuals.ex = fin.ex - tgt.ex;
+  plan->residuals.ey = fin.ey - tgt.ey;
+}
+
+}  // namespace
+
+Status plan_direct_baseline(const PlanRequest& req, const PlannerConfig& cfg,
+                            BaselinePlan* const out) {
+  Planner p;
+  Status st = p.init(cfg);
+  if (!ok(st)) return st;
+  Context cx;
+  Prepared pp;
+  st = prepare(req, p.config(), &cx, &pp);
+  if (!ok(st)) return st;
+  return baseline(cx, out);
+}
+
+namespace {
+
+// The J2 solve on a prepared context: closed-form candidate, schedule, Newton passes, and the
+// plan summary. On failure out->n_arcs is 0 and out's other fields are scratch.
+Status solve(const Context& cx, Planner::ArcCoeffs* coeffs, Plan* out) {
+  out->n_arcs = 0;
+  out->residuals = PlanResiduals{};
+  Candidate cand;
+  Status st = best_candidate(cx, &cand);
+  if (ok(st)) st = build_schedule(cx, cand, out);
+  if (!ok(st)) {
+    out->n_arcs = 0;
+    return st;
+  }
+  Goal goal;
+  goal.raan_end = cx.s0.raan + cx.d_raan + cx.rates_f.raan_dot * cx.tau;
+  goal.u_end = cand.u_end;
+  goal.raan_rate_f = cx.rates_f.raan_dot;
+  goal.u_rate_f = cx.rates_f.u_dot;
+  out->transfer.guess_a_m = cand.a_t;
+  out->transfer.guess_i_rad = cand.i_t;
+  out->transfer.k = cand.k;
+
+  double a_t = cand.a_t, i_t = cand.i_t;
+  int iterations = 0, passes = 0;
+  State fin{};
+  bool converged = false;
+  for (int attempt = 0; attempt < kPlanMaxScheduleTries && !converged; ++attempt) {
+    // Seed the inner model's coefficients with one full evaluation at the current transfer
+    // orbit (its residual is not used); circular-orbit values only size that evaluation.
+    init_coeffs(cx, *out, coeffs);
+    double r_seed[2];
+    st = simulate(cx, a_t, i_t, goal, true, out, coeffs, r_seed, nullptr);
+    if (!ok(st)) break;
+    // The tangential arcs' quadrature nodes stay at these half-durations for the rest of the
+    // solve (within ~1e-3 of the final ones), so the full model depends on (a_t, i_t) alone
+    // and the passes converge at the inner model's accuracy.
+    for (int k = 0; k < out->n_arcs; ++k) {
+      BurnArc& arc = out->arcs[static_cast<std::size_t>(k)];
+      arc.quad_half_s = 0.5 * arc.duration_s;
+    }
+    Jacobian jac;
+    for (int pass = 0; pass < kPlanMaxPasses; ++pass) {
+      ++passes;
+      // Inner Newton with the coefficients of the last full evaluation.
+      st = newton(cx, goal, out, coeffs, &a_t, &i_t, &jac, &iterations);
+      if (!ok(st)) break;
+      // Full model at the solution: coefficients re-evaluated on its own trajectory, and the
+      // timing rules enforced.
+      double r_full[2];
+      st = simulate(cx, a_t, i_t, goal, true, out, coeffs, r_full, &fin, true);
+      if (!ok(st)) break;
+      if (res_norm(r_full) < kPlanClosureTol) {
+        converged = true;
+        break;
+      }
+    }
+    if (converged) break;
+    if (st == Status::kPlanWindowTooShort || st == Status::kPlanTooManyArcs) {
+      // Re-anchor around the current transfer orbit (its durations) and try again.
+      Candidate c2 = cand;
+      c2.a_t = a_t;
+      c2.i_t = i_t;
+      const Status sb = build_schedule(cx, c2, out);
+      if (!ok(sb)) {
+        st = sb;
+        break;
+      }
+      continue;
+    }
+    if (ok(st)) st = Status::kPlanNoConvergence;
+    break;
+  }
+  out->residuals.newton_iterations = iterations;
+  out->residuals.passes = passes;
+  if (!converged) {
+    out->n_arcs = 0;
+    return ok(st) ? Status::kPlanNoConvergence : st;
+  }
+  if (a_t * (1.0 - ecc(cx.s0)) - kREarth < cx.cfg->min_perigee_altitude_m) {
+    out->n_arcs = 0;
+    return Status::kPlanPerigeeTooLow;
+  }
+  J2Rates rt{};
+  st = j2_secular_rates(a_t, ecc(cx.s0), i_t, &rt);
+  if (!ok(st)) {
+    out->n_arcs = 0;
+    return st;
+  }
+  out->transfer.a_m = a_t;
+  out->transfer.i_rad = i_t;
+  out->transfer.raan_rate_radps = rt.raan_dot;
+  out->transfer.u_rate_radps = rt.u_dot;
+  finish(cx, goal, fin, out);
+  return Status::kOk;
+}
+
+// Is a window feasible? The closed-form stage first (cheap), then the full solve.
+bool window_feasible(Context cx, const double tau, Planner::ArcCoeffs* coeffs, Plan* scratch) {
+  cx.tau = tau;
+  if (!ok(closed_form_feasible(cx, tau, scratch))) return false;
+  return ok(solve(cx, coeffs, scratch));
+}
+
+// Shortest window > tau for which the planner succeeds: doubling (kPlanWindowDoublings), then
+// bisection (kPlanWindowBisections) to kWindowRelTol. NaN when no window up to 4096 tau works.
+double shortest_window(const Context& cx, Planner::ArcCoeffs* coeffs, Plan* scratch) {
+  double lo = cx.tau, hi = cx.tau;
+  bool found = false;
+  for (int d = 0; d < kPlanWindowDoublings; ++d) {
+    hi *= 2.0;
+    if (window_feasible(cx, hi, coeffs, scratch)) {
+      found = true;
+      break;
+    }
+    lo = hi;
+  }
+  if (!found) return kNaN;
+  for (int b = 0; b < kPlanWindowBisections && (hi - lo) > kWindowRelTol * hi; ++b) {
+    const double mid = 0.5 * (lo + hi);
+    if (window_feasible(cx, mid, coeffs, scratch)) {
+      hi = mid;
+    } else {
+      lo = mid;
+    }
+  }
+  return hi;
+}
+
+}  // namespace
+
+Status Planner::plan(const PlanRequest& req, Plan* const out) {
+  if (!initialised_) return Status::kPlanBadConfig;
+  out->mode = cfg_.mode;
+  out->window_s = req.window_s;
+  out->n_arcs = 0;
+  out->shortest_window_s = kNaN;
+  out->residuals = PlanResiduals{};
+  Context cx;
+  Prepared pp;
+  Status st = prepare(req, cfg_, &cx, &pp);
+  if (!ok(st)) return st;
+  BaselinePlan base;
+  st = baseline(cx, &base);
+  if (!ok(st)) {
+    if (st != Status::kPlanPerigeeTooLow) return st;
+    base.total_dv_mps = kNaN;  // no phasing orbit above the minimum perigee
+  }
+  st = solve(cx, coeffs_.data(), out);
+  if (!ok(st)) {
+    // The search reuses *out as scratch; only the status and the window are meaningful.
+    const double shortest =
+        window_status(st) ? shortest_window(cx, coeffs_.data(), out) : kNaN;
+    out->n_arcs = 0;
+    out->shortest_window_s = shortest;
+    out->window_s = req.window_s;
+    return st;
+  }
+  out->baseline = base;
+  out->initial_drift = pp.d0;
+  out->target_drift = pp.df;
+  out->initial_energy_jpkg = pp.e0;
+  out->target_energy_jpkg = pp.ef;
+  return Status::kOk;
+}
+
+}  // namespace cubecorr

@@ -1,0 +1,386 @@
+// J2-optimised planner (planner.hpp): closure of its own secular model, structure of the
+// four-burn sequence, dv against the window and the direct baseline, infeasible requests,
+// bounded iterations and no heap after init.
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "alloc_counter.hpp"
+#include "cubecorr/constants.hpp"
+#include "cubecorr/elements.hpp"
+#include "cubecorr/j2_secular.hpp"
+#include "cubecorr/planner.hpp"
+
+using namespace cubecorr;
+
+namespace {
+
+constexpr double kDeg = kPi / 180.0;
+constexpr double kDay = 86400.0;  // s
+
+// Mean elements with e = 0.001, argp = 90 deg (the default scenario's eccentricity vector).
+MeanElements mean(double alt_km, double i_deg, double raan_deg, double u_deg) {
+  MeanElements m;
+  m.a = kREarth + alt_km * 1e3;
+  m.ex = 0.0;
+  m.ey = 0.001;
+  m.i = i_deg * kDeg;
+  m.raan = raan_deg * kDeg;
+  m.u = u_deg * kDeg;
+  return m;
+}
+
+// ground/data/default_scenario.toml: 747 km -> 750 km, i 98.38 -> 98.40 deg, dRAAN 0.5 deg,
+// du 60 deg, 12 kg, 50 mN, Isp 220 s.
+PlanRequest default_request(double days) {
+  PlanRequest r;
+  r.initial = mean(747.0, 98.38, 30.0, 0.0);
+  r.target = mean(750.0, 98.40, 30.5, 60.0);
+  r.window_s = days * kDay;
+  return r;
+}
+
+PlannerConfig config(ThrustMode mode) {
+  PlannerConfig c;
+  c.mass_kg = 12.0;
+  c.thrust_n = 0.05;
+  c.isp_s = 220.0;
+  c.mode = mode;
+  return c;
+}
+
+// Plans are ~40 kB: static storage, as on the flight computer.
+Planner g_planner;
+Plan g_plan;
+
+Status run(const PlanRequest& req, const PlannerConfig& cfg) {
+  REQUIRE(g_planner.init(cfg) == Status::kOk);
+  return g_planner.plan(req, &g_plan);
+}
+
+}  // namespace
+
+TEST_CASE("planner: its own secular model reaches the target RAAN and u within 1e-6 rad") {
+  for (const ThrustMode mode : {ThrustMode::kFinite, ThrustMode::kImpulsive}) {
+    const PlanRequest req = default_request(30.0);
+    REQUIRE(run(req, config(mode)) == Status::kOk);
+    MeanElements sc, tgt;
+    REQUIRE(propagate_plan(g_plan, req.window_s, &sc) == Status::kOk);
+    REQUIRE(j2_secular_propagate(g_plan.target_drift, req.window_s, &tgt) == Status::kOk);
+    const double d_raan = wrap_pi(sc.raan - tgt.raan);
+    const double d_u = wrap_pi(sc.u - tgt.u);
+    MESSAGE("mode " << static_cast<int>(mode) << ": closure dRAAN " << d_raan << " rad, du "
+                    << d_u << " rad, da " << sc.a - tgt.a << " m, di " << sc.i - tgt.i);
+    CHECK(std::fabs(d_raan) < 1e-6);
+    CHECK(std::fabs(d_u) < 1e-6);
+    CHECK(std::fabs(sc.i - tgt.i) < 1e-9);
+    CHECK(std::fabs(sc.a - tgt.a) < 0.05);  // a from energy; the last pair's prediction error
+    // The reported residuals are those of the same model.
+    CHECK(std::fabs(g_plan.residuals.raan_rad - d_raan) < 1e-9);
+    CHECK(std::fabs(g_plan.residuals.u_rad - d_u) < 1e-9);
+    CHECK(std::fabs(g_plan.residuals.u_rad) < kPlanClosureTol);
+    // Without the plan the spacecraft would miss by the gaps: the test can fail.
+    MeanElements coast;
+    REQUIRE(j2_secular_propagate(g_plan.initial_drift, req.window_s, &coast) == Status::kOk);
+    CHECK(std::fabs(wrap_pi(coast.raan - tgt.raan)) > 1e-3);
+  }
+}
+
+TEST_CASE("planner: Newton refines the closed-form guess (eqs. 5-7 corrected)") {
+  const PlanRequest req = default_request(30.0);
+  REQUIRE(run(req, config(ThrustMode::kFinite)) == Status::kOk);
+  const TransferOrbit& t = g_plan.transfer;
+  MESSAGE("guess a " << t.guess_a_m << " i " << t.guess_i_rad << "; solved a " << t.a_m
+                     << " i " << t.i_rad << "; k " << t.k << "; Newton "
+                     << g_plan.residuals.newton_iterations << ", passes "
+                     << g_plan.residuals.passes);
+  // The guess is first order: within 1 km and 1e-4 rad here, not exact.
+  CHECK(std::fabs(t.guess_a_m - t.a_m) < 1.0e3);
+  CHECK(std::fabs(t.guess_i_rad - t.i_rad) < 1.0e-4);
+  CHECK(std::fabs(t.guess_a_m - t.a_m) > 1.0);
+  // The transfer's node rate closes the RAAN gap: raan_dot_t ~ raan_dot_f + dRAAN / tau
+  // (eq. 4) to the share of the burns' time.
+  J2Rates rf{};
+  REQUIRE(j2_secular_rates(g_plan.target_drift.a, 0.001, g_plan.target_drift.i, &rf) ==
+          Status::kOk);
+  const double needed = rf.raan_dot + 0.5 * kDeg / req.window_s;
+  CHECK(t.raan_rate_radps == doctest::Approx(needed).epsilon(0.02));
+  // k: whole revolutions of mean u in the window (~14.5 per day at 750 km, plus the chosen
+  // phase gain).
+  CHECK(t.k >= static_cast<int>(std::floor(rf.u_dot * req.window_s / kTwoPi)));
+  CHECK(t.k > 400);
+  CHECK(t.k < 470);
+}
+
+TEST_CASE("planner: four burns, anchored arcs, no overlap, eq. 8 total") {
+  const PlanRequest req = default_request(30.0);
+  const PlannerConfig cfg = config(ThrustMode::kFinite);
+  REQUIRE(run(req, cfg) == Status::kOk);
+  REQUIRE(g_plan.n_arcs > 4);
+  double total = 0.0;
+  double prev_end = -1.0;
+  for (int m = 0; m < kPlanManeuvers; ++m) {
+    const ManeuverSummary& man = g_plan.maneuvers[static_cast<std::size_t>(m)];
+    REQUIRE(man.n_arcs >= 1);
+    double dv = 0.0;
+    for (int k = man.first_arc; k < man.first_arc + man.n_arcs; ++k) {
+      const BurnArc& arc = g_plan.arcs[static_cast<std::size_t>(k)];
+      CHECK(arc.maneuver == m);
+      CHECK(arc.t_start_s >= prev_end + cfg.min_arc_gap_s - 1e-6);
+      prev_end = arc.t_start_s + arc.duration_s;
+      // Finite arc: duration = |dv| / (F/m) at the arc's mass.
+      CHECK(arc.duration_s * arc.accel_mps2 == doctest::Approx(arc.dv_rtn_mps.norm()));
+      CHECK(arc.accel_mps2 == doctest::Approx(cfg.thrust_n / arc.mass_kg));
+      // At most 2 x 15 deg of argument of latitude per arc.
+      CHECK(arc.duration_s * 1.06e-3 < 2.0 * cfg.max_arc_half_angle_rad * 1.05);
+      // Anchor modulo pi, as the distance to the nearest multiple of pi / 2.
+      const double anchor = std::fmod(arc.u_anchor_rad, kPi);
+      const double to_node = std::fmin(std::fabs(anchor), std::fabs(kPi - anchor));
+      if (arc.axis == ArcAxis::kNormal) {
+        CHECK((m == 1 || m == 3));
+        CHECK(to_node < 1e-9);  // centred on a node: RAAN untouched
+        CHECK(arc.dv_rtn_mps(1) == 0.0);
+        CHECK(arc.dv_rtn_mps(0) == 0.0);
+      } else {
+        CHECK((m == 0 || m == 2));
+        CHECK(anchor == doctest::Approx(0.5 * kPi));
+        CHECK(arc.dv_rtn_mps(2) == 0.0);
+      }
+      dv += arc.dv_rtn_mps.norm();
+    }
+    if (m % 2 == 0) {
+      // Tangential pairs: both arcs of a pair carry the same dv (e-vector unchanged).
+      for (int k = man.first_arc; k + 1 < man.first_arc + man.n_arcs; k += 2) {
+        const double a = g_plan.arcs[static_cast<std::size_t>(k)].dv_rtn_mps(1);
+        const double b = g_plan.arcs[static_cast<std::size_t>(k + 1)].dv_rtn_mps(1);
+        CHECK(b == doctest::Approx(a).epsilon(1e-4));
+      }
+    }
+    CHECK(man.dv_mps == doctest::Approx(dv));
+    total += dv;
+  }
+  CHECK(prev_end <= req.window_s - cfg.end_margin_s);
+  CHECK(g_plan.total_dv_mps == doctest::Approx(total));
+  // Waypoints: after M1 the transfer a, after M2 the transfer i, after M4 the target's i.
+  CHECK(g_plan.maneuvers[0].waypoint.a == doctest::Approx(g_plan.transfer.a_m).epsilon(1e-5));
+  CHECK(g_plan.maneuvers[1].waypoint.i == doctest::Approx(g_plan.transfer.i_rad).epsilon(1e-12));
+  CHECK(g_plan.maneuvers[3].waypoint.i ==
+        doctest::Approx(g_plan.target_drift.i).epsilon(1e-12));
+  // M2 (at the nodes) leaves RAAN to the drift: across it RAAN moves only at the Kozai rate.
+  MeanElements before, after;
+  const ManeuverSummary& m2 = g_plan.maneuvers[1];
+  REQUIRE(propagate_plan(g_plan, m2.t_start_s, &before) == Status::kOk);
+  REQUIRE(propagate_plan(g_plan, m2.t_end_s, &after) == Status::kOk);
+  J2Rates r{};
+  REQUIRE(j2_secular_rates(after.a, 0.001, 0.5 * (before.i + after.i), &r) == Status::kOk);
+  const double drift = r.raan_dot * (m2.t_end_s - m2.t_start_s);
+  MESSAGE("M2: di " << after.i - before.i << " rad, dRAAN - drift "
+                    << wrap_pi(after.raan - before.raan) - drift << " rad");
+  CHECK(std::fabs(after.i - before.i) > 1e-4);
+  CHECK(std::fabs(wrap_pi(after.raan - before.raan) - drift) < 2e-6);
+  // Mass: rocket equation over the total dv.
+  CHECK(g_plan.final_mass_kg ==
+        doctest::Approx(cfg.mass_kg * std::exp(-total / (cfg.isp_s * kG0))).epsilon(1e-9));
+}
+
+TEST_CASE("planner: dv falls with the window; below the direct baseline from 30 days") {
+  const double days[4] = {7.0, 15.0, 30.0, 60.0};
+  double j2[4], base[4];
+  for (int k = 0; k < 4; ++k) {
+    REQUIRE(run(default_request(days[k]), config(ThrustMode::kFinite)) == Status::kOk);
+    j2[k] = g_plan.total_dv_mps;
+    base[k] = g_plan.baseline.total_dv_mps;
+    MESSAGE(days[k] << " d: J2 " << j2[k] << " m/s, baseline " << base[k] << " m/s");
+  }
+  for (int k = 1; k < 4; ++k) CHECK(j2[k] < j2[k - 1]);
+  CHECK(j2[2] < base[2]);
+  CHECK(j2[3] < base[3]);
+  CHECK(j2[3] < 0.5 * base[3]);
+  // Measured and documented (docs/planner.md): with RAAN moved only by drift, the J2 sequence
+  // costs more than a direct plane change below ~17 days (0.5 deg of RAAN).
+  CHECK(j2[0] > base[0]);
+  CHECK(j2[1] > base[1]);
+}
+
+TEST_CASE("planner: infeasible requests name the cause and the shortest window") {
+  const PlannerConfig cfg = config(ThrustMode::kFinite);
+  SUBCASE("|cos i_t| > 1: 20 deg of RAAN in 2 days") {
+    PlanRequest r = default_request(2.0);
+    r.target.raan = 50.0 * kDeg;
+    CHECK(run(r, cfg) == Status::kPlanNoTransferInclination);
+    CHECK(g_plan.n_arcs == 0);
+    REQUIRE(std::isfinite(g_plan.shortest_window_s));
+    CHECK(g_plan.shortest_window_s > r.window_s);
+    // The shortest window is feasible (the search's bisection bracket ends on it; feasibility
+    // is not strictly monotonic in tau near the boundary because the arc counts are integers,
+    // so only the reported end of the bracket is asserted).
+    const double shortest = g_plan.shortest_window_s;
+    MESSAGE("shortest window " << shortest / kDay << " days");
+    PlanRequest r2 = r;
+    r2.window_s = shortest;
+    CHECK(run(r2, cfg) == Status::kOk);
+    r2.window_s = 0.5 * shortest;
+    CHECK(run(r2, cfg) != Status::kOk);
+  }
+  SUBCASE("window shorter than the burns") {
+    PlanRequest r = default_request(20.0);
+    r.target.raan = 32.0 * kDeg;  // 2 deg of RAAN: ~110 m/s per inclination burn
+    r.window_s = 10.0 * kDay;
+    const Status s = run(r, cfg);
+    CHECK((s == Status::kPlanWindowTooShort || s == Status::kPlanTooManyArcs));
+    REQUIRE(std::isfinite(g_plan.shortest_window_s));
+    CHECK(g_plan.shortest_window_s > r.window_s);
+    CHECK(g_plan.shortest_window_s < 20.0 * kDay);
+  }
+  SUBCASE("transfer perigee below the minimum altitude") {
+    PlanRequest r;
+    r.initial = mean(320.0, 98.0, 30.0, 0.0);
+    r.target = mean(320.0, 98.0, 30.0, 170.0);
+    r.window_s = 1.0 * kDay;
+    CHECK(run(r, cfg) == Status::kPlanPerigeeTooLow);
+    REQUIRE(std::isfinite(g_plan.shortest_window_s));
+    CHECK(g_plan.shortest_window_s > r.window_s);
+  }
+  SUBCASE("minimum perigee above every candidate: no window helps") {
+    PlannerConfig high = cfg;
+    high.min_perigee_altitude_m = 800.0e3;
+    CHECK(run(default_request(30.0), high) == Status::kPlanPerigeeTooLow);
+    CHECK(std::isnan(g_plan.shortest_window_s));
+  }
+  SUBCASE("bad input") {
+    PlanRequest r = default_request(30.0);
+    r.window_s = 0.0;
+    CHECK(run(r, cfg) == Status::kPlanBadWindow);
+    r.window_s = std::numeric_limits<double>::quiet_NaN();
+    CHECK(run(r, cfg) == Status::kPlanBadWindow);
+    r = default_request(30.0);
+    r.target.u = std::numeric_limits<double>::infinity();
+    CHECK(run(r, cfg) == Status::kNonFinite);
+    r = default_request(30.0);
+    r.initial.a = kREarth - 1.0e3;
+    CHECK(run(r, cfg) == Status::kPerigeeBelowSurface);
+    r = default_request(30.0);
+    r.initial.i = 0.0;
+    CHECK(run(r, cfg) == Status::kEquatorial);
+    PlannerConfig bad = cfg;
+    bad.thrust_n = 0.0;
+    Planner p;
+    CHECK(p.init(bad) == Status::kPlanBadConfig);
+    CHECK(p.plan(default_request(30.0), &g_plan) == Status::kPlanBadConfig);
+    bad = cfg;
+    bad.max_arc_half_angle_rad = 2.0;
+    CHECK(p.init(bad) == Status::kPlanBadConfig);
+    bad = cfg;
+    bad.energy_degree = 7;
+    CHECK(p.init(bad) == Status::kPlanBadConfig);
+  }
+}
+
+TEST_CASE("planner: no heap allocation after init") {
+  for (const ThrustMode mode : {ThrustMode::kFinite, ThrustMode::kImpulsive}) {
+    REQUIRE(g_planner.init(config(mode)) == Status::kOk);
+    const PlanRequest req = default_request(30.0);
+    Status s = Status::kCount;
+    const long n = cubecorr_test::count_allocations([&] { s = g_planner.plan(req, &g_plan); });
+    CHECK(s == Status::kOk);
+    CHECK(n == 0);
+    // The failure path (shortest-window search) does not allocate either.
+    PlanRequest bad = req;
+    bad.window_s = 2.0 * kDay;
+    bad.target.raan = 50.0 * kDeg;
+    const long m = cubecorr_test::count_allocations([&] { s = g_planner.plan(bad, &g_plan); });
+    CHECK(s == Status::kPlanNoTransferInclination);
+    CHECK(m == 0);
+  }
+}
+
+TEST_CASE("planner: iterations stay within their compile-time bounds over a sweep") {
+  // Windows 5..90 days, RAAN gaps -1..1 deg, phase gaps -170..170 deg: every request ends with
+  // ok or a planner status, and the counters respect the bounds.
+  int n_ok = 0, n_total = 0, max_newton = 0;
+  const PlannerConfig cfg = config(ThrustMode::kFinite);
+  REQUIRE(g_planner.init(cfg) == Status::kOk);
+  for (const double days : {5.0, 12.0, 30.0, 90.0}) {
+    for (const double draan : {-1.0, 0.0, 0.4, 1.0}) {
+      for (const double du : {-170.0, -20.0, 60.0, 170.0}) {
+        PlanRequest r = default_request(days);
+        r.target.raan = (30.0 + draan) * kDeg;
+        r.target.u = std::fmod(du + 360.0, 360.0) * kDeg;
+        const Status s = g_planner.plan(r, &g_plan);
+        ++n_total;
+        const bool planner_status = s == Status::kOk || s == Status::kPlanWindowTooShort ||
+                                    s == Status::kPlanTooManyArcs ||
+                                    s == Status::kPlanNoTransferInclination ||
+                                    s == Status::kPlanPerigeeTooLow;
+        CHECK(planner_status);
+        if (s == Status::kOk) {
+          ++n_ok;
+          CHECK(std::fabs(g_plan.residuals.raan_rad) < kPlanClosureTol);
+          CHECK(std::fabs(g_plan.residuals.u_rad) < kPlanClosureTol);
+          CHECK(g_plan.n_arcs <= kPlanMaxArcs);
+          CHECK(g_plan.residuals.passes <= kPlanMaxPasses * kPlanMaxScheduleTries);
+          CHECK(g_plan.residuals.newton_iterations <=
+                kPlanMaxNewtonIter * kPlanMaxPasses * kPlanMaxScheduleTries);
+          max_newton = std::max(max_newton, g_plan.residuals.newton_iterations);
+        }
+      }
+    }
+  }
+  MESSAGE(n_ok << " of " << n_total << " planned, at most " << max_newton << " Newton steps");
+  CHECK(n_ok >= n_total / 2);
+  CHECK(max_newton <= 12);
+}
+
+TEST_CASE("planner: drift-consistent semi-major axis") {
+  const MeanElements m = mean(750.0, 98.4, 30.0, 60.0);
+  MeanElements d;
+  double e = 0.0;
+  REQUIRE(plan_drift_elements(m, 6, &d, &e) == Status::kOk);
+  // Round trip a -> E -> a.
+  double a = 0.0;
+  REQUIRE(drift_a_from_energy(energy_from_drift_a(d.a, 0.001, d.i), 0.001, d.i, &a) ==
+          Status::kOk);
+  CHECK(a == doctest::Approx(d.a).epsilon(1e-13));
+  // It differs from the first-order mean a by tens of metres (J3..J6 potential and O(J2^2))
+  // and depends on where on the orbit the first-order elements are given.
+  MeanElements m2 = m;
+  m2.u = 0.0;
+  MeanElements d2;
+  REQUIRE(plan_drift_elements(m2, 6, &d2, nullptr) == Status::kOk);
+  MESSAGE("drift a - mean a: u=60 deg " << d.a - m.a << " m, u=0 " << d2.a - m2.a << " m");
+  CHECK(std::fabs(d.a - m.a) < 200.0);
+  CHECK(std::fabs(d.a - d2.a) > 1.0);
+  // Only a changes.
+  CHECK(d.i == m.i);
+  CHECK(d.u == m.u);
+  CHECK(drift_a_from_energy(1.0, 0.001, 1.7, &a) == Status::kBadSemiMajorAxis);
+}
+
+TEST_CASE("planner: direct baseline") {
+  PlanRequest r = default_request(30.0);
+  BaselinePlan b;
+  REQUIRE(plan_direct_baseline(r, config(ThrustMode::kImpulsive), &b) == Status::kOk);
+  // Angle between the planes: spherical law of cosines.
+  const double i0 = r.initial.i, i1 = r.target.i, dO = r.target.raan - r.initial.raan;
+  const double theta =
+      std::acos(std::cos(i0) * std::cos(i1) + std::sin(i0) * std::sin(i1) * std::cos(dO));
+  CHECK(b.plane_angle_rad == doctest::Approx(theta).epsilon(1e-9));
+  const double v = std::sqrt(kMuEarth / (kREarth + 747e3));
+  CHECK(b.plane_change_dv_mps == doctest::Approx(2.0 * v * std::sin(0.5 * theta)).epsilon(1e-3));
+  CHECK(b.total_dv_mps == doctest::Approx(b.plane_change_dv_mps + b.phasing_dv_mps));
+  // Phasing: (u_dot(a_ph, i_f) - u_dot_f) tau closes the 60 deg gap (k revolutions chosen).
+  J2Rates rp{}, rf{};
+  MeanElements df;
+  REQUIRE(plan_drift_elements(r.target, 6, &df, nullptr) == Status::kOk);
+  REQUIRE(j2_secular_rates(b.phasing_a_m, 0.001, df.i, &rp) == Status::kOk);
+  REQUIRE(j2_secular_rates(df.a, 0.001, df.i, &rf) == Status::kOk);
+  const double gained = (rp.u_dot - rf.u_dot) * r.window_s;
+  CHECK(std::fabs(wrap_pi(gained - 60.0 * kDeg)) < 1e-6);
+  // Finite arcs cost more than the ideal impulse.
+  BaselinePlan bf;
+  REQUIRE(plan_direct_baseline(r, config(ThrustMode::kFinite), &bf) == Status::kOk);
+  CHECK(bf.plane_change_dv_mps > b.plane_change_dv_mps);
+  CHECK(bf.plane_change_dv_mps < 1.03 * b.plane_change_dv_mps);
+}

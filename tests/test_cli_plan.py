@@ -1,0 +1,64 @@
+"""``cubecorr plan``: the JSON contract, the text view and bad input (exit 2, one line)."""
+
+import json
+
+import pytest
+
+import ground.cli as cli
+from ground.scenario import DEFAULT_SCENARIO
+
+
+def run_cli(capsys, *argv):
+    code = cli.main(list(argv))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_json_has_the_keys_of_issue_4(capsys):
+    code, out, err = run_cli(capsys, "plan", str(DEFAULT_SCENARIO), "--json")
+    assert code == 0 and err == ""
+    doc = json.loads(out)
+    for key in ("burns", "total_dv_mps", "baseline_dv_mps", "transfer", "residuals"):
+        assert key in doc
+    assert set(doc["transfer"]) >= {"a_m", "i_rad", "k"}
+    assert len(doc["burns"]) > 4
+    for burn in doc["burns"]:
+        assert {"t_start_s", "duration_s", "dv_rtn_mps", "waypoint"} <= set(burn)
+        assert set(burn["waypoint"]) == {"a_m", "ex", "ey", "i_rad", "raan_rad", "u_rad"}
+        assert len(burn["dv_rtn_mps"]) == 3
+    assert doc["total_dv_mps"] == pytest.approx(
+        sum(sum(c * c for c in b["dv_rtn_mps"]) ** 0.5 for b in doc["burns"]))
+    assert doc["total_dv_mps"] < doc["baseline_dv_mps"]
+    assert abs(doc["residuals"]["u_rad"]) < 1e-6
+    assert abs(doc["residuals"]["raan_rad"]) < 1e-6
+
+
+def test_text_output(capsys):
+    code, out, _ = run_cli(capsys, "plan", str(DEFAULT_SCENARIO))
+    assert code == 0
+    assert "direct baseline" in out and "a_t->a_f" in out
+
+
+@pytest.mark.parametrize(
+    ("toml", "fragment"),
+    [
+        ("[window]\ndays = 1.0\n[target]\nraan_deg = 50.0\n", "cos i_t"),
+        ("[window]\ndays = 10.0\n[target]\nraan_deg = 32.0\n", "shortest feasible window"),
+        ("[thruster]\nthrust_mN = 0.0\n", "thrust_mN"),
+        ("[window]\ndays = -3.0\n", "window.days"),
+        ("[initial]\nbogus = 1\n", "unknown key"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(capsys, tmp_path, toml, fragment):
+    path = tmp_path / "s.toml"
+    path.write_text(toml)
+    code, out, err = run_cli(capsys, "plan", str(path), "--json")
+    assert code == 2
+    assert out == ""
+    assert err.count("\n") == 1, err
+    assert fragment in err
+
+
+def test_missing_file_exits_2(capsys, tmp_path):
+    code, _, err = run_cli(capsys, "plan", str(tmp_path / "nope.toml"))
+    assert code == 2 and "cannot read" in err

@@ -1,0 +1,117 @@
+"""The J2 plan flown in the truth model: J2-J6 gravity only, exact burns.
+
+The default scenario's plan is flown with the C++ truth propagator (point mass + J2..J6,
+DOP853). Finite burns are constant RTN accelerations dv / duration over each arc (the plan's
+T/m at the arc's mass); impulsive burns add dv in the instantaneous RTN frame. The target slot is
+a reference spacecraft started from the target's mean elements converted to osculating at the
+epoch, in the same gravity. Miss = |r_sc - r_slot| at the window end.
+
+Measured when the test was written (x86-64): impulsive 200 m (RTN -15, 176, -94 m), finite
+341 m (RTN -55, 320, -102 m). The remainder is what the first-order J2 secular model cannot
+see: J4 and J2^2 secular rates differ between the 726 km transfer and the 750 km slot
+(RAAN -1.4e-5 rad over 30 days), and J3 keeps the eccentricity frozen where Kozai turns it.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from flight import _core, planner
+from ground.scenario import load_scenario
+
+OPTS = _core.PropagatorOptions(rtol=1e-12, atol=1e-6)
+GRAVITY = _core.GravityModel.j2_j6
+
+
+def osculating_state(mean):
+    s = _core.qns_to_cartesian(_core.mean_to_osculating(mean))
+    return np.asarray(s.r_eci), np.asarray(s.v_eci)
+
+
+def rtn_matrix(r, v):
+    """Columns R, T, N of the instantaneous RTN frame (R = r/|r|, N = r x v / |r x v|)."""
+    rr = r / np.linalg.norm(r)
+    nn = np.cross(r, v)
+    nn /= np.linalg.norm(nn)
+    return np.column_stack([rr, np.cross(nn, rr), nn])
+
+
+def propagate(r, v, t0, t1, accel_rtn=(0.0, 0.0, 0.0)):
+    if t1 == t0:
+        return r, v
+    prop = _core.Propagator(_core.ForceModel(GRAVITY, np.asarray(accel_rtn)), OPTS)
+    prop.reset(r, v, t0)
+    prop.propagate_to(t1)
+    s = prop.state()
+    return np.asarray(s.r_eci), np.asarray(s.v_eci)
+
+
+def fly(plan, initial_mean):
+    """Fly the plan's arcs in the truth model; returns the state at the window end."""
+    r, v = osculating_state(initial_mean)
+    t = 0.0
+    for arc in plan.arcs:
+        r, v = propagate(r, v, t, arc.t_start_s)
+        t = arc.t_start_s
+        dv = np.asarray(arc.dv_rtn_mps)
+        if plan.mode == "impulsive":
+            v = v + rtn_matrix(r, v) @ dv
+        else:
+            assert arc.duration_s > 0.0
+            # Constant RTN acceleration: the thrust over the arc's mass (dv / duration).
+            assert np.linalg.norm(dv) / arc.duration_s == pytest.approx(arc.accel_mps2,
+                                                                          rel=1e-9)
+            r, v = propagate(r, v, t, t + arc.duration_s, dv / arc.duration_s)
+            t += arc.duration_s
+    return propagate(r, v, t, plan.window_s)
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario(None)
+
+
+def slot_at_end(sc):
+    r, v = osculating_state(sc.target.elements)
+    return propagate(r, v, 0.0, sc.window_s)
+
+
+@pytest.mark.parametrize(("mode", "bound_m"), [("impulsive", 1000.0), ("finite", 1000.0)])
+def test_default_scenario_ends_within_1_km_of_the_target_slot(scenario, mode, bound_m):
+    sc = scenario
+    cfg = planner.PlannerConfig(sc.spacecraft.mass_kg, sc.thruster.thrust_n, sc.thruster.isp_s,
+                                mode=mode)
+    plan = planner.plan(sc.initial.elements, sc.target.elements, sc.window_s, cfg)
+    r, _v = fly(plan, sc.initial.elements)
+    rs, vs = slot_at_end(sc)
+    miss = float(np.linalg.norm(r - rs))
+    rtn = rtn_matrix(rs, vs).T @ (r - rs)
+    print(f"{mode}: miss {miss:.1f} m, RTN {rtn.round(1)}, dv {plan.total_dv_mps:.3f} m/s")
+    assert miss < bound_m
+    # Without the plan the spacecraft is thousands of km away: the test can fail.
+    r0, _ = propagate(*osculating_state(sc.initial.elements), 0.0, sc.window_s)
+    assert np.linalg.norm(r0 - rs) > 1.0e6
+
+
+def test_the_drift_consistent_a_predicts_the_differential_drift(scenario):
+    """Two orbits with the same first-order mean elements but 60 deg apart in u drift apart in
+    the J2-J6 truth (1.02e-2 rad = 0.59 deg in 30 days here); the energy-based mean a of the
+    planner predicts that drift, the first-order mean a does not (docs/planner.md)."""
+    sc = scenario
+    tau = sc.window_s
+    m_a = sc.target.elements
+    m_b = _core.MeanElements(m_a.a, m_a.ex, m_a.ey, m_a.i, m_a.raan, 0.0)
+    finals, predicted = [], []
+    for m in (m_a, m_b):
+        r, v = propagate(*osculating_state(m), 0.0, tau)
+        finals.append(_core.osculating_to_mean(_core.cartesian_to_qns(_core.CartesianState(r, v))))
+        drift, _ = planner.drift_elements(m)
+        predicted.append(_core.j2_secular_propagate(drift, tau))
+    truth = _core.wrap_pi((finals[0].u - finals[1].u) - (m_a.u - m_b.u))
+    model = _core.wrap_pi((predicted[0].u - predicted[1].u) - (m_a.u - m_b.u))
+    first_order = 0.0  # the same first-order mean a: no differential drift predicted
+    print(f"differential u drift: truth {truth:.3e} rad, drift-a model {model:.3e} rad")
+    assert abs(truth - first_order) > 5e-3  # 0.59 deg: the first-order a is not enough
+    assert abs(truth - model) < 2e-5        # measured 6e-6 rad (40 m)
+    assert math.isfinite(model)
