@@ -25,6 +25,7 @@ from flight.elements import (
 from flight.errors import InputError
 from flight.mean_osc import osculating_to_mean
 from ground.force_model import build_force_model
+from ground.scenario import Spacecraft
 from ground.timescales import parse_utc
 
 #: The core's default integrator tolerances (core_cpp/sim/propagator.hpp documents them).
@@ -32,16 +33,6 @@ DEFAULT_RTOL: float = _core.PropagatorOptions().rtol
 DEFAULT_ATOL: float = _core.PropagatorOptions().atol
 #: Default epoch, the default scenario's.
 DEFAULT_EPOCH: datetime = parse_utc("2027-03-01T00:00:00Z")
-
-
-@dataclass(frozen=True)
-class Spacecraft:
-    """Drag and SRP properties (defaults: the default scenario's 6U CubeSat)."""
-
-    mass_kg: float = 12.0
-    area_m2: float = 0.06
-    cd: float = 2.2
-    cr: float = 1.3
 
 
 @dataclass(frozen=True)
@@ -54,7 +45,7 @@ class PropagationRequest:
     drag: str = "none"
     srp: bool = False
     third_body: bool = False
-    spacecraft: Spacecraft = field(default_factory=Spacecraft)
+    spacecraft: Spacecraft = field(default_factory=Spacecraft.default)
     epoch: datetime = DEFAULT_EPOCH
     rtol: float = DEFAULT_RTOL
     atol: float = DEFAULT_ATOL

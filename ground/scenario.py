@@ -47,6 +47,12 @@ class Spacecraft:
     cd: float
     cr: float
 
+    @classmethod
+    def default(cls) -> Spacecraft:
+        """The schema's defaults (the default scenario's 6U CubeSat)."""
+        keys = SCHEMA["spacecraft"]
+        return cls(*(float(keys[k].default) for k in ("mass_kg", "area_m2", "cd", "cr")))
+
 
 @dataclass(frozen=True)
 class Thruster:

@@ -10,6 +10,7 @@ from flight.elements import ClassicalElements
 from flight.errors import InputError
 from ground import propagation
 from ground.force_model import DRAG_MODELS, GRAVITY_MODELS
+from ground.scenario import Spacecraft
 from ground.serialize import classical_dict, qns_dict
 from ground.timescales import parse_utc
 from ground.units import KM, deg_to_rad, rad_to_deg
@@ -38,7 +39,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="atmospheric drag model (default none)")
     p.add_argument("--srp", action="store_true", help="solar radiation pressure, conical shadow")
     p.add_argument("--third-body", action="store_true", help="Sun and Moon point masses")
-    sc = propagation.Spacecraft()
+    sc = Spacecraft.default()
     p.add_argument("--mass-kg", type=float, default=sc.mass_kg, help="mass [kg], > 0")
     p.add_argument("--area-m2", type=float, default=sc.area_m2, help="cross-section [m^2], >= 0")
     p.add_argument("--cd", type=float, default=sc.cd, help="drag coefficient, >= 0")
@@ -73,7 +74,7 @@ def request_from_args(args: argparse.Namespace) -> propagation.PropagationReques
         drag=args.drag,
         srp=args.srp,
         third_body=args.third_body,
-        spacecraft=propagation.Spacecraft(args.mass_kg, args.area_m2, args.cd, args.cr),
+        spacecraft=Spacecraft(args.mass_kg, args.area_m2, args.cd, args.cr),
         epoch=epoch,
         rtol=args.rtol,
         atol=args.atol,
