@@ -30,6 +30,7 @@ void bind_constants(pybind11::module_& m);
 void bind_elements(pybind11::module_& m);
 void bind_gve(pybind11::module_& m);
 // -- further concepts declare their bind_* function below this line --
+void bind_nn(pybind11::module_& m);
 void bind_planner(pybind11::module_& m);
 void bind_environment(pybind11::module_& m);
 void bind_ekf(pybind11::module_& m);

@@ -14,6 +14,7 @@ PYBIND11_MODULE(_core, m) {
   cubecorr::bind::bind_elements(m);
   cubecorr::bind::bind_gve(m);
   // -- registration of further concepts below this line --
+  cubecorr::bind::bind_nn(m);
   cubecorr::bind::bind_planner(m);
   cubecorr::bind::bind_environment(m);
   cubecorr::bind::bind_ekf(m);

@@ -1,0 +1,170 @@
+// The onboard forward pass of the correction network in fixed point: a multi-layer LSTM or GRU
+// with a linear output head (optional ReLU, paper Table 1 / ERRATA), run one decision epoch at
+// a time. Arithmetic (fixed_point.hpp, docs/inference.md) is integer-only and defined exactly;
+// ground/fixed_point_ref.py is the bit-for-bit NumPy definition and the tests hold the two equal.
+//
+// Internal gate order (rows of W, R and the biases, blocks of hidden_size rows each):
+//   LSTM: i, f, g, o   (input, forget, cell candidate, output; PyTorch's and TFLM's order)
+//   GRU:  r, z, n      (reset, update, candidate; PyTorch's order)
+// ONNX orders LSTM gates i, o, f, c and GRU gates z, r, h. The blob writer
+// (ground/flight_blob.py) converts ONNX -> internal explicitly; the blob holds the internal order.
+//
+// One step, per layer l with input x (layer 0: quantised features, int16 with a per-feature
+// scale folded into W; layer l > 0: h of layer l-1, Q0.15) and state h (Q0.15), c (2^-cf):
+//   ax[r] = sum_j W[r,j] x[j],  ah[r] = sum_k R[r,k] h[k]            (int32, exact)
+//   tx = rescale(ax, mx, sx),   th = rescale(ah, mh, sh)              (int64, units 2^-20)
+//   pre[r] = sat16(round_shift(tx + th + bx + bh, 8))                 (Q3.12)
+// LSTM: i, f, o = sigmoid(pre), g = tanh(pre)                          (Q0.15)
+//   c' = sat16(round_shift(f c, 15) + round_shift(i g, 30 - cf))
+//   h' = sat16(round_shift(o tanh(cell_to_q12(c')), 15))
+// GRU: r, z = sigmoid(pre); for the n rows
+//   linear_before_reset = 1 (PyTorch): pre_n = sat16(round_shift(tx + bx + round_shift((th + bh)
+//                                      r, 15), 8))
+//   linear_before_reset = 0 (ONNX default): th from R_n (r .* h), r .* h = mul_q15(r, h),
+//                                      pre_n = sat16(round_shift(tx + th + bx + bh, 8))
+//   n = tanh(pre_n), h' = sat16(n + round_shift(z (h - n), 15))
+// Head on the last layer's h: a[o] = sum_k Wo[o,k] h[k] + bo[o] (int32), ReLU optional,
+//   y[o] = double(a[o]) * double(scale_o[o]).
+//
+// Flight discipline: all storage is inside the object (no heap anywhere; ~350 KB, so place it in
+// static storage or allocate it once at init), no exceptions, no recursion, every loop bounded
+// by the kMax* capacities of flight_blob.hpp, which load() enforces.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+
+#include "cubecorr/fixed_point.hpp"
+#include "cubecorr/flight_blob.hpp"
+#include "cubecorr/status.hpp"
+
+namespace cubecorr::nn {
+
+// Weight storage layout (built by load() from the blob's row-major matrices): rows in blocks of
+// kRowBlock, columns padded to kColAlign with zeros and taken in pairs; block b holds, for each
+// column pair p, the 2 x kRowBlock int8 values (row r, columns 2p and 2p+1) of its rows:
+//   byte ((b * pairs + p) * kRowBlock + r % kRowBlock) * 2 + c % 2   for element (r, c = 2p + e).
+// This is the interleaving of CMSIS-NN's s16 kernels (pairs of columns feed one dual 16-bit MAC,
+// SMLAD on Cortex-M / VPDPWSSD on x86): the matvec then needs no horizontal reductions.
+inline constexpr int kRowBlock = 16;
+inline constexpr int kColAlign = 8;  // 4 column pairs per unrolled iteration
+constexpr int pad_to(const int n, const int a) { return (n + a - 1) / a * a; }
+
+inline constexpr int kMaxInputPad = pad_to(kMaxInput, kColAlign);
+inline constexpr int kMaxHiddenPad = pad_to(kMaxHidden, kColAlign);
+inline constexpr int kMaxRowsPad = pad_to(kMaxGateRows, kRowBlock);
+// Per-row arrays are longer than the rows by a block: a GRU's n-gate matrix starts at row
+// 2 * hidden (not a block boundary) and its last block may run past the gate rows.
+inline constexpr int kRowArray = kMaxRowsPad + kRowBlock;
+// int8 weight capacity: layer 0 W (rows x padded input), deeper W (rows x padded hidden), R.
+inline constexpr std::size_t kFixedArenaBytes =
+    static_cast<std::size_t>(kMaxRowsPad + kRowBlock) *
+    (kMaxInputPad + (kMaxLayers - 1) * kMaxHiddenPad + kMaxLayers * kMaxHiddenPad);
+
+// Which matvec kernel runs. Both give identical integers (exact integer sums); the SIMD one is
+// the host build's AVX-512 VNNI path (chosen at load() when the CPU has it), the portable one is
+// what every other target, the Cortex-M7 included, compiles.
+enum class NnKernel : std::uint8_t { kPortable = 0, kAvx512Vnni = 1 };
+
+// Telemetry counters since load(). Input problems are counted, never asserted.
+struct NnCounters {
+  std::uint32_t steps{0};            // completed steps
+  std::uint32_t inputs_clamped{0};   // features outside the int16 range of their scale (clamped)
+  std::uint32_t steps_rejected{0};   // steps refused (non-finite input); state left unchanged
+};
+
+class FixedRnn {
+ public:
+  FixedRnn() = default;
+
+  // Validates the blob (parse_blob_header, then every payload value) and copies it into the
+  // object's storage in the layout the kernels use. On failure the object is left unloaded.
+  // On success the state is reset and the counters zeroed. The blob buffer is not kept.
+  Status load(const std::uint8_t* blob, std::size_t n);
+  bool loaded() const { return loaded_; }
+  const BlobHeader& header() const { return hdr_; }
+
+  // Zero state h = c = 0 in every layer (ONNX's default initial_h / initial_c); identical to
+  // the state right after load(). Counters are kept.
+  Status reset();
+
+  // One decision epoch: quantise x (nx = input_size values), advance the state, write the
+  // dequantised head output to y (ny = output_size). A non-finite x is rejected with
+  // kNonFinite and leaves the state unchanged.
+  Status step(const double* x, std::size_t nx, double* y, std::size_t ny);
+  // The same on already quantised input; yq is the head accumulator a[o] (after ReLU), so that
+  // y[o] = yq[o] * output_scale(o).
+  Status step_q(const std::int16_t* xq, std::size_t nx, std::int32_t* yq, std::size_t ny);
+  // A sequence: steps rows of x (row-major, steps x nx) -> rows of y (steps x ny), step by step
+  // from the current state. Stops at the first failing step and returns its status.
+  Status run(const double* xs, std::size_t steps, std::size_t nx, double* ys, std::size_t ny);
+
+  // Quantises one feature vector exactly as step() does (for tests and telemetry).
+  Status quantize(const double* x, std::size_t nx, std::int16_t* xq) const;
+
+  // Kernel selection (tests run both and compare). Requesting kAvx512Vnni on a CPU without it
+  // keeps kPortable. load() picks the fastest available.
+  void set_kernel(NnKernel k);
+  NnKernel kernel() const { return kernel_; }
+
+  // State, for tests and telemetry: h in Q0.15, c in units 2^-cell_frac(layer) (LSTM only).
+  std::int16_t h(int layer, int k) const { return h_[layer][k]; }
+  std::int16_t c(int layer, int k) const { return c_[layer][k]; }
+  double output_scale(int o) const { return static_cast<double>(head_scale_[o]); }
+  const NnCounters& counters() const { return counters_; }
+
+ private:
+  // One weight matrix in arena_ (layout above).
+  struct Mat {
+    std::size_t off{0};  // byte offset in arena_
+    int rows{0};         // logical rows
+    int pairs{0};        // padded columns / 2
+    int blocks{0};       // ceil(rows / kRowBlock)
+  };
+  struct Layer {
+    Mat w;   // all gate rows x layer input
+    Mat ra;  // LSTM: all 4 gates; GRU: r and z rows (2 hidden)
+    Mat rb;  // GRU only: n rows (hidden), fed h or r .* h
+  };
+
+  bool place(Mat* m, std::size_t* off, int rows, int cols);
+  void read_matrix(BlobReader* rd, const Mat& m, int cols);
+  void advance(const std::int16_t* xq, std::int32_t* yq);  // one step on validated input
+  void layer_lstm(int l, const std::int16_t* x);
+  void layer_gru(int l, const std::int16_t* x);
+  // out[r] = rescale(sum_c W[r,c] x[c], m[r], sh[r]) for every row of the matrix's blocks.
+  void matvec(const Mat& mat, const std::int16_t* x, const std::int32_t* m,
+              const std::uint8_t* sh, std::int64_t* out) const;
+
+  bool loaded_{false};
+  NnKernel kernel_{NnKernel::kPortable};
+  BlobHeader hdr_{};
+  int rows_{0};  // gates x hidden
+  Layer layers_[kMaxLayers]{};
+
+  alignas(64) std::int8_t arena_[kFixedArenaBytes]{};
+  alignas(64) std::int32_t mult_x_[kMaxLayers][kRowArray]{};
+  alignas(64) std::int32_t mult_h_[kMaxLayers][kRowArray]{};
+  alignas(64) std::uint8_t shift_x_[kMaxLayers][kRowArray]{};
+  alignas(64) std::uint8_t shift_h_[kMaxLayers][kRowArray]{};
+  std::int32_t bias_x_[kMaxLayers][kMaxGateRows]{};
+  std::int32_t bias_h_[kMaxLayers][kMaxGateRows]{};
+  std::int64_t bias_sum_[kMaxLayers][kMaxGateRows]{};  // bias_x + bias_h
+  float in_offset_[kMaxInput]{};
+  float in_scale_[kMaxInput]{};
+  std::int8_t head_w_[kMaxOutput][kMaxHidden]{};
+  std::int32_t head_b_[kMaxOutput]{};
+  float head_scale_[kMaxOutput]{};
+
+  // State and scratch. Rows of h_ and the inputs are zero-padded to the column alignment.
+  alignas(64) std::int16_t h_[kMaxLayers][kMaxHiddenPad]{};
+  std::int16_t c_[kMaxLayers][kMaxHidden]{};
+  alignas(64) std::int16_t x0_[kMaxInputPad]{};   // quantised input
+  alignas(64) std::int16_t rh_[kMaxHiddenPad]{};  // GRU (linear_before_reset = 0): r .* h
+  alignas(64) std::int64_t tx_[kRowArray]{};
+  alignas(64) std::int64_t th_[kRowArray]{};
+  std::int32_t gate_[kMaxGateRows]{};  // GRU r, z (Q0.15)
+  NnCounters counters_{};
+};
+
+}  // namespace cubecorr::nn

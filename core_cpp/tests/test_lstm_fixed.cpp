@@ -1,0 +1,326 @@
+// Inference core: Q-format helpers, CRC-32, flight blob checks, FixedRnn / FloatRnn semantics and
+// the no-heap-after-load rule. Bit-exactness against the NumPy reference is in
+// tests/test_nn_fixed_bitexact.py (the reference is Python).
+#include <doctest/doctest.h>
+
+#include <cstdint>
+#include <cstring>
+#include <limits>
+#include <memory>
+#include <vector>
+
+#include "alloc_counter.hpp"
+#include "cubecorr/crc32.hpp"
+#include "cubecorr/fixed_point.hpp"
+#include "cubecorr/flight_blob.hpp"
+#include "cubecorr/lstm_fixed.hpp"
+#include "cubecorr/rnn_float.hpp"
+
+using namespace cubecorr;
+using namespace cubecorr::nn;
+
+namespace {
+
+// Deterministic pseudo-random stream (an LCG, Numerical Recipes constants) for test weights.
+struct Lcg {
+  std::uint32_t s;
+  std::uint32_t next() { return s = s * 1664525u + 1013904223u; }
+  int range(int lo, int hi) { return lo + static_cast<int>((next() >> 8) % (hi - lo + 1)); }
+};
+
+void put_u16(std::vector<std::uint8_t>& b, std::size_t at, std::uint16_t v) {
+  b[at] = static_cast<std::uint8_t>(v & 0xFF);
+  b[at + 1] = static_cast<std::uint8_t>(v >> 8);
+}
+void put_u32(std::vector<std::uint8_t>& b, std::size_t at, std::uint32_t v) {
+  for (int k = 0; k < 4; ++k) b[at + k] = static_cast<std::uint8_t>((v >> (8 * k)) & 0xFF);
+}
+void push_u32(std::vector<std::uint8_t>& b, std::uint32_t v) {
+  for (int k = 0; k < 4; ++k) b.push_back(static_cast<std::uint8_t>((v >> (8 * k)) & 0xFF));
+}
+void push_i32(std::vector<std::uint8_t>& b, std::int32_t v) {
+  std::uint32_t u;
+  std::memcpy(&u, &v, 4);
+  push_u32(b, u);
+}
+void push_f32(std::vector<std::uint8_t>& b, float v) {
+  std::uint32_t u;
+  std::memcpy(&u, &v, 4);
+  push_u32(b, u);
+}
+
+// Recompute the trailing CRC-32 after editing a blob.
+void reseal(std::vector<std::uint8_t>& b) {
+  put_u32(b, b.size() - 4, crc32(b.data(), b.size() - 4));
+}
+
+// A valid blob with pseudo-random weights (the layout of docs/flight-blob.md).
+std::vector<std::uint8_t> make_blob(CellType cell, WeightType dtype, int layers, int in, int hid,
+                                    int out, std::uint8_t flags, std::uint32_t seed) {
+  Lcg rng{seed};
+  std::vector<std::uint8_t> b(kBlobHeaderSize, 0);
+  std::memcpy(b.data(), kBlobMagic, 4);
+  put_u16(b, 4, kBlobVersion);
+  put_u16(b, 6, static_cast<std::uint16_t>(kBlobHeaderSize));
+  b[12] = static_cast<std::uint8_t>(cell);
+  b[13] = static_cast<std::uint8_t>(dtype);
+  b[14] = static_cast<std::uint8_t>(layers);
+  b[15] = flags;
+  put_u16(b, 16, static_cast<std::uint16_t>(in));
+  put_u16(b, 18, static_cast<std::uint16_t>(hid));
+  put_u16(b, 20, static_cast<std::uint16_t>(out));
+  const int g = cell == CellType::kLstm ? 4 : 3;
+  const int rows = g * hid;
+  const bool fixed = dtype == WeightType::kInt8;
+  if (fixed && cell == CellType::kLstm) {
+    for (int l = 0; l < layers; ++l) b[24 + l] = 12;  // cell in Q3.12
+  }
+  if (fixed) {
+    for (int j = 0; j < in; ++j) push_f32(b, 0.0f);            // offsets
+    for (int j = 0; j < in; ++j) push_f32(b, 1.0f / 32767.0f); // scales: +-1 full range
+  }
+  for (int l = 0; l < layers; ++l) {
+    const int nin = l == 0 ? in : hid;
+    if (fixed) {
+      for (int k = 0; k < rows * (nin + hid); ++k) b.push_back(static_cast<std::uint8_t>(rng.range(-127, 127)));
+      // Multiplier 2^30 * 2^-shift: with shift 44 a full-scale accumulator (2^29) maps to ~0.5.
+      for (int part = 0; part < 2; ++part) {
+        for (int r = 0; r < rows; ++r) push_i32(b, 1 << 30);
+        for (int r = 0; r < rows; ++r) b.push_back(44);
+      }
+      for (int r = 0; r < 2 * rows; ++r) push_i32(b, rng.range(-(1 << 19), 1 << 19));
+    } else {
+      for (int k = 0; k < rows * (nin + hid) + 2 * rows; ++k) {
+        push_f32(b, static_cast<float>(rng.range(-1000, 1000)) * 1e-4f);
+      }
+    }
+  }
+  if (fixed) {
+    for (int k = 0; k < out * hid; ++k) b.push_back(static_cast<std::uint8_t>(rng.range(-127, 127)));
+    for (int o = 0; o < out; ++o) push_i32(b, rng.range(-1000, 1000));
+    for (int o = 0; o < out; ++o) push_f32(b, 1e-6f);
+  } else {
+    for (int k = 0; k < out * hid + out; ++k) push_f32(b, static_cast<float>(rng.range(-1000, 1000)) * 1e-4f);
+  }
+  b.resize(b.size() + 4);
+  put_u32(b, 8, static_cast<std::uint32_t>(b.size()));
+  reseal(b);
+  return b;
+}
+
+std::vector<double> inputs(int steps, int in, std::uint32_t seed) {
+  Lcg rng{seed};
+  std::vector<double> x(static_cast<std::size_t>(steps * in));
+  for (double& v : x) v = static_cast<double>(rng.range(-10000, 10000)) * 1e-4;
+  return x;
+}
+
+// The networks are large (FixedRnn ~ 370 KB); static storage, as onboard.
+FixedRnn g_fixed;
+FixedRnn g_fixed2;
+FloatRnn g_float;
+
+}  // namespace
+
+TEST_CASE("crc32: IEEE 802.3 check value") {
+  const char* s = "123456789";
+  CHECK(crc32(reinterpret_cast<const std::uint8_t*>(s), 9) == 0xCBF43926u);
+  CHECK(crc32(nullptr, 0) == 0u);
+}
+
+TEST_CASE("fixed point: rounding, saturation, tables") {
+  CHECK(round_shift(3, 1) == 2);    // 1.5 -> 2 (half up)
+  CHECK(round_shift(-3, 1) == -1);  // -1.5 -> -1 (half up, not away from zero)
+  CHECK(round_shift(-5, 2) == -1);  // -1.25 -> -1
+  CHECK(round_shift(7, 0) == 7);
+  CHECK(sat16(40000) == 32767);
+  CHECK(sat16(-40000) == -32768);
+  CHECK(rescale(1 << 20, 1 << 30, 30) == (1 << 20));  // multiplier 1.0
+  CHECK(mul_q15(-32768, -32768) == 32767);             // the one saturating product
+  CHECK(cell_to_q12(4096, 12) == 4096);
+  CHECK(cell_to_q12(8192, 13) == 4096);
+  CHECK(cell_to_q12(20000, 11) == 32767);  // saturating left shift
+  CHECK(sigmoid_q15(0) == 16384);          // sigma(0) = 1/2
+  CHECK(tanh_q15(0) == 0);
+  // Breakpoints are returned exactly; the functions are monotone over all 65536 inputs.
+  CHECK(sigmoid_q15(-32768) == kSigmoidTable[0]);
+  CHECK(tanh_q15(static_cast<std::int16_t>(4096)) == kTanhTable[128 + 16]);  // x = 1.0
+  int prev_s = -1;
+  int prev_t = -32768;
+  for (int x = -32768; x <= 32767; ++x) {
+    const int s = sigmoid_q15(static_cast<std::int16_t>(x));
+    const int t = tanh_q15(static_cast<std::int16_t>(x));
+    REQUIRE(s >= prev_s);
+    REQUIRE(t >= prev_t);
+    prev_s = s;
+    prev_t = t;
+  }
+  std::int16_t q = 0;
+  CHECK_FALSE(quantize_input(0.5, 0.0f, 1.0f / 32767.0f, &q));
+  CHECK(q == 16384);  // floor(0.5 * 32767 + 0.5) = 16384
+  CHECK(quantize_input(2.0, 0.0f, 1.0f / 32767.0f, &q));
+  CHECK(q == 32767);
+}
+
+TEST_CASE("flight blob: a valid blob loads; each corruption is rejected with its status") {
+  const auto good = make_blob(CellType::kLstm, WeightType::kInt8, 2, 5, 8, 3, 0, 1);
+  REQUIRE(g_fixed.load(good.data(), good.size()) == Status::kOk);
+  CHECK(g_fixed.loaded());
+  CHECK(g_fixed.header().hidden_size == 8);
+
+  auto flipped = good;
+  flipped[kBlobHeaderSize + 10] ^= 0x01;  // a weight byte
+  CHECK(g_fixed.load(flipped.data(), flipped.size()) == Status::kNnBlobBadCrc);
+  CHECK_FALSE(g_fixed.loaded());
+
+  CHECK(g_fixed.load(good.data(), good.size() - 1) == Status::kNnBlobTruncated);
+  CHECK(g_fixed.load(good.data(), 20) == Status::kNnBlobTruncated);
+  CHECK(g_fixed.load(nullptr, 0) == Status::kNnBlobTruncated);
+
+  auto magic = good;
+  magic[0] = 'X';
+  CHECK(g_fixed.load(magic.data(), magic.size()) == Status::kNnBlobBadMagic);
+
+  auto version = good;
+  put_u16(version, 4, 2);
+  reseal(version);
+  CHECK(g_fixed.load(version.data(), version.size()) == Status::kNnBlobBadVersion);
+
+  auto absurd = good;
+  put_u16(absurd, 18, 60000);  // hidden_size
+  reseal(absurd);
+  CHECK(g_fixed.load(absurd.data(), absurd.size()) == Status::kNnBlobBadDims);
+  auto zero_layers = good;
+  zero_layers[14] = 0;
+  reseal(zero_layers);
+  CHECK(g_fixed.load(zero_layers.data(), zero_layers.size()) == Status::kNnBlobBadDims);
+  auto smaller = good;
+  put_u16(smaller, 18, 7);  // plausible dimensions that do not match the payload
+  reseal(smaller);
+  CHECK(g_fixed.load(smaller.data(), smaller.size()) == Status::kNnBlobBadSize);
+
+  auto kind = good;
+  kind[12] = 9;  // no such cell type
+  reseal(kind);
+  CHECK(g_fixed.load(kind.data(), kind.size()) == Status::kNnBlobBadKind);
+  auto int16 = good;
+  int16[13] = static_cast<std::uint8_t>(WeightType::kInt16);
+  reseal(int16);
+  CHECK(g_fixed.load(int16.data(), int16.size()) == Status::kNnBlobBadKind);
+
+  auto shift = good;
+  // First shift_x byte of layer 0: after offsets, scales, W, R and mult_x.
+  const std::size_t rows = 4 * 8;
+  const std::size_t at = kBlobHeaderSize + 2 * 4 * 5 + rows * (5 + 8) + 4 * rows;
+  REQUIRE(shift[at] == 44);
+  shift[at] = 3;
+  reseal(shift);
+  CHECK(g_fixed.load(shift.data(), shift.size()) == Status::kNnBlobBadValue);
+
+  const auto flt = make_blob(CellType::kLstm, WeightType::kFloat32, 2, 5, 8, 3, 0, 1);
+  CHECK(g_fixed.load(flt.data(), flt.size()) == Status::kNnBlobBadKind);
+  CHECK(g_float.load(good.data(), good.size()) == Status::kNnBlobBadKind);
+  CHECK(g_float.load(flt.data(), flt.size()) == Status::kOk);
+}
+
+TEST_CASE("FixedRnn: not loaded, shapes, non-finite input leaves the state unchanged") {
+  FixedRnn* net = &g_fixed2;
+  double x[5] = {0.1, 0.2, 0.3, 0.4, 0.5};
+  double y[3] = {};
+  auto empty = std::make_unique<FixedRnn>();
+  CHECK(empty->step(x, 5, y, 3) == Status::kNnNotLoaded);
+  CHECK(empty->reset() == Status::kNnNotLoaded);
+  const auto blob = make_blob(CellType::kLstm, WeightType::kInt8, 2, 5, 8, 3, 0, 2);
+  REQUIRE(net->load(blob.data(), blob.size()) == Status::kOk);
+  CHECK(net->step(x, 4, y, 3) == Status::kNnBadShape);
+  CHECK(net->step(x, 5, y, 2) == Status::kNnBadShape);
+  REQUIRE(net->step(x, 5, y, 3) == Status::kOk);
+  const std::int16_t h_before = net->h(1, 3);
+  const std::int16_t c_before = net->c(0, 2);
+  double bad[5] = {0.1, std::numeric_limits<double>::quiet_NaN(), 0.3, 0.4, 0.5};
+  CHECK(net->step(bad, 5, y, 3) == Status::kNonFinite);
+  CHECK(net->h(1, 3) == h_before);
+  CHECK(net->c(0, 2) == c_before);
+  CHECK(net->counters().steps == 1);
+  CHECK(net->counters().steps_rejected == 1);
+}
+
+TEST_CASE("FixedRnn / FloatRnn: two resets give identical sequences") {
+  for (const CellType cell : {CellType::kLstm, CellType::kGru}) {
+    for (const std::uint8_t flags : {std::uint8_t{0}, kFlagHeadRelu}) {
+      const std::uint8_t f = cell == CellType::kGru ? flags | kFlagLinearBeforeReset : flags;
+      const auto blob = make_blob(cell, WeightType::kInt8, 3, 7, 24, 4, f, 3);
+      const auto fblob = make_blob(cell, WeightType::kFloat32, 3, 7, 24, 4, f, 3);
+      REQUIRE(g_fixed.load(blob.data(), blob.size()) == Status::kOk);
+      REQUIRE(g_float.load(fblob.data(), fblob.size()) == Status::kOk);
+      const auto x = inputs(200, 7, 11);
+      std::vector<double> y1(200 * 4), y2(200 * 4), z1(200 * 4), z2(200 * 4);
+      REQUIRE(g_fixed.run(x.data(), 200, 7, y1.data(), 4) == Status::kOk);
+      REQUIRE(g_float.run(x.data(), 200, 7, z1.data(), 4) == Status::kOk);
+      CHECK(g_fixed.h(2, 5) != 0);  // the state moved
+      REQUIRE(g_fixed.reset() == Status::kOk);
+      REQUIRE(g_float.reset() == Status::kOk);
+      for (int l = 0; l < 3; ++l) {
+        for (int k = 0; k < 24; ++k) {
+          REQUIRE(g_fixed.h(l, k) == 0);
+          REQUIRE(g_fixed.c(l, k) == 0);
+          REQUIRE(g_float.h(l, k) == 0.0f);
+        }
+      }
+      REQUIRE(g_fixed.run(x.data(), 200, 7, y2.data(), 4) == Status::kOk);
+      REQUIRE(g_float.run(x.data(), 200, 7, z2.data(), 4) == Status::kOk);
+      CHECK(y1 == y2);
+      CHECK(z1 == z2);
+      if (flags & kFlagHeadRelu) {
+        for (const double v : y1) REQUIRE(v >= 0.0);
+        for (const double v : z1) REQUIRE(v >= 0.0);
+      }
+    }
+  }
+}
+
+TEST_CASE("FixedRnn: the portable and the SIMD kernel give identical integers") {
+  for (const CellType cell : {CellType::kLstm, CellType::kGru}) {
+    for (const std::uint8_t f : {std::uint8_t{0}, kFlagLinearBeforeReset}) {
+      if (cell == CellType::kLstm && f != 0) continue;
+      // hidden 40: partial 16-row blocks and a GRU n-matrix that does not start on a block.
+      const auto blob = make_blob(cell, WeightType::kInt8, 3, 23, 40, 4, f, 5);
+      REQUIRE(g_fixed.load(blob.data(), blob.size()) == Status::kOk);
+      const auto x = inputs(300, 23, 13);
+      std::vector<double> simd(300 * 4), port(300 * 4);
+      REQUIRE(g_fixed.run(x.data(), 300, 23, simd.data(), 4) == Status::kOk);
+      g_fixed.set_kernel(NnKernel::kPortable);
+      CHECK(g_fixed.kernel() == NnKernel::kPortable);
+      REQUIRE(g_fixed.reset() == Status::kOk);
+      REQUIRE(g_fixed.run(x.data(), 300, 23, port.data(), 4) == Status::kOk);
+      CHECK(simd == port);
+    }
+  }
+}
+
+TEST_CASE("FixedRnn / FloatRnn: no heap allocation after load") {
+  const auto blob = make_blob(CellType::kLstm, WeightType::kInt8, 3, 23, 128, 4, 0, 7);
+  const auto gblob = make_blob(CellType::kGru, WeightType::kInt8, 3, 23, 128, 4,
+                               kFlagLinearBeforeReset, 7);
+  const auto fblob = make_blob(CellType::kLstm, WeightType::kFloat32, 3, 23, 128, 4, 0, 7);
+  const auto x = inputs(500, 23, 17);
+  std::vector<double> y(500 * 4);
+  REQUIRE(g_fixed.load(blob.data(), blob.size()) == Status::kOk);
+  REQUIRE(g_fixed2.load(gblob.data(), gblob.size()) == Status::kOk);
+  REQUIRE(g_float.load(fblob.data(), fblob.size()) == Status::kOk);
+  const long n = cubecorr_test::count_allocations([&] {
+    for (int rep = 0; rep < 2; ++rep) {
+      REQUIRE(g_fixed.reset() == Status::kOk);
+      REQUIRE(g_fixed.run(x.data(), 500, 23, y.data(), 4) == Status::kOk);
+      REQUIRE(g_fixed2.reset() == Status::kOk);
+      REQUIRE(g_fixed2.run(x.data(), 500, 23, y.data(), 4) == Status::kOk);
+      REQUIRE(g_float.reset() == Status::kOk);
+      REQUIRE(g_float.run(x.data(), 500, 23, y.data(), 4) == Status::kOk);
+    }
+  });
+  CHECK(n == 0);
+  // Loading does not allocate either: all storage is inside the object.
+  CHECK(cubecorr_test::count_allocations([&] {
+          REQUIRE(g_fixed.load(blob.data(), blob.size()) == Status::kOk);
+        }) == 0);
+}

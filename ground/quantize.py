@@ -1,0 +1,191 @@
+"""Post-training quantisation of a float LSTM/GRU + head into the fixed-point flight model.
+
+Scheme (after CMSIS-NN / TFLM's int16-activation LSTM; rules in ``docs/inference.md``):
+
+- **Inputs.** Per feature, ``offset = (min + max) / 2`` and ``scale = margin (max - min) / 2 /
+  32767`` over the calibration data, as float32. The scale is folded into layer 0's W
+  (``W[:, j] * scale[j]``) and the offset into its bias (``b_x += W @ offset``), so the int16
+  steps ``q = (x - offset) / scale`` enter the matvec directly.
+- **Weights.** int8, symmetric per row (``s = max|row| / 127``, values in [-127, 127]), W and R
+  separately. Each row's accumulator is rescaled to units of 2^-20 by a Q31 multiplier
+  ``m * 2^-sh`` (TFLM's QuantizeMultiplier convention).
+- **Biases.** int32 in units of 2^-20 (range +-2048).
+- **Cell.** int16 at a power-of-two scale ``2^-cf`` per layer: the largest ``cf`` in 0..15
+  with ``margin * max|c| <= 2^(15 - cf)`` over a float run on the calibration data.
+- **Head.** int8 per row, int32 bias, float32 output scale.
+
+The calibration data are passed in (held-out feature sequences). :func:`float_forward` is the
+NumPy float64 forward pass used for the cell calibration and as a ground-side reference.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ground.flight_blob import FixedLayer, FixedRnnModel, RnnWeights
+
+SUM_FRAC = 20  # rescaled terms and biases: units 2^-20 (fixed_point.hpp kSumFrac)
+Q15 = 15
+MIN_SHIFT, MAX_SHIFT = 16, 62  # fixed_point.hpp kMinShift, kMaxShift
+INT8_MAX = 127  # symmetric int8: [-127, 127] (CMSIS-NN / TFLM symmetric weights)
+INT16_MAX = 32767
+INT32_MAX = 2**31 - 1
+HEAD_BIAS_MAX = 2**30  # loader bound, keeps the head's int32 accumulator from overflowing
+MAX_CELL_FRAC = 15
+
+
+@dataclass(frozen=True)
+class QuantConfig:
+    """Calibration margins (>= 1: headroom beyond the largest calibration value)."""
+
+    input_margin: float = 1.25
+    cell_margin: float = 1.25
+
+
+def _sigmoid(v: np.ndarray) -> np.ndarray:
+    return 1.0 / (1.0 + np.exp(-v))
+
+
+def float_forward(weights: RnnWeights, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Float64 forward pass from the zero state over ``xs`` (T, input) or (S, T, input).
+
+    Returns the head outputs (same leading shape, output) and the largest |c| per layer
+    (zeros for a GRU). Equations as ``core_cpp/include/cubecorr/rnn_float.hpp``.
+    """
+    x = np.asarray(xs, np.float64)
+    squeeze = x.ndim == 2
+    if squeeze:
+        x = x[None]
+    s, t_len, _ = x.shape
+    hid, n = weights.hidden_size, weights.layers
+    h = np.zeros((n, s, hid))
+    c = np.zeros((n, s, hid))
+    c_max = np.zeros(n)
+    ys = np.zeros((s, t_len, weights.output_size))
+    for t in range(t_len):
+        inp = x[:, t]
+        for li in range(n):
+            gx = inp @ weights.w[li].T + weights.b_x[li]
+            gh = h[li] @ weights.r[li].T + weights.b_h[li]
+            if weights.cell == "lstm":
+                g = gx + gh
+                i, f = _sigmoid(g[:, :hid]), _sigmoid(g[:, hid:2 * hid])
+                cand, o = np.tanh(g[:, 2 * hid:3 * hid]), _sigmoid(g[:, 3 * hid:])
+                c[li] = f * c[li] + i * cand
+                c_max[li] = max(c_max[li], float(np.max(np.abs(c[li]))))
+                h[li] = o * np.tanh(c[li])
+            else:
+                rz = _sigmoid(gx[:, :2 * hid] + gh[:, :2 * hid])
+                r, z = rz[:, :hid], rz[:, hid:]
+                if weights.linear_before_reset:
+                    nn_ = np.tanh(gx[:, 2 * hid:] + r * gh[:, 2 * hid:])
+                else:
+                    rn = weights.r[li][2 * hid:]
+                    nn_ = np.tanh(gx[:, 2 * hid:] + (r * h[li]) @ rn.T + weights.b_h[li][2 * hid:])
+                h[li] = (1.0 - z) * nn_ + z * h[li]
+            inp = h[li]
+        y = inp @ weights.head_w.T + weights.head_b
+        ys[:, t] = np.maximum(y, 0.0) if weights.head_relu else y
+    return (ys[0] if squeeze else ys), c_max
+
+
+def quantize_multiplier(real: float) -> tuple[int, int]:
+    """real = m 2^-sh with m in [2^30, 2^31) where possible, sh in [16, 62] (TFLM convention)."""
+    if real < 0.0 or not math.isfinite(real):
+        raise ValueError(f"multiplier must be finite and >= 0, got {real}")
+    if real == 0.0:
+        return 0, MIN_SHIFT
+    frac, exp = math.frexp(real)  # real = frac 2^exp, frac in [0.5, 1)
+    m = round(frac * 2**31)
+    if m == 2**31:
+        m //= 2
+        exp += 1
+    sh = 31 - exp
+    if sh < MIN_SHIFT:
+        raise ValueError(f"multiplier {real:g} >= 2^15: weights too large for the Q formats")
+    if sh > MAX_SHIFT:  # tiny rows: keep the largest shift, fewer significant bits
+        return round(real * 2.0**MAX_SHIFT), MAX_SHIFT
+    return m, sh
+
+
+def _quantize_rows(mat: np.ndarray, unit_in: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-row symmetric int8 and the Q31 multiplier taking an accumulator to 2^-20 units."""
+    amax = np.max(np.abs(mat), axis=1)
+    scale = np.where(amax > 0.0, amax / INT8_MAX, 1.0)
+    q = np.clip(np.rint(mat / scale[:, None]), -INT8_MAX, INT8_MAX).astype(np.int8)
+    mult = np.zeros(mat.shape[0], np.int32)
+    shift = np.zeros(mat.shape[0], np.uint8)
+    for k, (s, a) in enumerate(zip(scale, amax, strict=True)):
+        m, sh = quantize_multiplier(float(s) * unit_in * 2.0**SUM_FRAC if a > 0.0 else 0.0)
+        mult[k], shift[k] = m, sh
+    return q, mult, shift
+
+
+def _bias_q(b: np.ndarray) -> np.ndarray:
+    return np.clip(np.rint(b * 2.0**SUM_FRAC), -INT32_MAX, INT32_MAX).astype(np.int32)
+
+
+def calibrate_inputs(xs: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per-feature float32 offset and scale (real value per int16 step)."""
+    flat = np.asarray(xs, np.float64).reshape(-1, np.shape(xs)[-1])
+    lo, hi = flat.min(axis=0), flat.max(axis=0)
+    offset = ((lo + hi) / 2.0).astype(np.float32)
+    half = (hi - lo) / 2.0 * margin
+    half = np.where(half > 0.0, half, np.maximum(np.abs(offset.astype(np.float64)), 1.0) * 1e-6)
+    return offset, (half / INT16_MAX).astype(np.float32)
+
+
+def cell_fraction(c_max: float, margin: float) -> int:
+    """Largest cf in 0..15 with margin * c_max <= 2^(15 - cf)."""
+    need = c_max * margin
+    if need <= 0.0:
+        return MAX_CELL_FRAC
+    return int(np.clip(math.floor(15.0 - math.log2(need)), 0, MAX_CELL_FRAC))
+
+
+def quantize(weights: RnnWeights, calib_xs: np.ndarray,
+             config: QuantConfig | None = None) -> FixedRnnModel:
+    """Quantise ``weights`` with input ranges and cell scales calibrated on ``calib_xs``.
+
+    ``calib_xs`` is (T, input) or (S, T, input): held-out feature sequences, run from the zero
+    state for the cell calibration.
+    """
+    cfg = config or QuantConfig()
+    weights.validate()
+    offset, scale = calibrate_inputs(calib_xs, cfg.input_margin)
+    _, c_max = float_forward(weights, calib_xs)
+    layers = []
+    for li in range(weights.layers):
+        w = weights.w[li]
+        bx = weights.b_x[li].astype(np.float64)
+        if li == 0:
+            bx = bx + w @ offset.astype(np.float64)
+            w = w * scale.astype(np.float64)[None, :]
+            unit_x = 1.0  # accumulator counts int16 input steps
+        else:
+            unit_x = 2.0**-Q15  # previous layer's h in Q0.15
+        wq, mx, sx = _quantize_rows(w, unit_x)
+        rq, mh, sh = _quantize_rows(weights.r[li], 2.0**-Q15)
+        layers.append(FixedLayer(w=wq, r=rq, mult_x=mx, shift_x=sx, mult_h=mh, shift_h=sh,
+                                 bias_x=_bias_q(bx), bias_h=_bias_q(weights.b_h[li])))
+    # Head: y = (sum_k Wq h_q + bq) * s_o, with s_o = s_row 2^-15; the row scale grows when the
+    # bias would not fit |bq| <= 2^30.
+    hw, hb = weights.head_w, weights.head_b
+    s_row = np.max(np.abs(hw), axis=1) / INT8_MAX
+    s_row = np.maximum(s_row, np.abs(hb) * 2.0**Q15 / HEAD_BIAS_MAX)
+    s_row = np.where(s_row > 0.0, s_row, 1.0)
+    head_scale = (s_row * 2.0**-Q15).astype(np.float32)
+    s32 = head_scale.astype(np.float64) * 2.0**Q15
+    head_w = np.clip(np.rint(hw / s32[:, None]), -INT8_MAX, INT8_MAX).astype(np.int8)
+    head_b = np.clip(np.rint(hb / head_scale.astype(np.float64)), -HEAD_BIAS_MAX,
+                     HEAD_BIAS_MAX).astype(np.int32)
+    cell_frac = tuple(cell_fraction(float(cm), cfg.cell_margin) for cm in c_max)
+    if weights.cell != "lstm":
+        cell_frac = (0,) * weights.layers
+    return FixedRnnModel(cell=weights.cell, layers=tuple(layers), in_offset=offset,
+                         in_scale=scale, head_w=head_w, head_b=head_b, head_scale=head_scale,
+                         cell_frac=cell_frac, head_relu=weights.head_relu,
+                         linear_before_reset=weights.linear_before_reset)

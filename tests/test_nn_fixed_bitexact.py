@@ -1,0 +1,78 @@
+"""The C++ fixed-point network against the NumPy reference (ground/fixed_point_ref.py), bit for bit.
+
+Issue 8, "Done when": bit-exact over 10,000 random steps with the state carried. Random
+weights (PyTorch's default initialisation) and random features: size does not matter for the
+arithmetic's definition, so the 10,000-step runs use 2 x 32 networks; the paper-sized 3 x 128
+network is checked over 1,000 steps on full-range int16 inputs (accumulator bounds).
+"""
+
+import numpy as np
+import pytest
+
+from flight import _core
+from flight.inference import FixedNetwork
+from ground import fixed_point_ref as ref
+from ground.flight_blob import read_fixed_blob, write_fixed_blob
+from ground.nn_synthetic import N_FEATURES, feature_sequences, random_weights
+from ground.quantize import quantize
+
+KERNELS = ("avx512_vnni", "portable")
+
+
+def _model(cell, hidden, layers, *, lbr=True, relu=False, seed=0):
+    rng = np.random.default_rng(seed)
+    w = random_weights(rng, cell, N_FEATURES, hidden, 4, layers, linear_before_reset=lbr,
+                       head_relu=relu)
+    blob = write_fixed_blob(quantize(w, feature_sequences(rng, 2, 500)))
+    return blob, read_fixed_blob(blob)
+
+
+def test_tables_are_the_documented_formula():
+    # C++ literals == T[k] = clamp(floor(f(-8 + k/16) 2^15 + 1/2), -32767, 32767).
+    assert np.array_equal(_core.nn_sigmoid_table(), ref.activation_table("sigmoid"))
+    assert np.array_equal(_core.nn_tanh_table(), ref.activation_table("tanh"))
+    assert ref.SIGMOID_TABLE[128] == 16384 and ref.TANH_TABLE[128] == 0
+
+
+def test_activations_match_on_every_int16_input():
+    x = np.arange(-32768, 32768, dtype=np.int16)
+    assert np.array_equal(_core.nn_activation_q15(x, False), ref.sigmoid_q15(x))
+    assert np.array_equal(_core.nn_activation_q15(x, True), ref.tanh_q15(x))
+    # Interpolation error against the exact functions, over the whole Q3.12 range (LSB = 2^-15).
+    xr = x.astype(np.float64) / 4096.0
+    err_s = np.abs(ref.sigmoid_q15(x) / 32768.0 - 1.0 / (1.0 + np.exp(-xr))).max() * 32768
+    err_t = np.abs(ref.tanh_q15(x) / 32768.0 - np.tanh(xr)).max() * 32768
+    print(f"table error: sigmoid {err_s:.2f} LSB, tanh {err_t:.2f} LSB")
+    assert err_s < 2.5 and err_t < 13.0  # h^2/8 max|f''| with h = 1/16, plus rounding
+
+
+@pytest.mark.parametrize(("cell", "lbr", "relu"), [("lstm", False, True), ("gru", True, False),
+                                                   ("gru", False, True)])
+def test_bitexact_10000_random_steps(cell, lbr, relu):
+    blob, model = _model(cell, 32, 2, lbr=lbr, relu=relu, seed=1)
+    rng = np.random.default_rng(2)
+    # Random features, wider than the calibration data: some inputs clamp (counted).
+    xs = rng.normal(0.0, 0.8, (10_000, N_FEATURES))
+    r = ref.FixedRnnRef(model)
+    y_ref = r.run(xs)
+    for kernel in KERNELS:
+        net = FixedNetwork(blob)
+        net._core.kernel = kernel
+        y = net.run(xs)
+        assert np.array_equal(y, y_ref), kernel
+        s = net.state()
+        assert np.array_equal(s.h_raw, r.h) and np.array_equal(s.c_raw, r.c)
+    assert net.counters["inputs_clamped"] > 0  # the clamping path was exercised
+    assert np.array_equal(net.quantize(xs[0]), r.quantize(xs[0]))
+
+
+@pytest.mark.parametrize(("cell", "steps"), [("lstm", 1000), ("gru", 400)])
+def test_bitexact_paper_size_full_range_inputs(cell, steps):
+    blob, model = _model(cell, 128, 3, relu=False, seed=3)
+    rng = np.random.default_rng(4)
+    xq = rng.integers(-32768, 32768, (steps, N_FEATURES), dtype=np.int16)
+    a_ref = ref.FixedRnnRef(model).run_q(xq)
+    a = FixedNetwork(blob).run_quantized(xq)
+    assert a.dtype == np.int32
+    assert np.array_equal(a, a_ref)
+    assert np.unique(a[:, 0]).size > steps // 2  # the outputs are not stuck

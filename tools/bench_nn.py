@@ -1,0 +1,193 @@
+"""Benchmark: one step at batch 1 of the paper-sized network (3 x 128, 23 features, 4 outputs).
+
+Four figures in one run, same weights, same inputs (smooth synthetic features):
+
+- ``C++ fixed``: FixedRnn (int8 weights, Q0.15 state), ``time_steps(n)`` runs n steps in one
+  native loop (steady_clock inside the call, no Python between steps); median over repeats;
+- ``C++ float``: FloatRnn (float32, Eigen), the same way;
+- ``ONNX Runtime``: the exported one-step ONNX (explicit state in/out), 1 intra-op thread,
+  sequential execution, one ``run`` per step with the state fed back; median per call;
+- ``PyTorch eager``: the same nn.LSTM + Linear, 1 thread, inference mode, one call per step.
+
+Then the floor of a fixed-point step on this CPU:
+
+- compute: MACs per step / (int16 MAC lanes per vector x FMA-class ports x clock), with the
+  vector width the host kernel uses (AVX-512: 32 int16 lanes per VPDPWSSD) and 1 VPDPWSSD per
+  cycle (VPMOVSXBW, the int8 -> int16 widening each one needs, issues on one port);
+- memory: weight bytes streamed per step / the measured read bandwidth of a buffer that size
+  (it lives in L2); the floor is the larger of the two.
+
+Usage: python tools/bench_nn.py [--cell lstm|gru] [--steps N] [--repeats R] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import os
+import statistics
+import time
+import warnings
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # idle BLAS threads would steal a core
+
+import numpy as np
+import onnxruntime as ort
+import torch
+
+from flight import _core
+from flight.inference import FixedNetwork, FloatNetwork
+from ground.flight_blob import weights_from_onnx, write_fixed_blob, write_float_blob
+from ground.nn_synthetic import N_FEATURES, N_OUTPUTS, feature_sequences
+from ground.quantize import quantize
+
+HIDDEN, LAYERS = 128, 3  # paper Table 1
+INT16_LANES_512 = 32  # int16 lanes of one 512-bit vector (one VPDPWSSD: 32 MACs)
+MAC_INSTR_PER_CYCLE = 1.0  # VPMOVSXBW + VPDPWSSD per 32 MACs; the widening holds one port
+
+
+class _Net(torch.nn.Module):
+    def __init__(self, cell: str) -> None:
+        super().__init__()
+        rnn = torch.nn.LSTM if cell == "lstm" else torch.nn.GRU
+        self.cell = cell
+        self.rnn = rnn(N_FEATURES, HIDDEN, num_layers=LAYERS)
+        self.head = torch.nn.Linear(HIDDEN, N_OUTPUTS)
+
+    def forward(self, x, h, c=None):
+        if self.cell == "lstm":
+            y, (h1, c1) = self.rnn(x, (h, c))
+            return self.head(y), h1, c1
+        y, h1 = self.rnn(x, h)
+        return self.head(y), h1
+
+
+def macs_per_step(cell: str) -> int:
+    g = 4 if cell == "lstm" else 3
+    rows = g * HIDDEN
+    return rows * (N_FEATURES + HIDDEN) + (LAYERS - 1) * rows * 2 * HIDDEN + N_OUTPUTS * HIDDEN
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cell", choices=["lstm", "gru"], default="lstm")
+    ap.add_argument("--steps", type=int, default=20_000)
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+
+    torch.manual_seed(12)
+    torch.set_num_threads(1)
+    net = _Net(args.cell).eval()
+    lstm = args.cell == "lstm"
+    x0 = torch.zeros(1, 1, N_FEATURES)
+    h0 = torch.zeros(LAYERS, 1, HIDDEN)
+    inputs = (x0, h0, torch.zeros_like(h0)) if lstm else (x0, h0)
+    f = io.BytesIO()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(net, inputs, f, dynamo=False, opset_version=17,
+                          input_names=["x", "h0", "c0"][: len(inputs)],
+                          output_names=["y", "h1", "c1"][: len(inputs)])
+    model = f.getvalue()
+    weights = weights_from_onnx(model)
+    rng = np.random.default_rng(13)
+    xs = feature_sequences(rng, 1, 2000)[0]
+    fixed = FixedNetwork(write_fixed_blob(quantize(weights, feature_sequences(rng, 8, 500))))
+    flt = FloatNetwork(write_float_blob(weights))
+
+    res: dict[str, float] = {}
+    for name, eng in (("cpp_fixed", fixed), ("cpp_float", flt)):
+        eng.time_steps(2000, xs)  # warm-up
+        per = [eng.time_steps(args.steps, xs) / args.steps for _ in range(args.repeats)]
+        res[name] = statistics.median(per)
+
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = 1
+    so.inter_op_num_threads = 1
+    so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    sess = ort.InferenceSession(model, so, providers=["CPUExecutionProvider"])
+    x32 = xs.astype(np.float32)
+    h = np.zeros((LAYERS, 1, HIDDEN), np.float32)
+    c = np.zeros_like(h)
+    ts = []
+    for k in range(4000):
+        feed = {"x": x32[k % len(x32)].reshape(1, 1, -1), "h0": h}
+        if lstm:
+            feed["c0"] = c
+        t0 = time.perf_counter_ns()
+        out = sess.run(None, feed)
+        ts.append(time.perf_counter_ns() - t0)
+        h = out[1]
+        if lstm:
+            c = out[2]
+    res["onnxruntime"] = statistics.median(ts[500:]) * 1e-9
+
+    xt = torch.from_numpy(x32)
+    ts = []
+    with torch.inference_mode():
+        ht, ct = torch.zeros(LAYERS, 1, HIDDEN), torch.zeros(LAYERS, 1, HIDDEN)
+        for k in range(1500):
+            xk = xt[k % len(xt)].reshape(1, 1, -1)
+            t0 = time.perf_counter_ns()
+            out = net(xk, ht, ct) if lstm else net(xk, ht)
+            ts.append(time.perf_counter_ns() - t0)
+            ht = out[1]
+            if lstm:
+                ct = out[2]
+    res["torch_eager"] = statistics.median(ts[200:]) * 1e-9
+
+    macs = macs_per_step(args.cell)
+    weight_bytes = macs  # one int8 weight per MAC
+    clock_s, _ = _core._nn_bench_clock(200_000_000)
+    clock_hz = 4.0 * 200_000_000 / clock_s  # 4-cycle dependent imul + add chain
+    bw_s, _ = _core._nn_bench_stream(weight_bytes, 20_000)
+    bandwidth = weight_bytes / bw_s
+    kernel = fixed._core.kernel
+    lanes = INT16_LANES_512 if kernel == "avx512_vnni" else 1
+    compute_floor = macs / (lanes * MAC_INSTR_PER_CYCLE * clock_hz)
+    memory_floor = weight_bytes / bandwidth
+    floor = max(compute_floor, memory_floor)
+    achieved_macs_per_cycle = macs / (res["cpp_fixed"] * clock_hz)
+    report = {
+        "cell": args.cell, "layers": LAYERS, "hidden": HIDDEN, "features": N_FEATURES,
+        "outputs": N_OUTPUTS, "macs_per_step": macs, "weight_bytes": weight_bytes,
+        "fixed_kernel": kernel,
+        "median_step_us": {k: v * 1e6 for k, v in res.items()},
+        "ratios": {
+            "onnxruntime / cpp_fixed": res["onnxruntime"] / res["cpp_fixed"],
+            "onnxruntime / cpp_float": res["onnxruntime"] / res["cpp_float"],
+            "torch_eager / cpp_fixed": res["torch_eager"] / res["cpp_fixed"],
+            "cpp_float / cpp_fixed": res["cpp_float"] / res["cpp_fixed"],
+        },
+        "clock_ghz_estimate": clock_hz * 1e-9,
+        "read_bandwidth_gbs": bandwidth * 1e-9,
+        "floor_us": {"compute": compute_floor * 1e6, "memory": memory_floor * 1e6,
+                     "floor": floor * 1e6},
+        "fixed_over_floor": res["cpp_fixed"] / floor,
+        "share_of_peak_mac_rate": achieved_macs_per_cycle / (lanes * MAC_INSTR_PER_CYCLE),
+        "targets": {"fixed >= 10x faster than ORT": res["onnxruntime"] / res["cpp_fixed"] >= 10,
+                    "fixed within 3x of floor": res["cpp_fixed"] / floor <= 3},
+    }
+    if args.json:
+        print(json.dumps(report))
+        return
+    print(f"{args.cell.upper()} {LAYERS}x{HIDDEN}, {N_FEATURES} features -> {N_OUTPUTS}, batch 1, "
+          f"{macs} MACs/step, fixed kernel {kernel}")
+    for k, v in report["median_step_us"].items():
+        print(f"  {k:12s} {v:9.2f} us/step (median)")
+    for k, v in report["ratios"].items():
+        print(f"  {k:26s} {v:7.1f}x")
+    fl = report["floor_us"]
+    print(f"  clock ~{report['clock_ghz_estimate']:.2f} GHz, read bandwidth "
+          f"{report['read_bandwidth_gbs']:.0f} GB/s for {weight_bytes / 1024:.0f} KiB")
+    print(f"  floor: compute {fl['compute']:.2f} us, memory {fl['memory']:.2f} us -> "
+          f"{fl['floor']:.2f} us; fixed = {report['fixed_over_floor']:.2f}x floor, "
+          f"{100 * report['share_of_peak_mac_rate']:.0f} % of the peak MAC rate")
+    for k, v in report["targets"].items():
+        print(f"  target {k}: {'met' if v else 'MISSED'}")
+
+
+if __name__ == "__main__":
+    main()
