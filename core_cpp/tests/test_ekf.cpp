@@ -1,6 +1,6 @@
 // Tests of the exponential atmosphere (atmosphere_exponential.hpp) and the onboard EKF (ekf.hpp).
-// The statistical consistency tests (NEES/NIS over 50 runs in the J2-J6 truth) and the filterpy
-// cross-check are in tests/test_ekf_consistency.py and tests/test_ekf_filterpy.py.
+// The statistical consistency tests (NEES/NIS over 50 runs in the full truth environment) and
+// the filterpy cross-check are in tests/test_ekf_consistency.py and tests/test_ekf_filterpy.py.
 #include <doctest/doctest.h>
 
 #include <cmath>
@@ -350,7 +350,7 @@ TEST_CASE("ekf: converges on GNSS, Joseph covariance stays symmetric positive de
     const double trace_prior = ekf.covariance().trace();
     REQUIRE(ekf.update_gnss(m) == Status::kOk);
     // Good measurements only: the 99.9 % gate may reject about 1 in 1000 of them (this seed: one,
-    // at k = 181 with NIS 22.79 > 22.46); every accepted update shrinks the covariance.
+    // at k = 181 with NIS 23.36 > 22.46); every accepted update shrinks the covariance.
     if (ekf.last_update() == EkfUpdateResult::kAccepted) {
       CHECK(ekf.covariance().trace() < trace_prior);
     } else {

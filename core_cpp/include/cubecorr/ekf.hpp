@@ -91,11 +91,14 @@ struct EkfConfig {
   double ballistic_m2kg{2.2 * 0.06 / 12.0};
   // RK4 maximum step [s], in (0, kEkfMaxStep].
   double h_max_s{10.0};
-  // Process noise. q_accel: PSD of the white acceleration noise per axis [m^2/s^3]; it covers
-  // the unmodelled J3..J6, SRP and third body (tuned in docs/ekf.md). q_bias [rad^2/s] and
-  // q_drag [1/s]: random-walk PSDs of the bias angles and of k_drag.
-  double q_accel_m2s3{2e-7};
-  double q_bias_rad2s{1e-12};
+  // Process noise, tuned for consistency in the full truth environment at 747 km (J2..J6,
+  // Harris-Priester, SRP with shadow, Sun and Moon; docs/ekf.md "Tuning"). q_accel: PSD of the
+  // white acceleration noise per axis [m^2/s^3]; it covers the unmodelled J3..J6, third body,
+  // SRP and drag mismatch. q_bias [rad^2/s]: random walk of the bias angles, sized so the bias
+  // covariance also covers the unmodelled gravity that a burn aliases into the bias (~0.3 deg).
+  // q_drag [1/s]: random walk of k_drag.
+  double q_accel_m2s3{1.8e-7};
+  double q_bias_rad2s{3e-9};
   double q_drag_1s{1e-8};
   // GNSS white noise, 1 sigma per axis (shared/DESIGN.md defaults 5 m, 0.05 m/s).
   double sigma_pos_m{5.0};
