@@ -15,8 +15,11 @@ EDITABLE_FLAGS := --no-build-isolation -Cbuild-dir=$(BUILD_DIR) \
 
 .PHONY: demo test build sysdeps ctest pytest lint bench clean
 
+# Until the end-to-end demo (issue 11) exists: the J2 plan of the default scenario against the
+# direct baseline, and one day of the default orbit in the full truth model.
 demo: build
-	$(VENV)/bin/cubecorr propagate --duration-s 86400
+	$(VENV)/bin/cubecorr plan ground/data/default_scenario.toml
+	$(VENV)/bin/cubecorr propagate --duration-s 86400 --drag harris-priester --srp --third-body
 
 test: build
 	$(MAKE) --no-print-directory ctest pytest
