@@ -1,0 +1,101 @@
+"""Processor-in-the-loop (issue 10): the fixed-point LSTM step cross-compiled for a Cortex-M7 and
+run on QEMU mps2-an500 gives bit-identical results to the host, with a deterministic instruction
+count (tools/pil.py, docs/pil.md).
+
+Only the 2 x 32 case runs here (a few seconds); ``python tools/pil.py`` adds the paper-sized
+3 x 128 network. The Makefile's APT_PACKAGES installs the toolchain, so CI runs these tests;
+elsewhere they skip with a message naming the missing Debian package.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tools"))
+
+import pil  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def toolchain() -> None:
+    try:
+        pil.check_toolchain()
+    except pil.ToolchainMissingError as e:
+        pytest.skip(f"PIL toolchain missing: {e}")
+
+
+@pytest.fixture(scope="module")
+def two_runs(toolchain, tmp_path_factory) -> tuple[pil.PilResult, pil.PilResult]:
+    # Two independent builds (golden generation, cross-compile) and runs of the small case.
+    return tuple(pil.run_pil([pil.SMALL], tmp_path_factory.mktemp(f"pil{k}"), timeout_s=60.0)
+                 for k in range(2))
+
+
+def test_target_outputs_equal_host_fixed_point(two_runs):
+    r = two_runs[0]
+    (case,) = r.cases
+    assert case.mismatches == []
+    assert r.bit_exact
+    print(f"\nPIL {case.name}: bit-exact, lstm_step_fixed "
+          f"{case.functions['lstm_step_fixed'].instructions:,} instructions/step")
+
+
+def test_instruction_counts_positive_and_identical_across_runs(two_runs):
+    a, b = (r.cases[0].functions for r in two_runs)
+    for name in ("load", "lstm_step_fixed", "lstm_step_q", "quantize"):
+        assert a[name].instructions > 0, name
+    assert a["lstm_step_fixed"].reps == pil.SMALL.steps
+    # One step's count is stable to the SysTick granularity (40 instructions) across steps...
+    f = a["lstm_step_fixed"]
+    assert f.ticks_max - f.ticks_min <= 1
+    # ...and the whole run repeats exactly (QEMU -icount is deterministic).
+    assert a == b
+    assert two_runs[0].global_functions == two_runs[1].global_functions
+
+
+def test_footprint_fits_the_stm32f7_profile(two_runs):
+    r = two_runs[0]
+    p = pil.PROFILES["stm32f7"]
+    assert 0 < r.flash_bytes <= p.flash_bytes
+    # The FixedRnn object (static capacity for 3 x 128) sits in .bss, not in a flash image.
+    assert r.sections[".bss"] >= r.sizeof_fixed_rnn > 0
+    assert r.sections[".data"] < 4096
+    assert r.sizeof_fixed_rnn < r.ram_bytes <= p.sram_bytes
+    assert 0 < r.stack_bytes < r.sections[".stack"]
+
+
+def test_json_has_the_issue_keys(two_runs):
+    d = pil.to_json(two_runs[0])
+    for key in ("functions", "bit_exact", "flash_bytes", "ram_bytes", "stack_bytes", "profile"):
+        assert key in d, key
+    assert d["bit_exact"] is True
+    assert d["functions"]["lstm_step_fixed"]["instructions"] > 0
+    assert d["profile"]["name"] == "stm32f7" and d["profile"]["cpi"] == 1.0
+
+
+def test_comparison_detects_a_changed_output(two_runs):
+    # The check itself can fail: flip one output bit and one accumulator in the target's text.
+    g = pil.golden(pil.SMALL)
+    out = two_runs[0].raw_output
+    assert pil.compare([g], out)[0].bit_exact
+    lines = out.splitlines()
+    iy = next(i for i, ln in enumerate(lines) if ln.startswith("PIL y "))
+    head, bits = lines[iy].rsplit(" ", 1)
+    lines_y = [*lines[:iy], f"{head} {int(bits, 16) ^ 1:016x}", *lines[iy + 1:]]
+    bad_y = pil.compare([g], "\n".join(lines_y))[0]
+    assert not bad_y.bit_exact and "step() outputs differ" in bad_y.mismatches[0]
+    ia = next(i for i, ln in enumerate(lines) if ln.startswith("PIL acc "))
+    head, v = lines[ia].rsplit(" ", 1)
+    lines_a = [*lines[:ia], f"{head} {int(v) + 1}", *lines[ia + 1:]]
+    bad_a = pil.compare([g], "\n".join(lines_a))[0]
+    assert not bad_a.bit_exact and "accumulators differ" in bad_a.mismatches[0]
+
+
+def test_missing_toolchain_names_the_debian_package(monkeypatch):
+    monkeypatch.setattr(pil.shutil, "which", lambda _tool: None)
+    with pytest.raises(pil.ToolchainMissingError, match="gcc-arm-none-eabi"):
+        pil.check_toolchain()
