@@ -1,6 +1,6 @@
 """Processor-in-the-loop (issue 10): the fixed-point LSTM step cross-compiled for a Cortex-M7 and
 run on QEMU mps2-an500 gives bit-identical results to the host, with a deterministic instruction
-count (tools/pil.py, docs/pil.md).
+count (ground/pil.py, docs/pil.md).
 
 Only the 2 x 32 case runs here (a few seconds); ``python tools/pil.py`` adds the paper-sized
 3 x 128 network. The Makefile's APT_PACKAGES installs the toolchain, so CI runs these tests;
@@ -9,15 +9,9 @@ elsewhere they skip with a message naming the missing Debian package.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tools"))
-
-import pil  # noqa: E402
+from ground import pil
 
 
 @pytest.fixture(scope="module")
@@ -99,3 +93,20 @@ def test_missing_toolchain_names_the_debian_package(monkeypatch):
     monkeypatch.setattr(pil.shutil, "which", lambda _tool: None)
     with pytest.raises(pil.ToolchainMissingError, match="gcc-arm-none-eabi"):
         pil.check_toolchain()
+
+
+def test_cli_pil_json_has_the_issue_keys(toolchain, tmp_path, capsys):
+    from ground.cli import main
+
+    code = main(["pil", "--small-only", "--build-dir", str(tmp_path), "--json"])
+    out = capsys.readouterr().out
+    assert code == 0
+    import json
+
+    doc = json.loads(out)
+    for key in ("functions", "bit_exact", "flash_bytes", "ram_bytes", "stack_bytes", "profile",
+                "verdicts"):
+        assert key in doc
+    assert doc["bit_exact"] is True
+    assert doc["functions"]["lstm_step_fixed"]["instructions"] > 0
+    assert not any(k.startswith("_") for k in doc)

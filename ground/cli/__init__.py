@@ -12,14 +12,15 @@ import sys
 from collections.abc import Sequence
 
 from flight.errors import InputError
-from ground.cli import plan_cmd, propagate_cmd
+from ground.cli import pil_cmd, plan_cmd, propagate_cmd
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
 
 #: Subcommand modules: each has ``add_parser(subparsers)``, ``run(args) -> dict`` and
-#: ``render(result) -> str``.
-COMMANDS = {"propagate": propagate_cmd, "plan": plan_cmd}
+#: ``render(result) -> str``. Keys of the result that start with ``_`` feed the text view only
+#: and are left out of ``--json``.
+COMMANDS = {"propagate": propagate_cmd, "plan": plan_cmd, "pil": pil_cmd}
 
 
 class OneLineErrorParser(argparse.ArgumentParser):
@@ -50,7 +51,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stderr.write(f"cubecorr {args.command}: error: {err}\n")
         return EXIT_BAD_INPUT
     if args.json:
-        sys.stdout.write(json.dumps(result, allow_nan=False) + "\n")
+        public = {k: v for k, v in result.items() if not k.startswith("_")}
+        sys.stdout.write(json.dumps(public, allow_nan=False) + "\n")
     else:
         sys.stdout.write(module.render(result) + "\n")
     return EXIT_OK

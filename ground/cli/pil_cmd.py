@@ -1,0 +1,47 @@
+"""``cubecorr pil``: processor-in-the-loop timing on an emulated Cortex-M7 (docs/pil.md)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from flight.errors import InputError
+from ground import pil
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "pil",
+        help="cross-build the flight core for Cortex-M7, run it on qemu, count instructions",
+        description="Cross-compiles the fixed-point inference core with arm-none-eabi-gcc, runs "
+        "it on qemu-system-arm -M mps2-an500 with -icount shift=0, checks its outputs "
+        "bit for bit against the host and reports instructions per function, estimated time "
+        "on a CPU profile, and the flash/RAM footprint. Needs a source checkout.",
+    )
+    p.add_argument("--profile", choices=sorted(pil.PROFILES), default="stm32f7",
+                   help="CPU budget profile (default stm32f7)")
+    p.add_argument("--small-only", action="store_true", help="only the 2 x 32 LSTM case")
+    p.add_argument("--build-dir", type=Path, default=pil.ROOT / "build" / "pil",
+                   help="where the generated vectors and the image go")
+    p.add_argument("--timeout", type=float, default=300.0, help="qemu timeout [s]")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def run(args: argparse.Namespace) -> dict:
+    if not pil.TARGET_DIR.is_dir():
+        raise InputError(f"pil needs the source checkout's {pil.TARGET_DIR} (not installed with "
+                         "the package): run it from a clone")
+    if not args.timeout > 0:
+        raise InputError(f"--timeout must be > 0 s (got {args.timeout})")
+    specs = [pil.SMALL] if args.small_only else [pil.SMALL, pil.PAPER]
+    try:
+        result = pil.run_pil(specs, args.build_dir, args.profile, args.timeout)
+    except pil.ToolchainMissingError as err:
+        raise InputError(f"pil: {err}") from err
+    out = pil.to_json(result)
+    out["_table"] = pil.render_table(result)
+    return out
+
+
+def render(out: dict) -> str:
+    return out["_table"]

@@ -1,0 +1,467 @@
+"""Processor-in-the-loop timing of the fixed-point LSTM step on an emulated Cortex-M7 (issue 10).
+
+Method (../shared/DESIGN.md, "Processor-in-the-loop timing"; docs/pil.md):
+
+1. Golden vectors on the host: seeded synthetic networks (``ground.nn_synthetic``), quantised
+   (``ground.quantize``) into int8 flight blobs (``ground.flight_blob``), and a feature sequence;
+   the host's fixed-point results come from ``flight.inference`` (the same C++ core, built for
+   the host).
+2. A generated header ``pil_golden.h`` (blobs and inputs, the doubles as exact hex literals) is
+   written into the build directory, never the source tree.
+3. ``core_cpp/targets/cortex_m7/Makefile`` cross-compiles the flight sources themselves with
+   ``arm-none-eabi-g++ -mcpu=cortex-m7 -mthumb -mfpu=fpv5-d16 -mfloat-abi=hard -O2
+   -ffp-contract=off -fno-exceptions -fno-rtti``.
+4. ``qemu-system-arm -M mps2-an500 -cpu cortex-m7 -icount shift=0`` runs the image; SysTick on
+   the processor clock counts 1 tick per 40 instructions, so instructions = ticks x 40.
+5. The outputs printed by the target (every step's doubles as bit patterns, every head
+   accumulator, CRC-32s of the final h and c) are compared with the host's, exactly.
+
+Usage: python tools/pil.py [--small-only] [--profile stm32f7|stm32h7|zynq7020] [--json]
+       [--build-dir build/pil] [--timeout 120]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import shutil
+import subprocess
+import sys
+import zlib
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+# The PIL builds the flight sources of a source checkout (it is a developer tool).
+ROOT = Path(__file__).resolve().parents[1]
+TARGET_DIR = ROOT / "core_cpp" / "targets" / "cortex_m7"
+INSTRUCTIONS_PER_TICK = 40  # 25 MHz SysTick, 1 ns per instruction with -icount shift=0
+RAM_BASE = 0x20000000
+
+# Tool -> Debian package that provides it (issue 10: a missing toolchain names the package).
+TOOLS: dict[str, str] = {
+    "arm-none-eabi-g++": "gcc-arm-none-eabi",
+    "arm-none-eabi-size": "binutils-arm-none-eabi (pulled in by gcc-arm-none-eabi)",
+    "qemu-system-arm": "qemu-system-arm",
+}
+NEWLIB_SPECS = Path("/usr/lib/arm-none-eabi/newlib/rdimon.specs")
+# C++ headers and libraries for the cross compiler: libstdc++-arm-none-eabi-newlib (+ its -dev),
+# a Recommends of libnewlib-arm-none-eabi, so a default `apt-get install` of the Makefile's
+# three packages brings it; `--no-install-recommends` would not.
+CXX_HEADERS = Path("/usr/include/newlib/c++")
+
+
+@dataclass(frozen=True)
+class CpuProfile:
+    """A CubeSat-class CPU the instruction count is converted for (estimated time = n CPI / f)."""
+
+    name: str
+    core: str
+    clock_hz: float
+    cpi: float  #: assumed cycles per instruction
+    cpi_source: str
+    sram_bytes: int | None
+    flash_bytes: int | None
+
+
+PROFILES: dict[str, CpuProfile] = {
+    "stm32f7": CpuProfile("stm32f7", "Cortex-M7", 216e6, 1.0,
+                          "assumption: single issue, zero-wait flash via ART/ITCM, no stalls "
+                          "(the M7 is dual issue, so CPI < 1 is possible; cache misses raise it)",
+                          512 * 1024, 2 * 1024 * 1024),
+    "stm32h7": CpuProfile("stm32h7", "Cortex-M7", 480e6, 1.0, "assumption, as stm32f7",
+                          1024 * 1024, 2 * 1024 * 1024),
+    "zynq7020": CpuProfile("zynq7020", "Cortex-A9", 667e6, 1.0,
+                           "assumption: the count is for Thumb-2 M7 code, only indicative on A9",
+                           None, None),
+}
+# Issue 10 target for the paper-sized 3 x 128 LSTM step.
+LSTM_STEP_BUDGET_INSTRUCTIONS = 540_000
+
+
+class ToolchainMissingError(RuntimeError):
+    """The cross toolchain or QEMU is not installed; the message names the Debian package."""
+
+
+@dataclass(frozen=True)
+class PilCaseSpec:
+    """A golden case: a seeded synthetic network and its input sequence."""
+
+    name: str
+    cell: str
+    layers: int
+    hidden: int
+    steps: int
+    seed: int
+
+
+SMALL = PilCaseSpec("small_lstm_2x32", "lstm", 2, 32, 20, 7)
+PAPER = PilCaseSpec("paper_lstm_3x128", "lstm", 3, 128, 8, 3)
+
+
+@dataclass
+class GoldenCase:
+    spec: PilCaseSpec
+    blob: bytes
+    xs: np.ndarray  #: (steps, input_size) float64
+    y_bits: np.ndarray  #: (steps, outputs) uint64, host step() outputs
+    acc: np.ndarray  #: (steps, outputs) int32, host step_q() accumulators
+    h_crc: int
+    c_crc: int
+
+
+@dataclass
+class FunctionCount:
+    """SysTick-derived count of one function: per call (mean over reps), min and max."""
+
+    reps: int
+    ticks_total: int
+    ticks_min: int
+    ticks_max: int
+
+    @property
+    def instructions(self) -> int:
+        return round(self.ticks_total * INSTRUCTIONS_PER_TICK / self.reps)
+
+
+@dataclass
+class CaseResult:
+    name: str
+    layers: int
+    hidden: int
+    blob_bytes: int
+    steps: int
+    bit_exact: bool
+    mismatches: list[str]
+    functions: dict[str, FunctionCount]
+
+
+@dataclass
+class PilResult:
+    cases: list[CaseResult]
+    flash_bytes: int
+    ram_bytes: int
+    stack_bytes: int
+    sizeof_fixed_rnn: int
+    global_functions: dict[str, FunctionCount]  #: once per image (the FixedRnn construction)
+    sections: dict[str, int]
+    profile: CpuProfile
+    raw_output: str = field(repr=False, default="")
+
+    @property
+    def bit_exact(self) -> bool:
+        return all(c.bit_exact for c in self.cases)
+
+
+def check_toolchain() -> None:
+    """Raise ToolchainMissingError naming the Debian package of the first missing piece."""
+    for tool, pkg in TOOLS.items():
+        if shutil.which(tool) is None:
+            raise ToolchainMissingError(f"{tool} not found: install the Debian package {pkg}")
+    if not NEWLIB_SPECS.exists():
+        raise ToolchainMissingError(f"{NEWLIB_SPECS} not found: install the Debian package "
+                                    "libnewlib-arm-none-eabi")
+    if not CXX_HEADERS.is_dir():
+        raise ToolchainMissingError(f"{CXX_HEADERS} not found: install the Debian package "
+                                    "libstdc++-arm-none-eabi-newlib")
+
+
+def _crc16(a: np.ndarray) -> int:
+    return zlib.crc32(np.ascontiguousarray(a, dtype="<i2").tobytes())
+
+
+def golden(spec: PilCaseSpec) -> GoldenCase:
+    """Blob, inputs and the host's fixed-point results for one case."""
+    from flight.inference import FixedNetwork, load_network
+    from ground.flight_blob import write_fixed_blob
+    from ground.nn_synthetic import N_FEATURES, N_OUTPUTS, feature_sequences, random_weights
+    from ground.quantize import quantize
+
+    rng = np.random.default_rng(spec.seed)
+    w = random_weights(rng, spec.cell, N_FEATURES, spec.hidden, N_OUTPUTS, spec.layers)
+    blob = write_fixed_blob(quantize(w, feature_sequences(rng, 4, 300)))
+    xs = feature_sequences(rng, 1, spec.steps)[0]
+    net = load_network(blob)
+    assert isinstance(net, FixedNetwork)
+    net.reset()
+    y = np.asarray(net.run(xs), dtype=np.float64)
+    st = net.state()
+    h1, c1 = _crc16(st.h_raw), _crc16(st.c_raw)
+    net.reset()
+    xq = np.stack([net.quantize(x) for x in xs])
+    acc = np.asarray(net.run_quantized(xq), dtype=np.int64)
+    st = net.state()
+    if (_crc16(st.h_raw), _crc16(st.c_raw)) != (h1, c1):
+        raise RuntimeError(f"{spec.name}: host step() and step_q() states differ")
+    return GoldenCase(spec=spec, blob=blob, xs=xs, y_bits=y.view(np.uint64), acc=acc,
+                      h_crc=h1, c_crc=c1)
+
+
+def _c_ident(name: str) -> str:
+    return re.sub(r"\W", "_", name)
+
+
+def write_header(cases: list[GoldenCase], path: Path) -> None:
+    """pil_golden.h: blobs (bytes) and inputs (exact hex-float literals) for the target."""
+    nx = max(c.xs.shape[1] for c in cases)
+    ny = max(c.y_bits.shape[1] for c in cases)
+    out = ["// Generated by tools/pil.py: do not edit, do not commit.", "#pragma once",
+           '#include "pil_case.hpp"', "namespace pil {",
+           f"inline constexpr int kMaxInput = {nx};", f"inline constexpr int kMaxOutput = {ny};"]
+    for c in cases:
+        ident = _c_ident(c.spec.name)
+        out.append(f"alignas(8) const std::uint8_t kBlob_{ident}[{len(c.blob)}] = {{")
+        for k in range(0, len(c.blob), 24):
+            out.append(",".join(str(b) for b in c.blob[k:k + 24]) + ",")
+        out.append("};")
+        out.append(f"const double kXs_{ident}[{c.xs.size}] = {{")
+        out.extend(", ".join(float(v).hex() for v in row) + "," for row in c.xs)
+        out.append("};")
+    out.append(f"inline constexpr int kNumCases = {len(cases)};")
+    out.append("const Case kCases[kNumCases] = {")
+    for c in cases:
+        ident = _c_ident(c.spec.name)
+        out.append(f'  {{"{c.spec.name}", kBlob_{ident}, {len(c.blob)}, {c.xs.shape[0]}, '
+                   f"{c.xs.shape[1]}, {c.y_bits.shape[1]}, kXs_{ident}}},")
+    out.extend(["};", "}  // namespace pil", ""])
+    path.write_text("\n".join(out))
+
+
+def build(cases: list[GoldenCase], build_dir: Path) -> Path:
+    """Write the golden header and cross-compile; returns the ELF image."""
+    build_dir.mkdir(parents=True, exist_ok=True)
+    write_header(cases, build_dir / "pil_golden.h")
+    proc = subprocess.run(["make", "-s", "-C", str(TARGET_DIR), f"BUILD={build_dir.resolve()}",
+                           f"GOLDEN_DIR={build_dir.resolve()}", f"-j{min(8, _ncpu())}"],
+                          capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        raise RuntimeError(f"cross build failed:\n{proc.stdout}\n{proc.stderr}")
+    return build_dir / "pil.elf"
+
+
+def _ncpu() -> int:
+    import os
+
+    return os.cpu_count() or 1
+
+
+def run_qemu(elf: Path, timeout_s: float) -> str:
+    """Run the image; the target's semihosting exit status is QEMU's exit status."""
+    cmd = ["qemu-system-arm", "-M", "mps2-an500", "-cpu", "cortex-m7", "-nographic",
+           "-monitor", "none", "-serial", "none",
+           "-semihosting-config", "enable=on,target=native", "-icount", "shift=0",
+           "-kernel", str(elf)]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s,
+                              check=False)
+    except subprocess.TimeoutExpired as e:
+        raise RuntimeError(f"qemu did not finish within {timeout_s} s") from e
+    if proc.returncode != 0 or "PIL done rc=0" not in proc.stdout:
+        raise RuntimeError(f"target run failed (qemu rc {proc.returncode}):\n"
+                           f"{proc.stdout[-3000:]}\n{proc.stderr[-2000:]}")
+    return proc.stdout
+
+
+def footprint(elf: Path) -> tuple[int, int, dict[str, int]]:
+    """(flash bytes, RAM bytes, section sizes) from ``arm-none-eabi-size -A``.
+
+    Flash: every allocated section below RAM_BASE plus the .data initialisers; RAM: every section
+    at or above RAM_BASE (.data, .bss, the newlib heap reserve and the fixed stack region).
+    """
+    txt = subprocess.run(["arm-none-eabi-size", "-A", str(elf)], capture_output=True, text=True,
+                         check=True).stdout
+    flash = ram = 0
+    sections: dict[str, int] = {}
+    for line in txt.splitlines():
+        parts = line.split()
+        if len(parts) != 3 or not parts[0].startswith(".") or not parts[1].isdigit():
+            continue
+        name, size, addr = parts[0], int(parts[1]), int(parts[2])
+        if addr == 0 and name not in (".isr_vector", ".text"):
+            continue  # debug / comment sections are not loaded
+        sections[name] = size
+        if addr >= RAM_BASE:
+            ram += size
+            if name == ".data":
+                flash += size
+        else:
+            flash += size
+    return flash, ram, sections
+
+
+_Y = re.compile(r"^PIL y (\S+) (\d+) (\d+) ([0-9a-f]{16})$")
+_ACC = re.compile(r"^PIL acc (\S+) (\d+) (\d+) (-?\d+)$")
+_STATE = re.compile(r"^PIL state (\S+) (\S+) h_crc=([0-9a-f]{8}) c_crc=([0-9a-f]{8})$")
+_TIME = re.compile(r"^PIL time (\S+) (\S+) reps=(\d+) ticks_total=(\d+) ticks_min=(\d+) "
+                   r"ticks_max=(\d+)$")
+_STACK = re.compile(r"^PIL stack_bytes=(\d+)$")
+_SIZEOF = re.compile(r"^PIL sizeof_fixed_rnn=(\d+)$")
+
+
+def _int_line(out: str, pat: re.Pattern) -> int:
+    m = next((m for ln in out.splitlines() if (m := pat.match(ln.strip()))), None)
+    return int(m[1]) if m else -1
+
+
+def compare(cases: list[GoldenCase], out: str) -> list[CaseResult]:
+    """Parse the target's lines and compare every printed value with the host's."""
+    lines = out.replace("\r", "").splitlines()
+    results = []
+    for g in cases:
+        name = g.spec.name
+        y = np.full(g.y_bits.shape, -1, dtype=np.int64)
+        y_seen = np.zeros(g.y_bits.shape, dtype=bool)
+        acc = np.zeros(g.acc.shape, dtype=np.int64)
+        acc_seen = np.zeros(g.acc.shape, dtype=bool)
+        states: dict[str, tuple[int, int]] = {}
+        funcs: dict[str, FunctionCount] = {}
+        for ln in lines:
+            if (m := _Y.match(ln)) and m[1] == name:
+                k, o = int(m[2]), int(m[3])
+                y[k, o] = np.int64(np.uint64(int(m[4], 16)).view(np.int64))
+                y_seen[k, o] = True
+            elif (m := _ACC.match(ln)) and m[1] == name:
+                acc[int(m[2]), int(m[3])] = int(m[4])
+                acc_seen[int(m[2]), int(m[3])] = True
+            elif (m := _STATE.match(ln)) and m[1] == name:
+                states[m[2]] = (int(m[3], 16), int(m[4], 16))
+            elif (m := _TIME.match(ln)) and m[1] == name:
+                funcs[m[2]] = FunctionCount(int(m[3]), int(m[4]), int(m[5]), int(m[6]))
+        bad = []
+        if not y_seen.all():
+            bad.append(f"{int((~y_seen).sum())} step() outputs missing")
+        elif not np.array_equal(y, g.y_bits.view(np.int64)):
+            bad.append(f"step() outputs differ at {np.argwhere(y != g.y_bits.view(np.int64))[:5]}")
+        if not acc_seen.all():
+            bad.append(f"{int((~acc_seen).sum())} accumulators missing")
+        elif not np.array_equal(acc, g.acc):
+            bad.append(f"step_q() accumulators differ at {np.argwhere(acc != g.acc)[:5]}")
+        for p in ("step", "step_q"):
+            if states.get(p) != (g.h_crc, g.c_crc):
+                bad.append(f"{p}: state CRC {states.get(p)} != host {(g.h_crc, g.c_crc)}")
+        if "lstm_step_fixed" not in funcs:
+            bad.append("no lstm_step_fixed timing")
+        results.append(CaseResult(name=name, layers=g.spec.layers, hidden=g.spec.hidden,
+                                  blob_bytes=len(g.blob), steps=g.spec.steps,
+                                  bit_exact=not bad, mismatches=bad, functions=funcs))
+    return results
+
+
+def run_pil(specs: list[PilCaseSpec], build_dir: Path, profile: str = "stm32f7",
+            timeout_s: float = 120.0) -> PilResult:
+    check_toolchain()
+    cases = [golden(s) for s in specs]
+    elf = build(cases, build_dir)
+    out = run_qemu(elf, timeout_s)
+    flash, ram, sections = footprint(elf)
+    glob = {m[2]: FunctionCount(int(m[3]), int(m[4]), int(m[5]), int(m[6]))
+            for ln in out.splitlines() if (m := _TIME.match(ln.strip())) and m[1] == "all"}
+    return PilResult(cases=compare(cases, out), flash_bytes=flash, ram_bytes=ram,
+                     stack_bytes=_int_line(out, _STACK),
+                     sizeof_fixed_rnn=_int_line(out, _SIZEOF), global_functions=glob,
+                     sections=sections,
+                     profile=PROFILES[profile], raw_output=out)
+
+
+def _time_us(instructions: float, p: CpuProfile) -> float:
+    return instructions * p.cpi / p.clock_hz * 1e6
+
+
+def to_json(r: PilResult) -> dict:
+    """The issue-10 JSON object. ``functions`` holds the largest (timing) case; every case is
+    under ``cases``."""
+    main = max(r.cases, key=lambda c: c.layers * c.hidden)
+    p = r.profile
+
+    def fn(f: FunctionCount) -> dict:
+        return {"instructions": f.instructions, "instructions_min": f.ticks_min * 40,
+                "instructions_max": f.ticks_max * 40, "reps": f.reps,
+                "est_us": _time_us(f.instructions, p)}
+
+    step = main.functions.get("lstm_step_fixed")
+    paper = main.layers == 3 and main.hidden == 128
+    verdicts = {}
+    if step is not None and paper:
+        verdicts["lstm_step_fixed"] = ("pass" if step.instructions <= LSTM_STEP_BUDGET_INSTRUCTIONS
+                                       else "fail")
+    if p.sram_bytes is not None and p.flash_bytes is not None:
+        verdicts["memory"] = ("pass" if r.ram_bytes <= p.sram_bytes
+                              and r.flash_bytes <= p.flash_bytes else "fail")
+    return {
+        "functions": {k: fn(v) for k, v in main.functions.items() if k != "empty"},
+        "functions_case": main.name,
+        "bit_exact": r.bit_exact,
+        "flash_bytes": r.flash_bytes,
+        "ram_bytes": r.ram_bytes,
+        "stack_bytes": r.stack_bytes,
+        "sizeof_fixed_rnn": r.sizeof_fixed_rnn,
+        "global_functions": {k: fn(v) for k, v in r.global_functions.items()},
+        "sections": r.sections,
+        "profile": asdict(p),
+        "verdicts": verdicts,
+        "lstm_step_budget_instructions": LSTM_STEP_BUDGET_INSTRUCTIONS,
+        "cases": [{"name": c.name, "layers": c.layers, "hidden": c.hidden,
+                   "blob_bytes": c.blob_bytes, "steps": c.steps, "bit_exact": c.bit_exact,
+                   "mismatches": c.mismatches,
+                   "functions": {k: fn(v) for k, v in c.functions.items()}} for c in r.cases],
+    }
+
+
+def render_table(r: PilResult) -> str:
+    """The human-readable PIL report."""
+    out: list[str] = []
+    p = r.profile
+    out.append(f"PIL: qemu mps2-an500 Cortex-M7, -icount shift=0, instructions = SysTick ticks x "
+          f"{INSTRUCTIONS_PER_TICK}")
+    out.append(f"profile {p.name}: {p.core} {p.clock_hz / 1e6:.0f} MHz, CPI {p.cpi:g} "
+               f"({p.cpi_source})")
+    for c in r.cases:
+        out.append(f"\n{c.name}: {c.layers} x {c.hidden} LSTM, blob {c.blob_bytes} B, "
+                   f"{c.steps} steps, bit-exact vs host: {'yes' if c.bit_exact else 'NO'}")
+        for m in c.mismatches:
+            out.append(f"  mismatch: {m}")
+        out.append(f"  {'function':<18}{'reps':>5}{'instr/call':>13}{'min':>11}{'max':>11}"
+              f"{'est. us':>11}")
+        for k, f in c.functions.items():
+            out.append(f"  {k:<18}{f.reps:>5}{f.instructions:>13,}{f.ticks_min * 40:>11,}"
+                  f"{f.ticks_max * 40:>11,}{_time_us(f.instructions, p):>11.1f}")
+    for k, f in r.global_functions.items():
+        out.append(f"\n{k} (once per image): {f.instructions:,} instructions, "
+              f"{_time_us(f.instructions, p):.1f} us")
+    out.append(f"FixedRnn object: {r.sizeof_fixed_rnn:,} B (static, .bss)")
+    stack_region = r.sections.get(".stack", 0)
+    out.append(f"\nflash {r.flash_bytes:,} B, RAM {r.ram_bytes:,} B (incl. {stack_region:,}"
+          f" B stack region, {r.sections.get('.heap', 0):,} B heap reserve), stack high-water "
+          f"{r.stack_bytes:,} B")
+    if p.sram_bytes is not None and p.flash_bytes is not None:
+        fits = r.ram_bytes <= p.sram_bytes and r.flash_bytes <= p.flash_bytes
+        out.append(f"fits {p.name} ({p.sram_bytes // 1024} KB SRAM, "
+                   f"{p.flash_bytes // 1024} KB flash): {'yes' if fits else 'NO'}")
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--small-only", action="store_true", help="only the 2 x 32 case")
+    ap.add_argument("--profile", choices=sorted(PROFILES), default="stm32f7")
+    ap.add_argument("--build-dir", type=Path, default=ROOT / "build" / "pil")
+    ap.add_argument("--timeout", type=float, default=300.0, help="qemu timeout [s]")
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    specs = [SMALL] if a.small_only else [SMALL, PAPER]
+    try:
+        r = run_pil(specs, a.build_dir, a.profile, a.timeout)
+    except ToolchainMissingError as e:
+        print(f"pil: {e}", file=sys.stderr)
+        return 2
+    if a.json:
+        print(json.dumps(to_json(r), indent=2))
+    else:
+        print(render_table(r))
+    return 0 if r.bit_exact else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
