@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -15,6 +16,7 @@ from flight import _core, constants
 from flight.elements import ClassicalElements, classical_to_cartesian
 from ground.force_model import build_force_model
 from ground.propagation import DEFAULT_EPOCH
+from ground.scenario import OrbitSpec, Scenario, scenario_from_dict
 
 
 def dispersion_run(params: dict) -> dict:
@@ -43,5 +45,44 @@ def dispersion_run(params: dict) -> dict:
             "drag_shift_m": float(np.linalg.norm(r - r_free))}
 
 
+def _shift_altitude(sc: Scenario, alt_km: float) -> Scenario:
+    """The scenario with the initial mean altitude set to alt_km and the target moved by the
+    same amount (the target keeps the scenario's offsets relative to the spacecraft)."""
+    da = constants.R_EARTH + alt_km * 1e3 - sc.initial.elements.a
+
+    def moved(spec: OrbitSpec) -> OrbitSpec:
+        m = spec.elements
+        return OrbitSpec(_core.MeanElements(m.a + da, m.ex, m.ey, m.i, m.raan, m.u))
+
+    return replace(sc, initial=moved(sc.initial), target=moved(sc.target))
+
+
+def mission_run(params: dict) -> dict:
+    """One closed-loop mission (ground.simulation.simulate).
+
+    Parameters: ``scenario`` (a scenario document as parsed from TOML, {} for the shipped
+    default's keys), ``controller``, ``seed``, optional ``alpha_deg`` and optional
+    ``alt_min_km``/``alt_max_km``: the initial mean altitude is then drawn uniformly from that
+    range with a generator seeded by (seed, 1), independent of the mission's own streams, and
+    the target keeps its offsets. Returns the figures of merit without the time series.
+    """
+    from ground.simulation import simulate  # the loop imports the CLI helpers; keep it lazy
+
+    sc = scenario_from_dict(params.get("scenario", {}), "<campaign scenario>")
+    seed = int(params["seed"])
+    alt_km = (sc.initial.elements.a - constants.R_EARTH) / 1e3
+    if "alt_min_km" in params:
+        alt_km = float(np.random.default_rng([seed, 1]).uniform(params["alt_min_km"],
+                                                                params["alt_max_km"]))
+        sc = _shift_altitude(sc, alt_km)
+    res = simulate(sc, params["controller"], seed=seed, alpha_deg=params.get("alpha_deg"))
+    out = res.as_dict()
+    out.pop("series")
+    out.pop("wall_s")  # results must be identical wherever the run executes
+    out["alt_km"] = alt_km
+    return out
+
+
 #: Registered run kinds (name -> function).
-RUN_KINDS: dict[str, Callable[[dict], dict]] = {"dispersion": dispersion_run}
+RUN_KINDS: dict[str, Callable[[dict], dict]] = {"dispersion": dispersion_run,
+                                                "mission": mission_run}

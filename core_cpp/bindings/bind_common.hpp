@@ -36,5 +36,6 @@ void bind_environment(pybind11::module_& m);
 void bind_ekf(pybind11::module_& m);
 void bind_propagator(pybind11::module_& m);
 void bind_mean_osc(pybind11::module_& m);
+void bind_fsw(pybind11::module_& m);
 
 }  // namespace cubecorr::bind

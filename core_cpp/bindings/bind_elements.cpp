@@ -96,7 +96,12 @@ void bind_status(py::module_& m) {
       .value("nn_blob_bad_size", Status::kNnBlobBadSize)
       .value("nn_blob_bad_value", Status::kNnBlobBadValue)
       .value("nn_not_loaded", Status::kNnNotLoaded)
-      .value("nn_bad_shape", Status::kNnBadShape);
+      .value("nn_bad_shape", Status::kNnBadShape)
+      .value("fsw_bad_config", Status::kFswBadConfig)
+      .value("fsw_bad_argument", Status::kFswBadArgument)
+      .value("fsw_not_started", Status::kFswNotStarted)
+      .value("fsw_bad_time", Status::kFswBadTime)
+      .value("fsw_gap_too_long", Status::kFswGapTooLong);
   m.def("status_message", &status_message, py::arg("status"));
 }
 

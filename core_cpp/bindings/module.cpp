@@ -20,4 +20,5 @@ PYBIND11_MODULE(_core, m) {
   cubecorr::bind::bind_ekf(m);
   cubecorr::bind::bind_propagator(m);
   cubecorr::bind::bind_mean_osc(m);
+  cubecorr::bind::bind_fsw(m);
 }

@@ -36,6 +36,11 @@ const char* status_message(Status s) {
     case Status::kNnBlobBadValue: return "flight blob values: scales must be finite and > 0, offsets and float weights finite, multipliers in [0, 2^31), shifts in 16..62, |head bias| <= 2^30";
     case Status::kNnNotLoaded: return "network not loaded: load() a valid flight blob before reset() or step()";
     case Status::kNnBadShape: return "network input must have input_size values and the output buffer output_size values (see the blob header)";
+    case Status::kFswBadConfig: return "flight-software configuration: decision_lead_s, max_timing_shift_s, min_replan_window_s, min_replan_interval_s and impulse_pointing_var_rad2 must be finite and >= 0, coast_decision_interval_s finite and > 0; feedback replan_threshold_m > 0, damping_fraction, cap_fraction, cap_abs_mps, deadband_m >= 0; arc_execution_sigma_rad >= 0, gate_reset_count > 0, averaging_interval_s > 0; plus the EKF and planner configuration rules";
+    case Status::kFswBadArgument: return "flight-software call: output pointers must not be null and a corrector must be given";
+    case Status::kFswNotStarted: return "flight-software tick before a successful start() (plan and EKF reset)";
+    case Status::kFswBadTime: return "flight-software tick time must be >= the filter's time (ticks in non-decreasing int64 ns)";
+    case Status::kFswGapTooLong: return "flight-software tick gap too long: at most kFswMaxPredictChunks = 64 EKF predicts of kEkfMaxSubsteps * h_max_s between two ticks";
     case Status::kCount: break;
   }
   return "unknown status";

@@ -12,7 +12,7 @@ import sys
 from collections.abc import Sequence
 
 from flight.errors import InputError
-from ground.cli import pil_cmd, plan_cmd, propagate_cmd
+from ground.cli import montecarlo_cmd, pil_cmd, plan_cmd, propagate_cmd, simulate_cmd
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
@@ -20,7 +20,13 @@ EXIT_BAD_INPUT = 2
 #: Subcommand modules: each has ``add_parser(subparsers)``, ``run(args) -> dict`` and
 #: ``render(result) -> str``. Keys of the result that start with ``_`` feed the text view only
 #: and are left out of ``--json``.
-COMMANDS = {"propagate": propagate_cmd, "plan": plan_cmd, "pil": pil_cmd}
+COMMANDS = {
+    "propagate": propagate_cmd,
+    "plan": plan_cmd,
+    "simulate": simulate_cmd,
+    "montecarlo": montecarlo_cmd,
+    "pil": pil_cmd,
+}
 
 
 class OneLineErrorParser(argparse.ArgumentParser):

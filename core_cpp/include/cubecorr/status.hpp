@@ -41,6 +41,12 @@ enum class Status : std::uint8_t {
   kNnBlobBadValue,    // non-finite or non-positive scale, shift outside 16..62, bias out of range
   kNnNotLoaded,       // reset()/step() before a successful load()
   kNnBadShape,        // input or output length differs from the loaded network's dimensions
+  // Flight-software tick and correctors (fsw_tick.hpp, corrector.hpp)
+  kFswBadConfig,      // tick or corrector configuration field non-finite or out of range
+  kFswBadArgument,    // null output pointer or no corrector
+  kFswNotStarted,     // tick() before a successful start()
+  kFswBadTime,        // tick time earlier than the filter's time
+  kFswGapTooLong,     // more than kFswMaxPredictChunks EKF chunks between two ticks
   kCount
 };
 

@@ -1,0 +1,218 @@
+// Flight-software tick (core_cpp/include/cubecorr/fsw_tick.hpp) and the correctors
+// (corrector.hpp). Calling errors raise InputError; sensor problems are counted, as onboard.
+#include <pybind11/eigen.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+
+#include "bind_common.hpp"
+#include "cubecorr/corrector.hpp"
+#include "cubecorr/fsw_tick.hpp"
+
+namespace py = pybind11;
+
+namespace cubecorr::bind {
+
+namespace {
+
+using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
+using TimeArray = py::array_t<std::int64_t, py::array::c_style | py::array::forcecast>;
+
+}  // namespace
+
+void bind_fsw(py::module_& m) {
+  py::class_<FeedbackConfig>(m, "FeedbackConfig", "feedback corrector settings (corrector.hpp)")
+      .def(py::init<>())
+      .def_readwrite("replan_threshold_m", &FeedbackConfig::replan_threshold_m)
+      .def_readwrite("damping_fraction", &FeedbackConfig::damping_fraction)
+      .def_readwrite("cap_fraction", &FeedbackConfig::cap_fraction)
+      .def_readwrite("cap_abs_mps", &FeedbackConfig::cap_abs_mps)
+      .def_readwrite("deadband_m", &FeedbackConfig::deadband_m);
+
+  py::class_<Corrector>(m, "Corrector", "Low-level corrector interface (decide at each epoch)")
+      .def_property_readonly("name", &Corrector::name);
+  py::class_<OpenLoopCorrector, Corrector>(m, "OpenLoopCorrector", "the plan as is")
+      .def(py::init<>());
+  py::class_<FeedbackCorrector, Corrector>(m, "FeedbackCorrector",
+                                           "linearised-GVE re-targeting plus re-planning")
+      .def(py::init([](const FeedbackConfig& c) {
+             auto f = std::make_unique<FeedbackCorrector>();
+             raise_if_error(f->init(c), "FeedbackCorrector");
+             return f;
+           }),
+           py::arg("config") = FeedbackConfig{})
+      .def_property_readonly("config", &FeedbackCorrector::config);
+
+  m.def(
+      "predicted_end_error_m",
+      [](const MeanElements& est, const MeanElements& planned, double t_rem) {
+        double miss = 0.0;
+        raise_if_error(predicted_end_error_m(est, planned, t_rem, &miss),
+                       "predicted_end_error_m");
+        return miss;
+      },
+      py::arg("estimate"), py::arg("planned"), py::arg("time_remaining_s"),
+      "feedback's end-of-window position error proxy [m] (corrector.hpp)");
+
+  py::class_<FswConfig>(m, "FswConfig", "flight-software tick configuration (fsw_tick.hpp)")
+      .def(py::init<>())
+      .def_readwrite("ekf", &FswConfig::ekf)
+      .def_readwrite("planner", &FswConfig::planner)
+      .def_readwrite("decision_lead_s", &FswConfig::decision_lead_s)
+      .def_readwrite("max_timing_shift_s", &FswConfig::max_timing_shift_s)
+      .def_readwrite("coast_decision_interval_s", &FswConfig::coast_decision_interval_s)
+      .def_readwrite("min_replan_window_s", &FswConfig::min_replan_window_s)
+      .def_readwrite("min_replan_interval_s", &FswConfig::min_replan_interval_s)
+      .def_readwrite("compensate_bias", &FswConfig::compensate_bias)
+      .def_readwrite("impulse_pointing_var_rad2", &FswConfig::impulse_pointing_var_rad2)
+      .def_readwrite("arc_execution_sigma_rad", &FswConfig::arc_execution_sigma_rad)
+      .def_readwrite("gate_reset_count", &FswConfig::gate_reset_count)
+      .def_readwrite("averaging_interval_s", &FswConfig::averaging_interval_s)
+      .def_readwrite("phase_fit_min_span_s", &FswConfig::phase_fit_min_span_s);
+
+  py::class_<ThrustCommand>(m, "ThrustCommand", "one thrust command of the tick")
+      .def(py::init<>())
+      .def_readonly("fire", &ThrustCommand::fire)
+      .def_readonly("impulsive", &ThrustCommand::impulsive)
+      .def_readonly("arc_index", &ThrustCommand::arc_index)
+      .def_readonly("maneuver", &ThrustCommand::maneuver)
+      .def_readonly("t_start_ns", &ThrustCommand::t_start_ns)
+      .def_readonly("duration_s", &ThrustCommand::duration_s)
+      .def_readonly("thrust_n", &ThrustCommand::thrust_n)
+      .def_readonly("dir_rtn", &ThrustCommand::dir_rtn)
+      .def_readonly("dv_rtn_mps", &ThrustCommand::dv_rtn_mps)
+      .def_readonly("dv_correction_rtn_mps", &ThrustCommand::dv_correction_rtn_mps);
+
+  py::class_<FswCounters>(m, "FswCounters", "flight-software telemetry counters")
+      .def_readonly("ticks", &FswCounters::ticks)
+      .def_readonly("ticks_rejected", &FswCounters::ticks_rejected)
+      .def_readonly("fixes_offered", &FswCounters::fixes_offered)
+      .def_readonly("fixes_accepted", &FswCounters::fixes_accepted)
+      .def_readonly("fixes_rejected", &FswCounters::fixes_rejected)
+      .def_readonly("decisions", &FswCounters::decisions)
+      .def_readonly("coast_decisions", &FswCounters::coast_decisions)
+      .def_readonly("corrector_failures", &FswCounters::corrector_failures)
+      .def_readonly("estimate_failures", &FswCounters::estimate_failures)
+      .def_readonly("commands", &FswCounters::commands)
+      .def_readonly("replans", &FswCounters::replans)
+      .def_readonly("replan_failures", &FswCounters::replan_failures)
+      .def_readonly("ekf_reseeds", &FswCounters::ekf_reseeds)
+      .def_readonly("dv_commanded_mps", &FswCounters::dv_commanded_mps)
+      .def_readonly("dv_corrections_mps", &FswCounters::dv_corrections_mps)
+      .def_readonly("last_predicted_miss_m", &FswCounters::last_predicted_miss_m)
+      .def("as_dict", [](const FswCounters& c) {
+        py::dict d;
+        d["ticks"] = c.ticks;
+        d["ticks_rejected"] = c.ticks_rejected;
+        d["fixes_offered"] = c.fixes_offered;
+        d["fixes_accepted"] = c.fixes_accepted;
+        d["fixes_rejected"] = c.fixes_rejected;
+        d["decisions"] = c.decisions;
+        d["coast_decisions"] = c.coast_decisions;
+        d["corrector_failures"] = c.corrector_failures;
+        d["estimate_failures"] = c.estimate_failures;
+        d["commands"] = c.commands;
+        d["replans"] = c.replans;
+        d["replan_failures"] = c.replan_failures;
+        d["ekf_reseeds"] = c.ekf_reseeds;
+        d["dv_commanded_mps"] = c.dv_commanded_mps;
+        d["dv_corrections_mps"] = c.dv_corrections_mps;
+        d["last_predicted_miss_m"] = c.last_predicted_miss_m;
+        return d;
+      });
+
+  py::class_<FlightSoftware>(m, "FlightSoftware",
+                             "The flight-software tick: FlightSoftware(config, corrector), "
+                             "start(request, x0, P0, t0_ns), then tick(t_ns, fix) at every fix "
+                             "and at next_event_ns")
+      .def(py::init([](const FswConfig& cfg, Corrector& c) {
+             auto f = std::make_unique<FlightSoftware>();
+             raise_if_error(f->init(cfg, &c), "FlightSoftware");
+             return f;
+           }),
+           py::arg("config"), py::arg("corrector"), py::keep_alive<1, 3>())
+      .def(
+          "start",
+          [](FlightSoftware& f, const PlanRequest& req, const EkfVec& x0, const EkfMat& p0,
+             std::int64_t t0_ns) { raise_if_error(f.start(req, x0, p0, t0_ns),
+                                                  "FlightSoftware.start"); },
+          py::arg("request"), py::arg("x0"), py::arg("P0"), py::arg("t0_ns") = 0)
+      .def(
+          "tick",
+          [](FlightSoftware& f, std::int64_t t_ns, std::optional<Vec3> r,
+             std::optional<Vec3> v) {
+            ThrustCommand cmd;
+            Status s = Status::kOk;
+            if (r.has_value() != v.has_value()) {
+              throw InputError("FlightSoftware.tick: give both r_eci and v_eci or neither");
+            }
+            if (r.has_value()) {
+              const GnssMeasurement fix{t_ns, *r, *v};
+              s = f.tick(t_ns, &fix, &cmd);
+            } else {
+              s = f.tick(t_ns, nullptr, &cmd);
+            }
+            raise_if_error(s, "FlightSoftware.tick");
+            return cmd;
+          },
+          py::arg("t_ns"), py::arg("r_eci") = py::none(), py::arg("v_eci") = py::none(),
+          "one tick with an optional GNSS fix; returns the ThrustCommand (fire may be False)")
+      .def(
+          "run_fixes",
+          [](FlightSoftware& f, const TimeArray& t, const Array& z) {
+            if (t.ndim() != 1 || z.ndim() != 2 || z.shape(1) != 6 || z.shape(0) != t.shape(0)) {
+              throw InputError("FlightSoftware.run_fixes: t_ns must be (N,) int64 and "
+                               "fixes (N, 6) [r, v]");
+            }
+            const auto tt = t.unchecked<1>();
+            const auto zz = z.unchecked<2>();
+            py::ssize_t k = 0;
+            Status s = Status::kOk;
+            {
+              py::gil_scoped_release release;
+              for (; k < t.shape(0); ++k) {
+                if (tt(k) >= f.next_event_ns()) break;  // the caller serves the event first
+                const GnssMeasurement fix{tt(k), Vec3(zz(k, 0), zz(k, 1), zz(k, 2)),
+                                          Vec3(zz(k, 3), zz(k, 4), zz(k, 5))};
+                ThrustCommand cmd;
+                s = f.tick(tt(k), &fix, &cmd);
+                if (!ok(s)) break;
+              }
+            }
+            raise_if_error(s, "FlightSoftware.run_fixes");
+            return k;
+          },
+          py::arg("t_ns"), py::arg("fixes"),
+          "tick every fix before next_event_ns (no command can fire there); returns the count")
+      .def("next_event_ns", &FlightSoftware::next_event_ns)
+      .def_property_readonly("ekf", &FlightSoftware::ekf, py::return_value_policy::reference_internal)
+      .def_property_readonly("plan", &FlightSoftware::plan,
+                             py::return_value_policy::reference_internal)
+      .def_property_readonly("initial_plan", &FlightSoftware::initial_plan,
+                             py::return_value_policy::reference_internal)
+      .def_property_readonly("plan_offset_ns", &FlightSoftware::plan_offset_ns)
+      .def_property_readonly("window_end_ns", &FlightSoftware::window_end_ns)
+      .def_property_readonly("next_arc", &FlightSoftware::next_arc)
+      .def_property_readonly("mass_kg", &FlightSoftware::mass_kg)
+      .def_property_readonly("counters", &FlightSoftware::counters)
+      .def("estimate_drift",
+           [](const FlightSoftware& f) {
+             MeanElements me;
+             raise_if_error(f.estimate_drift(&me), "FlightSoftware.estimate_drift");
+             return me;
+           })
+      .def(
+          "target_drift_at",
+          [](const FlightSoftware& f, std::int64_t t_ns) {
+            MeanElements me;
+            raise_if_error(f.target_drift_at(t_ns, &me), "FlightSoftware.target_drift_at");
+            return me;
+          },
+          py::arg("t_ns"));
+}
+
+}  // namespace cubecorr::bind

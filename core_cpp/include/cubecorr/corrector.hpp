@@ -1,0 +1,124 @@
+// Low-level correctors of the flight-software tick (fsw_tick.hpp): the interface the tick asks
+// at each decision epoch, and the classical correctors `open-loop` and `feedback`.
+// Method and figures: docs/closed-loop.md.
+//
+// A corrector sees only what is available onboard (shared/DESIGN.md "Correction layer"): the
+// EKF estimate as drift-consistent mean elements (planner.hpp plan_drift_elements), the plan's
+// own model at the same time (propagate_plan), the next arc, the pointing-bias estimate and
+// the mass. It answers with an Adjustment: a dv correction in RTN for the next arc, a timing
+// shift, and optionally a request to re-plan the rest of the sequence. The interface is a pure
+// virtual class so that the learned correctors (lstm, gru: a fixed-point network behind the
+// same decide()) plug in without changes to the tick.
+//
+// Flight discipline: no heap, no exceptions, no recursion, fixed loop bounds.
+#pragma once
+
+#include <cstdint>
+
+#include "cubecorr/elements.hpp"
+#include "cubecorr/planner.hpp"
+#include "cubecorr/status.hpp"
+#include "cubecorr/types.hpp"
+
+namespace cubecorr {
+
+using CorrVec2 = Eigen::Matrix<double, 2, 1>;
+
+// What the tick hands the corrector at a decision epoch.
+struct DecisionInput {
+  std::int64_t t_ns{0};          // decision time [ns since the scenario epoch]
+  double t_plan_s{0.0};          // the same time in the current plan's clock [s]
+  double time_to_window_end_s{0.0};
+  bool before_arc{false};        // true: decision before plan->arcs[arc_index]; false: coast
+  bool replan_allowed{false};    // at a manoeuvre boundary with enough window left
+  int arc_index{-1};             // next arc of the plan (-1: none left)
+  const Plan* plan{nullptr};     // the plan being flown (never null when the tick calls)
+  MeanElements estimate{};       // EKF estimate, drift-consistent mean elements (planner form)
+  MeanElements planned{};        // the plan's own model at t_plan_s (propagate_plan)
+  CorrVec2 bias_rad{CorrVec2::Zero()};        // EKF pointing-bias estimate (b1, b2) [rad]
+  CorrVec2 bias_sigma_rad{CorrVec2::Zero()};  // its 1 sigma [rad]
+  double mass_kg{0.0};           // onboard mass estimate [kg]
+  Vec3 last_cmd_dv_rtn_mps{Vec3::Zero()};     // dv of the last commanded arc [m/s]
+};
+
+// The corrector's answer.
+struct Adjustment {
+  Vec3 dv_correction_rtn_mps{Vec3::Zero()};  // added to the next arc's planned dv [m/s]
+  double timing_shift_s{0.0};                // added to the next arc's start [s] (clamped)
+  bool request_replan{false};                // re-plan the rest (honoured only if allowed)
+  double predicted_miss_m{0.0};              // the corrector's own end-of-window error proxy
+};
+
+class Corrector {
+ public:
+  virtual ~Corrector() = default;
+  // Must not allocate, throw or block. A non-ok Status makes the tick fly the plan unchanged
+  // for this decision (counted in FswCounters::corrector_failures).
+  virtual Status decide(const DecisionInput& in, Adjustment* out) noexcept = 0;
+  virtual const char* name() const noexcept = 0;
+};
+
+// `open-loop`: the plan as is (the paper's Fig. 2 baseline).
+class OpenLoopCorrector final : public Corrector {
+ public:
+  Status decide(const DecisionInput& in, Adjustment* out) noexcept override;
+  const char* name() const noexcept override { return "open-loop"; }
+};
+
+struct FeedbackConfig {
+  // Re-plan when the predicted end-of-window position error (below) exceeds this [m]. 500 m:
+  // half the 1 km requirement of the Closed-loop issue; the zero-error plan itself ends 341 m
+  // from the slot in the J2-J6 truth (docs/planner.md), so a lower threshold would re-plan
+  // on model error alone.
+  double replan_threshold_m{500.0};
+  // Damping of the re-targeting least squares, as a fraction of the typical gain 2a/v of a
+  // tangential dv on a (~1900 s at 750 km): directions whose gain is below ~5 % of that are
+  // not pushed (e.g. i from a tangential arc at u = pi/2). Dimensionless.
+  double damping_fraction{0.05};
+  // Largest correction: cap_fraction |dv_arc| + cap_abs_mps. Keeps a bad estimate from
+  // commanding more than twice an arc's planned dv (the plan's arcs are at most 2 x 15 deg).
+  double cap_fraction{1.0};
+  double cap_abs_mps{0.1};
+  // Dead band [m] on each re-targeted error (a, and i as a di): below it the arc flies as
+  // planned. Off by default: 10 m was measured no better (docs/closed-loop.md).
+  double deadband_m{0.0};
+};
+
+// `feedback`: linearised-GVE re-targeting of the next waypoint from the EKF's mean elements,
+// and a re-plan request when the predicted end-of-window error grows past the threshold.
+//   * Before an arc: the error d = estimate - planned in (a, i) is carried to the arc's end
+//     (it does not change under the secular model) and cancelled there by a dv correction
+//     dv = -B^T (B B^T + lambda I)^-1 W d, with B the a and i rows of gve_control_matrix at the
+//     plan's osculating state at the arc centre (Schaub & Junkins §12.7, quasi-nonsingular
+//     form of gve.hpp), W = diag(1, a) to express both rows in metres, and the damping lambda.
+//     RAAN and u are not targeted by the arc (normal arcs at the nodes cannot move RAAN; u
+//     is moved only through a), nor is the e-vector (the plan's Kozai e-vector turns while a
+//     J3-frozen one does not: docs/planner.md), so targeting it would fight a model error.
+//   * Everywhere: the predicted end-of-window error. With the secular partials of the Kozai
+//     rates (j2_secular.hpp) by central differences,
+//       du_end   = du   + (du_dot/da da + du_dot/di di) T_rem
+//       dRA_end  = dRA  + (dRA_dot/da da + dRA_dot/di di) T_rem
+//       miss     = a sqrt((du_end + cos i dRA_end)^2 + (sin i dRA_end)^2)
+//     where du compares the *true* argument of latitude reconstructed from each element set,
+//     u_true ~ u_mean + 2 (ex sin u - ey cos u) (equation of the centre, first order in e), so
+//     that the e-vector model difference does not read as a phase error.
+class FeedbackCorrector final : public Corrector {
+ public:
+  Status init(const FeedbackConfig& cfg) noexcept;
+  Status decide(const DecisionInput& in, Adjustment* out) noexcept override;
+  const char* name() const noexcept override { return "feedback"; }
+  const FeedbackConfig& config() const noexcept { return cfg_; }
+
+ private:
+  FeedbackConfig cfg_{};
+};
+
+// The end-of-window error proxy of FeedbackCorrector (exposed for tests and telemetry).
+Status predicted_end_error_m(const MeanElements& estimate, const MeanElements& planned,
+                             double time_remaining_s, double* miss_m) noexcept;
+
+// The a and i rows of the control matrix (per unit dv [m/s]) at the plan's state at t_plan_s,
+// scaled to metres: row 0 da [m], row 1 a di [m].
+Status retarget_gain(const Plan& plan, double t_plan_s, Eigen::Matrix<double, 2, 3>* g) noexcept;
+
+}  // namespace cubecorr

@@ -1,0 +1,218 @@
+// The flight-software tick: GNSS -> EKF -> corrector -> thrust command. The same code runs in
+// the pybind11 module (ground simulation loop, ground/simulation.py) and, later, in the
+// standalone HIL process. Method, figures of merit and measurements: docs/closed-loop.md.
+//
+// Lifecycle. init(config, corrector) validates and stores everything (the EKF, the planner and
+// two Plan buffers live inside the object: about 100 kB, no heap). start(request, x0, P0, t0)
+// plans the J2 sequence with the flight planner (planner.hpp) and resets the EKF. Then tick(t,
+// fix, &cmd) at every GNSS fix and at every time next_event_ns() announces.
+//
+// One tick at t_ns (int64 ns since the scenario epoch, non-decreasing):
+//   1. EKF predict to t_ns with the commanded thrust held over the part of the interval where
+//      the last commanded arc is on (split at the arc's end), in chunks of at most
+//      kEkfMaxSubsteps * h_max (at most kFswMaxPredictChunks chunks: a longer gap is refused).
+//      At an arc's end P_vv grows by (arc_execution_sigma_rad |dv|)^2 I3 (execution error).
+//   2. The optional GNSS fix -> Ekf::update_gnss (accepted, gated or rejected: counted). After
+//      gate_reset_count consecutive gated fixes the EKF is re-seeded from the fix. While
+//      coasting, every averaging_interval_s the a and phase errors against the plan's model
+//      are sampled (coast average of a; phase-slope fit of a over >= phase_fit_min_span_s).
+//   3. At a decision epoch -- decision_lead_s before every planned arc, and every
+//      coast_decision_interval_s while coasting between manoeuvres -- the corrector's
+//      decide() gets the estimate (plan_drift_elements of the EKF's mean elements), the plan's
+//      own model at t, the next arc, the bias estimate and the mass. Its Adjustment adds a dv
+//      correction to the next arc, shifts its start (clamped to [-decision_lead_s,
+//      max_timing_shift_s]), or requests a re-plan: the flight planner re-plans the rest of the
+//      sequence from the estimate to the target slot (the original plan's drift-consistent
+//      target, Kozai-propagated to t) over the rest of the window. Re-plans are allowed only at
+//      coast decisions (never between two arcs of one manoeuvre, so tangential pairs stay whole),
+//      at most kFswMaxReplans times, at least min_replan_interval_s apart, and only with
+//      min_replan_window_s or more left.
+//   4. At the (shifted) start of the next arc: a ThrustCommand. Finite: direction, thrust and
+//      the duration that gives the commanded dv under mass depletion (Tsiolkovsky,
+//      m1 = m0 exp(-dv / (Isp g0)), D = (m0 - m1) / mdot). With compensate_bias the direction is
+//      pre-rotated so that the EKF's model of the achieved direction, ekf_thrust_rtn(cmd, b),
+//      equals the desired one (kFswBiasIter fixed-point steps). Impulsive: the dv vector
+//      itself; the EKF's velocity is stepped by the expected achieved dv (re-seeded with
+//      Ekf::reset, same covariance plus the command's execution variance).
+//
+// Flight discipline: no heap after init(), no exceptions, no recursion, every loop bounded by a
+// named constant, every failure a Status plus a telemetry counter.
+#pragma once
+
+#include <cstdint>
+
+#include "cubecorr/corrector.hpp"
+#include "cubecorr/ekf.hpp"
+#include "cubecorr/elements.hpp"
+#include "cubecorr/planner.hpp"
+#include "cubecorr/status.hpp"
+#include "cubecorr/types.hpp"
+
+namespace cubecorr {
+
+inline constexpr int kFswMaxPredictChunks = 64;  // 64 x 2560 s = 1.9 days without a tick
+inline constexpr int kFswMaxReplans = 16;        // re-plans per start()
+inline constexpr int kFswBiasIter = 4;           // bias pre-rotation: error ~ b^(n+1), b << 1
+inline constexpr int kFswTargetIter = 4;         // first-order target a from its drift a
+inline constexpr std::int64_t kNsPerS = 1000000000;
+// Fewest samples of the coast-averaged a error before a decision uses the average (10 x 60 s).
+inline constexpr int kFswMinAvgSamples = 10;
+
+struct FswConfig {
+  EkfConfig ekf{};
+  PlannerConfig planner{};
+  double decision_lead_s{10.0};            // decision this long before each arc [s], >= 0
+  double max_timing_shift_s{300.0};        // largest forward shift of an arc start [s], >= 0
+  double coast_decision_interval_s{43200.0};  // coast decision rate [s] (0.5 day), > 0
+  double min_replan_window_s{3.0 * 86400.0};  // no re-plan with less window left [s]
+  // Least time between two re-plans [s] (>= 0). 0 by default: spreading 14 re-plans 2 days
+  // apart was measured worse (late re-plans act on a noisy a estimate with little window left;
+  // docs/closed-loop.md).
+  double min_replan_interval_s{0.0};
+  bool compensate_bias{true};              // feed the EKF's pointing bias into the command
+  // Pointing-bias covariance added at each impulsive command, per axis [rad^2]: the per-arc
+  // execution error the EKF cannot predict. (1 deg)^2 by default.
+  double impulse_pointing_var_rad2{(kPi / 180.0) * (kPi / 180.0)};
+  // Execution error of a finite arc the EKF cannot predict, 1 sigma per axis as a fraction of
+  // the arc's |dv| [rad]: added to P_vv at the arc's end ((sigma |dv|)^2 I3). It is the
+  // thruster's pointing accuracy (the paper's alpha, a spec the onboard software knows).
+  double arc_execution_sigma_rad{kPi / 180.0};
+  // Consecutive NIS-gated fixes after which the EKF is re-seeded from the fix (r, v from the
+  // fix with the GNSS variances; bias and drag blocks kept): a filter that lost lock after an
+  // unexpected burn error would otherwise gate every later fix. 30 fixes = 5 min at 10 s.
+  int gate_reset_count{30};
+  // The semi-major axis error the decisions use is averaged over the coast since the last arc:
+  // one sample every averaging_interval_s [s] (> 0). An instantaneous EKF estimate carries
+  // ~1 cm/s of velocity noise, i.e. ~12 m of drift a, i.e. ~40 km of phase after 25 days
+  // (measured with the EKF defaults in the J2-J6 truth; docs/closed-loop.md).
+  double averaging_interval_s{60.0};
+  // Over a coast at least this long [s] the a error is taken instead from a straight-line fit
+  // of the phase error: d(theta)/dt = (d u_dot / d a) da. Positions are measured far better
+  // than velocities (5 m fixes: 7e-7 rad of phase each), so over 3 orbits the slope pins da to
+  // centimetres where the averaged energy leaves metres. 3 orbits (~18 000 s) average the
+  // orbital-period terms of the first-order mean u.
+  double phase_fit_min_span_s{18000.0};
+};
+
+// One thrust command. Finite: fire for duration_s from t_start_ns along dir_rtn at thrust_n.
+// Impulsive: add dv_rtn_mps at t_start_ns (duration_s = 0).
+struct ThrustCommand {
+  bool fire{false};
+  bool impulsive{false};
+  int arc_index{-1};                  // index in the plan flown at the time
+  int maneuver{-1};                   // 0..3 = M1..M4
+  std::int64_t t_start_ns{0};
+  double duration_s{0.0};             // [s]
+  double thrust_n{0.0};               // [N]
+  Vec3 dir_rtn{Vec3::Zero()};         // unit commanded direction (bias-compensated)
+  Vec3 dv_rtn_mps{Vec3::Zero()};      // desired achieved dv (plan + correction) [m/s]
+  Vec3 dv_correction_rtn_mps{Vec3::Zero()};  // the corrector's part of it [m/s]
+};
+
+// Telemetry counters since start().
+struct FswCounters {
+  std::uint32_t ticks{0};
+  std::uint32_t ticks_rejected{0};       // bad time, gap too long or EKF predict refused
+  std::uint32_t fixes_offered{0};
+  std::uint32_t fixes_accepted{0};
+  std::uint32_t fixes_rejected{0};       // gated, non-finite, bad time or numerical
+  std::uint32_t decisions{0};            // before-arc and coast decisions
+  std::uint32_t coast_decisions{0};
+  std::uint32_t corrector_failures{0};   // decide() returned non-ok: plan flown unchanged
+  std::uint32_t estimate_failures{0};    // EKF mean elements / drift conversion failed
+  std::uint32_t commands{0};             // arcs commanded
+  std::uint32_t replans{0};
+  std::uint32_t replan_failures{0};      // the planner refused: the old plan is kept
+  std::uint32_t ekf_reseeds{0};          // EKF re-seeded from a fix after gate_reset_count
+  double dv_commanded_mps{0.0};          // sum of |dv| commanded
+  double dv_corrections_mps{0.0};        // sum of |dv correction|
+  double last_predicted_miss_m{0.0};     // the corrector's proxy at the last decision
+};
+
+class FlightSoftware {
+ public:
+  // Validates the configuration (EKF, planner, timing fields finite and in range) and keeps a
+  // non-owning pointer to the corrector, which must outlive this object.
+  Status init(const FswConfig& cfg, Corrector* corrector) noexcept;
+
+  // Plan the J2 sequence for req (times relative to t0_ns) and reset the EKF to (x0, P0).
+  Status start(const PlanRequest& req, const EkfVec& x0, const EkfMat& P0,
+               std::int64_t t0_ns) noexcept;
+
+  // One tick (see the header comment). fix may be null. cmd is always written (fire = false
+  // when no arc starts now). A refused tick leaves the filter and the schedule as they were.
+  Status tick(std::int64_t t_ns, const GnssMeasurement* fix, ThrustCommand* cmd) noexcept;
+
+  // The next time at which the tick must run even without a fix: the next decision epoch or
+  // arc start, or the window end, and never more than kFswMaxPredictChunks - 1 EKF chunks
+  // ahead; INT64_MAX after the window end.
+  std::int64_t next_event_ns() const noexcept;
+
+  const Ekf& ekf() const noexcept { return ekf_; }
+  const Plan& plan() const noexcept { return plan_; }       // the plan being flown
+  const Plan& initial_plan() const noexcept { return first_plan_; }
+  std::int64_t plan_offset_ns() const noexcept { return plan_offset_ns_; }
+  std::int64_t window_end_ns() const noexcept { return window_end_ns_; }
+  int next_arc() const noexcept { return next_arc_; }
+  double mass_kg() const noexcept { return mass_kg_; }
+  const FswCounters& counters() const noexcept { return counters_; }
+  bool started() const noexcept { return started_; }
+  // The estimate as the planner's drift-consistent mean elements (kOk or the conversion's).
+  Status estimate_drift(MeanElements* out) const noexcept;
+  // The target slot's planner-model mean elements at t (drift-consistent a).
+  Status target_drift_at(std::int64_t t_ns, MeanElements* out) const noexcept;
+
+ private:
+  Status predict_to(std::int64_t t_ns) noexcept;
+  void after_fix(const GnssMeasurement& fix) noexcept;
+  void inflate_velocity(double var_m2s2) noexcept;
+  void reset_average() noexcept;
+  // The a error [m] the decisions use: the phase-fit value over a long coast, else the
+  // averaged energy value; false when there are too few samples for either.
+  bool coast_a_error(const MeanElements& planned, double* da_m) const noexcept;
+  void decide(std::int64_t t_ns, bool before_arc) noexcept;
+  Status replan(std::int64_t t_ns) noexcept;
+  Status issue(std::int64_t t_ns, ThrustCommand* cmd) noexcept;
+  double arc_start_s_plan(int k) const noexcept;
+  std::int64_t chunk_ns() const noexcept;
+  std::int64_t plan_to_ns(double t_plan_s) const noexcept;
+
+  FswConfig cfg_{};
+  Corrector* corrector_{nullptr};
+  bool configured_{false};
+  bool started_{false};
+  Ekf ekf_{};
+  Planner planner_{};
+  Plan plan_{};          // the plan being flown
+  Plan first_plan_{};    // the plan of start() (target reference, dv planned)
+  Plan scratch_{};       // re-plan buffer (a failed plan leaves plan_ untouched)
+  PlanRequest request_{};
+  std::int64_t t0_ns_{0};
+  std::int64_t plan_offset_ns_{0};
+  std::int64_t window_end_ns_{0};
+  int next_arc_{0};
+  bool decided_{false};                 // decision taken for next_arc_
+  std::int64_t arc_start_ns_{0};        // scheduled start of next_arc_ (after the decision)
+  Vec3 pending_correction_{Vec3::Zero()};
+  std::int64_t next_coast_ns_{0};
+  int replans_{0};
+  std::int64_t last_replan_ns_{0};
+  int last_maneuver_{-1};               // manoeuvre of the last flown arc
+  // The arc in flight (finite mode): EKF thrust command held over [start, end).
+  bool arc_on_{false};
+  std::int64_t arc_end_ns_{0};
+  Vec3 arc_accel_rtn_{Vec3::Zero()};    // commanded acceleration [m/s^2], RTN
+  double mass_kg_{0.0};
+  Vec3 last_cmd_dv_{Vec3::Zero()};
+  double arc_dv_norm_{0.0};             // |dv| of the arc in flight [m/s]
+  int gated_run_{0};                    // consecutive gated fixes
+  double avg_da_sum_{0.0};              // coast average of (estimate - plan) drift a [m]
+  int avg_n_{0};
+  // Least-squares line through the phase error theta(t) over the coast (t from fit_t0_ns_).
+  std::int64_t fit_t0_ns_{0};
+  double fit_st_{0.0}, fit_stt_{0.0}, fit_sy_{0.0}, fit_sty_{0.0}, fit_span_s_{0.0};
+  std::int64_t next_avg_ns_{0};
+  FswCounters counters_{};
+};
+
+}  // namespace cubecorr

@@ -1,0 +1,483 @@
+// The flight-software tick (fsw_tick.hpp; method in docs/closed-loop.md).
+#include "cubecorr/fsw_tick.hpp"
+
+#include <cmath>
+#include <limits>
+
+#include "cubecorr/j2_secular.hpp"
+
+namespace cubecorr {
+
+namespace {
+
+constexpr std::int64_t kNever = std::numeric_limits<std::int64_t>::max();
+
+bool finite_nonneg(const double x) { return std::isfinite(x) && x >= 0.0; }
+
+std::int64_t seconds_to_ns(const double s) {
+  return static_cast<std::int64_t>(std::llround(s * static_cast<double>(kNsPerS)));
+}
+
+double ns_to_seconds(const std::int64_t ns) {
+  return static_cast<double>(ns) / static_cast<double>(kNsPerS);
+}
+
+// Columns R, T, N of the RTN frame of (r, v) (R = r/|r|, N = r x v / |r x v|).
+Mat3 rtn_basis(const Vec3& r, const Vec3& v) {
+  const Vec3 rr = r.normalized();
+  const Vec3 nn = r.cross(v).normalized();
+  Mat3 m;
+  m.col(0) = rr;
+  m.col(1) = nn.cross(rr);
+  m.col(2) = nn;
+  return m;
+}
+
+}  // namespace
+
+Status FlightSoftware::init(const FswConfig& cfg, Corrector* const corrector) noexcept {
+  configured_ = false;
+  started_ = false;
+  if (corrector == nullptr) return Status::kFswBadArgument;
+  const bool good = finite_nonneg(cfg.decision_lead_s) && finite_nonneg(cfg.max_timing_shift_s) &&
+                    std::isfinite(cfg.coast_decision_interval_s) &&
+                    cfg.coast_decision_interval_s > 0.0 && finite_nonneg(cfg.min_replan_window_s) &&
+                    finite_nonneg(cfg.impulse_pointing_var_rad2) &&
+                    finite_nonneg(cfg.arc_execution_sigma_rad) && cfg.gate_reset_count > 0 &&
+                    std::isfinite(cfg.averaging_interval_s) && cfg.averaging_interval_s > 0.0 &&
+                    finite_nonneg(cfg.phase_fit_min_span_s);
+  if (!good) return Status::kFswBadConfig;
+  Status s = check_ekf_config(cfg.ekf);
+  if (!ok(s)) return s;
+  s = ekf_.init(cfg.ekf);
+  if (!ok(s)) return s;
+  s = planner_.init(cfg.planner);
+  if (!ok(s)) return s;
+  cfg_ = cfg;
+  corrector_ = corrector;
+  configured_ = true;
+  return Status::kOk;
+}
+
+Status FlightSoftware::start(const PlanRequest& req, const EkfVec& x0, const EkfMat& P0,
+                             const std::int64_t t0_ns) noexcept {
+  if (!configured_) return Status::kFswNotStarted;
+  started_ = false;
+  Status s = planner_.init(cfg_.planner);  // the configured wet mass (a re-plan changes it)
+  if (!ok(s)) return s;
+  s = planner_.plan(req, &scratch_);
+  if (!ok(s)) return s;
+  s = ekf_.reset(x0, P0, t0_ns);
+  if (!ok(s)) return s;
+  plan_ = scratch_;
+  first_plan_ = scratch_;
+  request_ = req;
+  t0_ns_ = t0_ns;
+  plan_offset_ns_ = t0_ns;
+  window_end_ns_ = t0_ns + seconds_to_ns(req.window_s);
+  next_arc_ = 0;
+  decided_ = false;
+  arc_start_ns_ = 0;
+  pending_correction_ = Vec3::Zero();
+  next_coast_ns_ = t0_ns + seconds_to_ns(cfg_.coast_decision_interval_s);
+  replans_ = 0;
+  last_replan_ns_ = t0_ns;
+  last_maneuver_ = -1;
+  arc_on_ = false;
+  arc_end_ns_ = 0;
+  arc_accel_rtn_ = Vec3::Zero();
+  mass_kg_ = cfg_.planner.mass_kg;
+  last_cmd_dv_ = Vec3::Zero();
+  arc_dv_norm_ = 0.0;
+  gated_run_ = 0;
+  reset_average();
+  counters_ = FswCounters{};
+  started_ = true;
+  return Status::kOk;
+}
+
+double FlightSoftware::arc_start_s_plan(const int k) const noexcept {
+  return plan_.arcs[static_cast<std::size_t>(k)].t_start_s;
+}
+
+std::int64_t FlightSoftware::plan_to_ns(const double t_plan_s) const noexcept {
+  return plan_offset_ns_ + seconds_to_ns(t_plan_s);
+}
+
+std::int64_t FlightSoftware::chunk_ns() const noexcept {
+  // kEkfMaxSubsteps RK4 steps, shortened by 0.1 % so that the filter's ceil(dt / h_max)
+  // never rounds up to kEkfMaxSubsteps + 1.
+  return seconds_to_ns(0.999 * static_cast<double>(kEkfMaxSubsteps) * cfg_.ekf.h_max_s);
+}
+
+std::int64_t FlightSoftware::next_event_ns() const noexcept {
+  if (!started_) return kNever;
+  std::int64_t t = kNever;
+  if (next_arc_ < plan_.n_arcs) {
+    if (decided_) {
+      t = arc_on_ && arc_end_ns_ > arc_start_ns_ ? arc_end_ns_ : arc_start_ns_;
+    } else {
+      t = plan_to_ns(arc_start_s_plan(next_arc_)) - seconds_to_ns(cfg_.decision_lead_s);
+    }
+  }
+  if (next_coast_ns_ < window_end_ns_ && next_coast_ns_ < t) t = next_coast_ns_;
+  if (ekf_.time_ns() < window_end_ns_ && window_end_ns_ < t) t = window_end_ns_;
+  // No longer than the EKF chunk budget ahead, so that an event-only caller never meets
+  // kFswGapTooLong.
+  if (t != kNever) {
+    const std::int64_t horizon = ekf_.time_ns() + (kFswMaxPredictChunks - 1) * chunk_ns();
+    if (horizon < t) t = horizon;
+  }
+  // Never in the filter's past: a late tick is served now.
+  if (t != kNever && t < ekf_.time_ns()) t = ekf_.time_ns();
+  return t;
+}
+
+Status FlightSoftware::predict_to(const std::int64_t t_ns) noexcept {
+  const std::int64_t t_now = ekf_.time_ns();
+  const std::int64_t chunk = chunk_ns();
+  const std::int64_t t_thrust_end = arc_on_ ? (arc_end_ns_ < t_ns ? arc_end_ns_ : t_ns) : t_now;
+  const std::int64_t seg1 = t_thrust_end > t_now ? t_thrust_end - t_now : 0;
+  const std::int64_t seg2 = t_ns - (t_now + seg1);
+  const std::int64_t n1 = (seg1 + chunk - 1) / chunk;
+  const std::int64_t n2 = (seg2 + chunk - 1) / chunk;
+  if (n1 + n2 > kFswMaxPredictChunks) return Status::kFswGapTooLong;
+  std::int64_t t = t_now;
+  for (int k = 0; k < kFswMaxPredictChunks && t < t_now + seg1; ++k) {
+    const std::int64_t t_next = (t_now + seg1 - t) > chunk ? t + chunk : t_now + seg1;
+    const Status s = ekf_.predict(t_next, arc_accel_rtn_);
+    if (!ok(s)) return s;
+    t = t_next;
+  }
+  if (arc_on_ && t >= arc_end_ns_) {
+    arc_on_ = false;
+    arc_accel_rtn_ = Vec3::Zero();
+    const double sd = cfg_.arc_execution_sigma_rad * arc_dv_norm_;
+    inflate_velocity(sd * sd);
+    reset_average();
+  }
+  for (int k = 0; k < kFswMaxPredictChunks && t < t_ns; ++k) {
+    const std::int64_t t_next = (t_ns - t) > chunk ? t + chunk : t_ns;
+    const Status s = ekf_.predict(t_next, arc_on_ ? arc_accel_rtn_ : Vec3::Zero());
+    if (!ok(s)) return s;
+    t = t_next;
+  }
+  return Status::kOk;
+}
+
+void FlightSoftware::inflate_velocity(const double var_m2s2) noexcept {
+  if (!(var_m2s2 > 0.0)) return;
+  EkfMat p = ekf_.covariance();
+  p.block<3, 3>(kEkfIdxV, kEkfIdxV) += var_m2s2 * Mat3::Identity();
+  (void)ekf_.reset(ekf_.state(), p, ekf_.time_ns());  // same state: cannot fail on radius
+}
+
+void FlightSoftware::reset_average() noexcept {
+  avg_da_sum_ = 0.0;
+  avg_n_ = 0;
+  next_avg_ns_ = ekf_.time_ns();
+  fit_t0_ns_ = ekf_.time_ns();
+  fit_st_ = fit_stt_ = fit_sy_ = fit_sty_ = fit_span_s_ = 0.0;
+}
+
+bool FlightSoftware::coast_a_error(const MeanElements& planned, double* const da_m) const
+    noexcept {
+  if (avg_n_ < kFswMinAvgSamples) return false;
+  const double n = static_cast<double>(avg_n_);
+  *da_m = avg_da_sum_ / n;
+  if (fit_span_s_ < cfg_.phase_fit_min_span_s) return true;
+  const double den = n * fit_stt_ - fit_st_ * fit_st_;
+  if (!(den > 0.0)) return true;
+  const double slope = (n * fit_sty_ - fit_st_ * fit_sy_) / den;  // [rad/s]
+  // d(u_dot)/da of the Kozai rates by central differences (10 m step).
+  const double e = std::hypot(planned.ex, planned.ey);
+  J2Rates up{}, dn{};
+  if (!ok(j2_secular_rates(planned.a + 10.0, e, planned.i, &up)) ||
+      !ok(j2_secular_rates(planned.a - 10.0, e, planned.i, &dn))) {
+    return true;
+  }
+  const double du_da = (up.u_dot - dn.u_dot) / 20.0;
+  if (!(std::abs(du_da) > 0.0) || !std::isfinite(slope)) return true;
+  *da_m = slope / du_da;
+  return true;
+}
+
+void FlightSoftware::after_fix(const GnssMeasurement& fix) noexcept {
+  const EkfUpdateResult r = ekf_.last_update();
+  if (r == EkfUpdateResult::kAccepted) {
+    ++counters_.fixes_accepted;
+    gated_run_ = 0;
+  } else {
+    ++counters_.fixes_rejected;
+    if (r == EkfUpdateResult::kGated) ++gated_run_;
+  }
+  if (gated_run_ >= cfg_.gate_reset_count && fix.r_eci.allFinite() && fix.v_eci.allFinite()) {
+    EkfVec x = ekf_.state();
+    x.segment<3>(kEkfIdxR) = fix.r_eci;
+    x.segment<3>(kEkfIdxV) = fix.v_eci;
+    EkfMat p = ekf_.covariance();
+    p.topRows<6>().setZero();
+    p.leftCols<6>().setZero();
+    p.block<3, 3>(kEkfIdxR, kEkfIdxR) = cfg_.ekf.sigma_pos_m * cfg_.ekf.sigma_pos_m *
+                                        Mat3::Identity();
+    p.block<3, 3>(kEkfIdxV, kEkfIdxV) = cfg_.ekf.sigma_vel_mps * cfg_.ekf.sigma_vel_mps *
+                                        Mat3::Identity();
+    if (ok(ekf_.reset(x, p, ekf_.time_ns()))) ++counters_.ekf_reseeds;
+    gated_run_ = 0;
+    reset_average();
+    return;
+  }
+  // Coast average of the drift-a error (only while no arc is on).
+  if (r != EkfUpdateResult::kAccepted || arc_on_ || ekf_.time_ns() < next_avg_ns_) return;
+  next_avg_ns_ = ekf_.time_ns() + seconds_to_ns(cfg_.averaging_interval_s);
+  MeanElements est{}, pl{};
+  double t_plan = ns_to_seconds(ekf_.time_ns() - plan_offset_ns_);
+  if (t_plan < 0.0 || t_plan > plan_.window_s) return;
+  if (!ok(estimate_drift(&est)) || !ok(propagate_plan(plan_, t_plan, &pl))) return;
+  avg_da_sum_ += est.a - pl.a;
+  ++avg_n_;
+  // Phase error between the first-order true arguments of latitude (corrector.hpp): the
+  // e-vector model difference cancels to first order in e.
+  const double th_est = est.u + 2.0 * (est.ex * std::sin(est.u) - est.ey * std::cos(est.u));
+  const double th_pl = pl.u + 2.0 * (pl.ex * std::sin(pl.u) - pl.ey * std::cos(pl.u));
+  const double y = wrap_pi(th_est - th_pl);
+  const double tf = ns_to_seconds(ekf_.time_ns() - fit_t0_ns_);
+  fit_st_ += tf;
+  fit_stt_ += tf * tf;
+  fit_sy_ += y;
+  fit_sty_ += tf * y;
+  fit_span_s_ = tf;
+}
+
+Status FlightSoftware::estimate_drift(MeanElements* const out) const noexcept {
+  if (out == nullptr) return Status::kFswBadArgument;
+  MeanElements m{};
+  Status s = ekf_.mean_elements(&m);
+  if (!ok(s)) return s;
+  double energy = 0.0;
+  return plan_drift_elements(m, cfg_.planner.energy_degree, out, &energy);
+}
+
+Status FlightSoftware::target_drift_at(const std::int64_t t_ns, MeanElements* const out) const
+    noexcept {
+  if (out == nullptr) return Status::kFswBadArgument;
+  return j2_secular_propagate(first_plan_.target_drift, ns_to_seconds(t_ns - t0_ns_), out);
+}
+
+Status FlightSoftware::replan(const std::int64_t t_ns) noexcept {
+  PlanRequest req{};
+  Status s = ekf_.mean_elements(&req.initial);
+  if (!ok(s)) return s;
+  {
+    // Replace the instantaneous drift-a error by the coast value (the first-order a moves
+    // one for one with the drift a at a fixed position on the orbit).
+    MeanElements est{}, pl{};
+    s = estimate_drift(&est);
+    if (!ok(s)) return s;
+    s = propagate_plan(plan_, ns_to_seconds(t_ns - plan_offset_ns_), &pl);
+    if (!ok(s)) return s;
+    double da_coast = 0.0;
+    if (coast_a_error(pl, &da_coast)) req.initial.a += (pl.a + da_coast) - est.a;
+  }
+  MeanElements td{};
+  s = target_drift_at(t_ns, &td);
+  if (!ok(s)) return s;
+  // The planner takes first-order mean elements and derives the drift-consistent a from their
+  // exact energy, which depends on where on the orbit they are; find the first-order a whose
+  // drift a is the target's (fixed point, the map's slope is 1 + O(J2)).
+  MeanElements tm = td;
+  tm.a = request_.target.a;
+  for (int k = 0; k < kFswTargetIter; ++k) {
+    MeanElements d{};
+    double energy = 0.0;
+    s = plan_drift_elements(tm, cfg_.planner.energy_degree, &d, &energy);
+    if (!ok(s)) return s;
+    tm.a += td.a - d.a;
+  }
+  req.target = tm;
+  req.window_s = ns_to_seconds(window_end_ns_ - t_ns);
+  PlannerConfig pc = cfg_.planner;
+  pc.mass_kg = mass_kg_;  // the onboard estimate after the arcs flown so far
+  s = planner_.init(pc);
+  if (!ok(s)) return s;
+  s = planner_.plan(req, &scratch_);
+  if (!ok(s)) return s;
+  plan_ = scratch_;
+  plan_offset_ns_ = t_ns;
+  next_arc_ = 0;
+  decided_ = false;
+  pending_correction_ = Vec3::Zero();
+  last_maneuver_ = -1;
+  reset_average();
+  ++replans_;
+  last_replan_ns_ = t_ns;
+  return Status::kOk;
+}
+
+void FlightSoftware::decide(const std::int64_t t_ns, const bool before_arc) noexcept {
+  ++counters_.decisions;
+  if (!before_arc) ++counters_.coast_decisions;
+  DecisionInput in{};
+  in.t_ns = t_ns;
+  double t_plan = ns_to_seconds(t_ns - plan_offset_ns_);
+  if (t_plan < 0.0) t_plan = 0.0;
+  if (t_plan > plan_.window_s) t_plan = plan_.window_s;
+  in.t_plan_s = t_plan;
+  in.time_to_window_end_s = ns_to_seconds(window_end_ns_ - t_ns);
+  in.before_arc = before_arc;
+  in.arc_index = next_arc_ < plan_.n_arcs ? next_arc_ : -1;
+  in.replan_allowed = !before_arc && replans_ < kFswMaxReplans &&
+                      in.time_to_window_end_s >= cfg_.min_replan_window_s &&
+                      (replans_ == 0 ||
+                       ns_to_seconds(t_ns - last_replan_ns_) >= cfg_.min_replan_interval_s);
+  in.plan = &plan_;
+  in.bias_rad = ekf_.pointing_bias();
+  in.bias_sigma_rad = ekf_.pointing_bias_sigma();
+  in.mass_kg = mass_kg_;
+  in.last_cmd_dv_rtn_mps = last_cmd_dv_;
+
+  Adjustment adj{};
+  const bool have_input = ok(estimate_drift(&in.estimate)) &&
+                          ok(propagate_plan(plan_, t_plan, &in.planned));
+  double da_coast = 0.0;
+  if (have_input && coast_a_error(in.planned, &da_coast)) in.estimate.a = in.planned.a + da_coast;
+  if (!have_input) {
+    ++counters_.estimate_failures;
+  } else if (!ok(corrector_->decide(in, &adj)) || !adj.dv_correction_rtn_mps.allFinite() ||
+             !std::isfinite(adj.timing_shift_s)) {
+    ++counters_.corrector_failures;
+    adj = Adjustment{};
+  }
+  if (have_input) counters_.last_predicted_miss_m = adj.predicted_miss_m;
+
+  if (have_input && adj.request_replan && in.replan_allowed) {
+    if (ok(replan(t_ns))) {
+      ++counters_.replans;
+      return;  // the new plan's first arc gets its own decision
+    }
+    ++counters_.replan_failures;
+  }
+  if (!before_arc) return;
+  pending_correction_ = adj.dv_correction_rtn_mps;
+  double shift = adj.timing_shift_s;
+  if (shift < -cfg_.decision_lead_s) shift = -cfg_.decision_lead_s;
+  if (shift > cfg_.max_timing_shift_s) shift = cfg_.max_timing_shift_s;
+  std::int64_t start = plan_to_ns(arc_start_s_plan(next_arc_)) + seconds_to_ns(shift);
+  if (start < t_ns) start = t_ns;
+  arc_start_ns_ = start;
+  decided_ = true;
+}
+
+Status FlightSoftware::issue(const std::int64_t t_ns, ThrustCommand* const cmd) noexcept {
+  const BurnArc& arc = plan_.arcs[static_cast<std::size_t>(next_arc_)];
+  const Vec3 dv = arc.dv_rtn_mps + pending_correction_;
+  const double size = dv.norm();
+  const int index = next_arc_;
+  ++next_arc_;
+  decided_ = false;
+  last_maneuver_ = arc.maneuver;
+  const Vec3 correction = pending_correction_;
+  pending_correction_ = Vec3::Zero();
+  if (!(std::isfinite(size) && size > 0.0)) return Status::kOk;  // nothing to fly
+
+  // Desired achieved direction d; pre-rotate the command so that the EKF's model of the
+  // achieved direction under its bias estimate equals d (fixed point: each step removes the
+  // first-order error, so the residual shrinks like |b|^k).
+  const Vec3 d = dv / size;
+  Vec3 dir = d;
+  if (cfg_.compensate_bias) {
+    const Vec2 b = ekf_.pointing_bias();
+    for (int k = 0; k < kFswBiasIter; ++k) {
+      const Vec3 w = ekf_thrust_rtn(dir, b);
+      const double wn = w.norm();
+      if (!(std::isfinite(wn) && wn > 0.0)) break;
+      const Vec3 next = dir + (d - w / wn);
+      const double nn = next.norm();
+      if (!(std::isfinite(nn) && nn > 0.0)) break;
+      dir = next / nn;
+    }
+  }
+  const double ve = cfg_.planner.isp_s * kG0;  // effective exhaust velocity [m/s]
+  const double m0 = mass_kg_;
+  const double m1 = m0 * std::exp(-size / ve);  // Tsiolkovsky
+  cmd->fire = true;
+  cmd->arc_index = index;
+  cmd->maneuver = arc.maneuver;
+  cmd->t_start_ns = t_ns;
+  cmd->dir_rtn = dir;
+  cmd->dv_rtn_mps = dv;
+  cmd->dv_correction_rtn_mps = correction;
+  cmd->thrust_n = cfg_.planner.thrust_n;
+  if (plan_.mode == ThrustMode::kImpulsive) {
+    cmd->impulsive = true;
+    cmd->duration_s = 0.0;
+    // The EKF steps its velocity by the expected achieved dv and widens P_vv by the execution
+    // variance it cannot predict (|dv|^2 var per axis).
+    EkfVec x = ekf_.state();
+    EkfMat p = ekf_.covariance();
+    const Mat3 rtn = rtn_basis(x.segment<3>(kEkfIdxR), x.segment<3>(kEkfIdxV));
+    x.segment<3>(kEkfIdxV) += rtn * ekf_thrust_rtn(size * dir, ekf_.pointing_bias());
+    p.block<3, 3>(kEkfIdxV, kEkfIdxV) +=
+        (size * size * cfg_.impulse_pointing_var_rad2) * Mat3::Identity();
+    const Status s = ekf_.reset(x, p, ekf_.time_ns());
+    if (!ok(s)) return s;
+  } else {
+    const double mdot = cfg_.planner.thrust_n / ve;  // [kg/s]
+    const double duration = (m0 - m1) / mdot;
+    cmd->duration_s = duration;
+    arc_on_ = true;
+    arc_end_ns_ = t_ns + seconds_to_ns(duration);
+    // Zero-order hold for the EKF: the arc's mean acceleration dv / D along the command.
+    arc_accel_rtn_ = (size / duration) * dir;
+    arc_dv_norm_ = size;
+  }
+  mass_kg_ = m1;
+  last_cmd_dv_ = dv;
+  ++counters_.commands;
+  counters_.dv_commanded_mps += size;
+  counters_.dv_corrections_mps += correction.norm();
+  return Status::kOk;
+}
+
+Status FlightSoftware::tick(const std::int64_t t_ns, const GnssMeasurement* const fix,
+                            ThrustCommand* const cmd) noexcept {
+  if (cmd == nullptr) return Status::kFswBadArgument;
+  *cmd = ThrustCommand{};
+  if (!started_) return Status::kFswNotStarted;
+  if (t_ns < ekf_.time_ns()) {
+    ++counters_.ticks_rejected;
+    return Status::kFswBadTime;
+  }
+  Status s = predict_to(t_ns);
+  if (!ok(s)) {
+    ++counters_.ticks_rejected;
+    return s;
+  }
+  ++counters_.ticks;
+  if (fix != nullptr) {
+    ++counters_.fixes_offered;
+    (void)ekf_.update_gnss(*fix);  // every outcome is in last_update() and the counters
+    after_fix(*fix);
+  }
+  // Coast decision: only between manoeuvres (never between two arcs of one manoeuvre, so that
+  // a re-plan keeps tangential pairs whole) and only while no arc is on.
+  if (t_ns >= next_coast_ns_) {
+    const bool inside = arc_on_ || decided_ ||
+                        (next_arc_ < plan_.n_arcs && last_maneuver_ >= 0 &&
+                         plan_.arcs[static_cast<std::size_t>(next_arc_)].maneuver ==
+                             last_maneuver_);
+    if (!inside && t_ns < window_end_ns_) decide(t_ns, false);
+    next_coast_ns_ = t_ns + seconds_to_ns(cfg_.coast_decision_interval_s);
+  }
+  if (next_arc_ < plan_.n_arcs && !decided_ &&
+      t_ns >= plan_to_ns(arc_start_s_plan(next_arc_)) - seconds_to_ns(cfg_.decision_lead_s)) {
+    decide(t_ns, true);
+  }
+  if (next_arc_ < plan_.n_arcs && decided_ && t_ns >= arc_start_ns_ && !arc_on_) {
+    s = issue(t_ns, cmd);
+    if (!ok(s)) return s;
+  }
+  return Status::kOk;
+}
+
+}  // namespace cubecorr

@@ -1,0 +1,361 @@
+"""The closed-loop mission simulation: truth environment <-> flight-software tick.
+
+The loop (docs/closed-loop.md):
+
+1. The flight software (``flight._core.FlightSoftware``, C++ ``fsw_tick.hpp``) plans the J2
+   sequence and starts its EKF from the first GNSS fix.
+2. Between the tick's events (decision epochs, arc starts; ``next_event_ns``) the truth model
+   coasts through the GNSS fix times in one dense-output sweep (``propagate_through``), the
+   receiver adds its noise, and the fixes go to the tick in one batch (``run_fixes``).
+3. At an event the truth coasts to it and the tick runs; a thrust command is flown through
+   :meth:`ground.truth.TruthModel.burn` (finite) or :meth:`~ground.truth.TruthModel.impulse`
+   with the scenario's execution errors. Fixes that fall inside a burn are not delivered (the
+   receiver model has no in-burn mode yet); the EKF sees the arc through its commanded thrust.
+4. At the window end: the figures of merit against the target slot (:mod:`ground.slot`).
+
+Random streams: one ``SeedSequence(seed)`` spawns independent generators for the thrust
+errors, the GNSS noise and the initial fix, so that two controllers run with the same seed see
+the same GNSS noise and the same per-arc execution draws (arc k gets draws k).
+
+Controllers: ``open-loop`` and ``feedback``. ``oracle`` (shooting on the truth model) and the
+learned ``lstm``/``gru`` are later work; they are refused with a clear error.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from flight import _core, constants
+from flight.ekf import EkfSettings
+from flight.errors import InputError
+from ground.cli.plan_cmd import config_from_scenario
+from ground.scenario import Scenario
+from ground.slot import distance_to_orbit, rtn_matrix, slot_propagator
+from ground.truth import TruthModel
+
+#: Controllers this loop can fly now.
+CONTROLLERS: tuple[str, ...] = ("open-loop", "feedback")
+#: Controllers the scenario schema knows but this increment does not build yet.
+LATER_CONTROLLERS: tuple[str, ...] = ("oracle", "lstm", "gru", "lstm-float")
+
+_NS = 1_000_000_000
+_NEVER = 2**63 - 1
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """Loop settings beyond the scenario (SI)."""
+
+    series_interval_s: float = 3600.0  #: thinning of the returned time series [s]
+    #: Initial EKF 1-sigma of the pointing bias [rad] (1 deg: a design allowance, not the truth)
+    #: and of the drag scale factor [-].
+    bias_prior_sigma_rad: float = math.radians(1.0)
+    drag_prior_sigma: float = 0.5
+    #: Tick settings (fsw_tick.hpp FswConfig; defaults there).
+    decision_lead_s: float = 10.0
+    coast_decision_interval_s: float = 43200.0
+    min_replan_window_s: float = 3.0 * 86400.0
+    min_replan_interval_s: float = 0.0
+    compensate_bias: bool = True
+    replan_threshold_m: float = 500.0  #: feedback: re-plan threshold [m]
+
+    def validate(self) -> None:
+        for name in ("series_interval_s", "coast_decision_interval_s", "replan_threshold_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise InputError(f"simulation.{name} must be finite and > 0 (got {value!r})")
+        for name in ("bias_prior_sigma_rad", "drag_prior_sigma", "decision_lead_s",
+                     "min_replan_window_s", "min_replan_interval_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise InputError(f"simulation.{name} must be finite and >= 0 (got {value!r})")
+
+
+@dataclass
+class SimulationResult:
+    """Figures of merit of one run (definitions in docs/closed-loop.md)."""
+
+    controller: str
+    seed: int
+    alpha_deg: float
+    miss_distance_m: float  #: |r_sc - r_slot| at the window end
+    miss_rtn_m: list[float]  #: the same vector in the slot's RTN frame
+    min_distance_to_orbit_m: float  #: min over the window of the distance to the slot's orbit
+    min_distance_to_orbit_t_s: float  #: when that minimum occurred
+    final_distance_to_orbit_m: float  #: the same distance at the window end
+    final_mean_element_errors: dict[str, float]  #: spacecraft - slot, mean elements at the end
+    dv_used_mps: float  #: achieved dv in the truth (rocket equation over each arc)
+    dv_commanded_mps: float  #: sum of |dv| the tick commanded
+    dv_planned_mps: float  #: the initial plan's eq. 8 total
+    propellant_kg: float  #: truth mass at the epoch minus at the window end
+    final_r_eci_m: list[float]
+    final_v_eci_mps: list[float]
+    arcs_flown: int
+    replans: int
+    fsw_counters: dict[str, float]
+    wall_s: float
+    series: dict[str, list[float]] = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        return {
+            "controller": self.controller,
+            "seed": self.seed,
+            "alpha_deg": self.alpha_deg,
+            "miss_distance_m": self.miss_distance_m,
+            "miss_rtn_m": self.miss_rtn_m,
+            "min_distance_to_orbit_m": self.min_distance_to_orbit_m,
+            "min_distance_to_orbit_t_s": self.min_distance_to_orbit_t_s,
+            "final_distance_to_orbit_m": self.final_distance_to_orbit_m,
+            "final_mean_element_errors": self.final_mean_element_errors,
+            "dv_used_mps": self.dv_used_mps,
+            "dv_commanded_mps": self.dv_commanded_mps,
+            "dv_planned_mps": self.dv_planned_mps,
+            "propellant_kg": self.propellant_kg,
+            "final_r_eci_m": self.final_r_eci_m,
+            "final_v_eci_mps": self.final_v_eci_mps,
+            "arcs_flown": self.arcs_flown,
+            "replans": self.replans,
+            "fsw_counters": self.fsw_counters,
+            "wall_s": self.wall_s,
+            "series": self.series,
+        }
+
+
+def with_alpha(scenario: Scenario, alpha_deg: float | None) -> Scenario:
+    """The scenario with its pointing sigma replaced (None: unchanged). Negative/NaN refused."""
+    if alpha_deg is None:
+        return scenario
+    if not isinstance(alpha_deg, int | float) or not math.isfinite(alpha_deg) \
+            or not 0.0 <= alpha_deg <= 90.0:
+        raise InputError(f"alpha must be a finite pointing sigma in [0, 90] deg "
+                         f"(got {alpha_deg!r})")
+    return replace(scenario, errors=replace(scenario.errors,
+                                            pointing_sigma_rad=math.radians(alpha_deg)))
+
+
+def _corrector(name: str, settings: SimulationSettings) -> _core.Corrector:
+    if name == "open-loop":
+        return _core.OpenLoopCorrector()
+    if name == "feedback":
+        cfg = _core.FeedbackConfig()
+        cfg.replan_threshold_m = settings.replan_threshold_m
+        return _core.FeedbackCorrector(cfg)
+    if name in LATER_CONTROLLERS:
+        raise InputError(f"controller {name!r} is not built yet (this increment flies "
+                         f"{' and '.join(CONTROLLERS)})")
+    raise InputError(f"controller must be one of {', '.join(CONTROLLERS)} (got {name!r})")
+
+
+def _fsw_config(scenario: Scenario, settings: SimulationSettings,
+                controller: str) -> _core.FswConfig:
+    sc, gn = scenario.spacecraft, scenario.gnss
+    ekf = EkfSettings(ballistic_m2kg=sc.cd * sc.area_m2 / sc.mass_kg,
+                      sigma_pos_m=max(gn.pos_sigma_m, 1e-3),
+                      sigma_vel_mps=max(gn.vel_sigma_mps, 1e-6))
+    cfg = _core.FswConfig()
+    cfg.ekf = ekf.to_core()
+    cfg.planner = config_from_scenario(scenario).to_core()
+    cfg.decision_lead_s = settings.decision_lead_s
+    cfg.coast_decision_interval_s = settings.coast_decision_interval_s
+    cfg.min_replan_window_s = settings.min_replan_window_s
+    cfg.min_replan_interval_s = settings.min_replan_interval_s
+    # open-loop flies the plan as is; the bias feedback is part of the feedback controller.
+    cfg.compensate_bias = settings.compensate_bias and controller == "feedback"
+    # The thruster's execution accuracy is a spec the flight software knows (the paper's
+    # alpha): it widens the EKF's velocity covariance at each arc's end. 1 deg at least.
+    er = scenario.errors
+    cfg.arc_execution_sigma_rad = max(math.hypot(er.pointing_sigma_rad, er.misalignment_rad,
+                                                 er.magnitude_sigma), math.radians(1.0))
+    return cfg
+
+
+def _mean_of(r: np.ndarray, v: np.ndarray) -> _core.MeanElements:
+    return _core.osculating_to_mean(_core.cartesian_to_qns(_core.CartesianState(r, v)))
+
+
+def final_element_errors(r: np.ndarray, v: np.ndarray, r_slot: np.ndarray,
+                         v_slot: np.ndarray) -> dict[str, float]:
+    """Spacecraft minus slot: drift-consistent mean a, mean e-vector, i, RAAN, u (wrapped)."""
+    m_sc, m_sl = _mean_of(r, v), _mean_of(r_slot, v_slot)
+    d_sc, _ = _core.plan_drift_elements(m_sc, 6)
+    d_sl, _ = _core.plan_drift_elements(m_sl, 6)
+    return {
+        "a_m": d_sc.a - d_sl.a,
+        "a_first_order_m": m_sc.a - m_sl.a,
+        "ex": m_sc.ex - m_sl.ex,
+        "ey": m_sc.ey - m_sl.ey,
+        "i_rad": m_sc.i - m_sl.i,
+        "raan_rad": _core.wrap_pi(m_sc.raan - m_sl.raan),
+        "u_rad": _core.wrap_pi(m_sc.u - m_sl.u),
+    }
+
+
+def simulate(scenario: Scenario, controller: str, seed: int | None = None,
+             alpha_deg: float | None = None, settings: SimulationSettings | None = None,
+             on_progress: Callable[[float], None] | None = None) -> SimulationResult:
+    """Fly one mission; ``on_progress`` gets the simulated fraction of the window (0..1)."""
+    settings = settings or SimulationSettings()
+    settings.validate()
+    sc = with_alpha(scenario, alpha_deg)
+    sc.require_thrust()
+    seed = sc.seed if seed is None else int(seed)
+    if seed < 0:
+        raise InputError(f"seed must be >= 0 (got {seed})")
+    corrector = _corrector(controller, settings)
+    wall0 = time.perf_counter()
+
+    rng_thrust, rng_gnss, rng_init = (np.random.default_rng(s)
+                                      for s in np.random.SeedSequence(seed).spawn(3))
+    truth = TruthModel(sc, rng_thrust)
+    slot = slot_propagator(sc)
+    gn = sc.gnss
+    window_s = sc.window_s
+    window_end_ns = round(window_s * _NS)
+
+    # The first fix seeds the EKF.
+    s0 = truth.state()
+    r0, v0 = np.asarray(s0.r_eci), np.asarray(s0.v_eci)
+    noise0 = rng_init.standard_normal(6)
+    x0 = np.zeros(9)
+    x0[:3] = r0 + gn.pos_sigma_m * noise0[:3]
+    x0[3:6] = v0 + gn.vel_sigma_mps * noise0[3:]
+    x0[8] = 1.0
+    sig_r, sig_v = max(gn.pos_sigma_m, 1e-3), max(gn.vel_sigma_mps, 1e-6)
+    p0 = np.diag([sig_r**2] * 3 + [sig_v**2] * 3 + [settings.bias_prior_sigma_rad**2] * 2
+                 + [settings.drag_prior_sigma**2])
+    fsw = _core.FlightSoftware(_fsw_config(sc, settings, controller), corrector)
+    fsw.start(_core.PlanRequest(sc.initial.elements, sc.target.elements, window_s), x0, p0, 0)
+    dv_planned = float(fsw.initial_plan.total_dv_mps)
+    mass0 = truth.mass_kg
+
+    # Fix times (the receiver's grid after t = 0) and all their noise, drawn once.
+    n_fix = math.floor(window_s / gn.interval_s + 1e-9)
+    fix_ns = np.rint(np.arange(1, n_fix + 1) * gn.interval_s * _NS).astype(np.int64)
+    fix_ns = fix_ns[fix_ns < window_end_ns]  # the window end itself is an event
+    noise = rng_gnss.standard_normal((fix_ns.size, 6))
+    noise[:, :3] *= gn.pos_sigma_m
+    noise[:, 3:] *= gn.vel_sigma_mps
+    next_sample_s = settings.series_interval_s
+
+    series: dict[str, list[float]] = {k: [] for k in (
+        "t_s", "dist_to_slot_m", "dist_to_orbit_m", "est_pos_err_m", "est_vel_err_mps",
+        "bias1_rad", "bias2_rad", "mass_kg", "predicted_miss_m")}
+    min_orbit = (math.inf, 0.0)
+    i = 0
+    arcs = 0
+
+    def sweep(j_end: int) -> None:
+        """Truth and slot through fixes i..j_end-1, noise added, ticked in sub-batches that end
+        at series samples."""
+        nonlocal i, min_orbit
+        nonlocal next_sample_s
+        while i < j_end:
+            # Batches end at the first fix at or after the next sample time.
+            nxt = max(int(np.searchsorted(fix_ns, round(next_sample_s * _NS), side="left")) + 1,
+                      i + 1)
+            j = min(j_end, nxt)
+            t_s = fix_ns[i:j] / _NS
+            states = np.asarray(truth.propagator.propagate_through(t_s))
+            slots = np.asarray(slot.propagate_through(t_s))
+            d_orb = distance_to_orbit(states[:, :3], slots)
+            k = int(np.argmin(d_orb))
+            if d_orb[k] < min_orbit[0]:
+                min_orbit = (float(d_orb[k]), float(t_s[k]))
+            done = fsw.run_fixes(fix_ns[i:j], states + noise[i:j])
+            if done != j - i:
+                raise RuntimeError(f"run_fixes stopped at {done} of {j - i}: event inside "
+                                   "a fix batch (loop bug)")
+            if j == nxt:
+                while next_sample_s <= t_s[-1]:
+                    next_sample_s += settings.series_interval_s
+                est = np.asarray(fsw.ekf.state)
+                series["t_s"].append(float(t_s[-1]))
+                series["dist_to_slot_m"].append(float(np.linalg.norm(states[-1, :3]
+                                                                    - slots[-1, :3])))
+                series["dist_to_orbit_m"].append(float(d_orb[-1]))
+                series["est_pos_err_m"].append(float(np.linalg.norm(est[:3] - states[-1, :3])))
+                series["est_vel_err_mps"].append(float(np.linalg.norm(est[3:6]
+                                                                     - states[-1, 3:])))
+                series["bias1_rad"].append(float(est[6]))
+                series["bias2_rad"].append(float(est[7]))
+                series["mass_kg"].append(float(truth.mass_kg))
+                series["predicted_miss_m"].append(float(fsw.counters.last_predicted_miss_m))
+                if on_progress is not None:
+                    on_progress(float(t_s[-1]) / window_s)
+            i = j
+
+    while True:
+        ev = int(fsw.next_event_ns())
+        ev_capped = min(ev, window_end_ns)
+        j_end = int(np.searchsorted(fix_ns, ev_capped, side="left"))  # fixes strictly before
+        sweep(j_end)
+        if ev >= window_end_ns or ev == _NEVER:
+            break
+        t_ev = ev / _NS
+        truth.coast_to(t_ev)
+        slot.propagate_to(t_ev)
+        fix_now = i < fix_ns.size and fix_ns[i] == ev
+        if fix_now:
+            s = truth.state()
+            z = np.concatenate([np.asarray(s.r_eci), np.asarray(s.v_eci)]) + noise[i]
+            cmd = fsw.tick(ev, z[:3], z[3:])
+            i += 1
+        else:
+            cmd = fsw.tick(ev)
+        if cmd.fire:
+            arcs += 1
+            if cmd.impulsive:
+                truth.impulse(float(np.linalg.norm(cmd.dv_rtn_mps)) * np.asarray(cmd.dir_rtn))
+            else:
+                truth.burn(cmd.duration_s, np.asarray(cmd.dir_rtn))
+            # Fixes inside the burn are not delivered.
+            t_after_ns = math.ceil(truth.t_s * _NS)
+            i = max(i, int(np.searchsorted(fix_ns, t_after_ns, side="left")))
+            slot.propagate_to(truth.t_s)
+
+    # Serve the remaining fixes up to the window end, then the end itself.
+    sweep(fix_ns.size)
+    truth.coast_to(window_s)
+    slot.propagate_to(window_s)
+    if fsw.ekf.time_ns < window_end_ns:
+        fsw.tick(window_end_ns)
+    s_end, q_end = truth.state(), slot.state()
+    r, v = np.asarray(s_end.r_eci), np.asarray(s_end.v_eci)
+    rs, vs = np.asarray(q_end.r_eci), np.asarray(q_end.v_eci)
+    miss_vec = r - rs
+    d_final = float(distance_to_orbit(r[None, :], np.concatenate([rs, vs])[None, :])[0])
+    if d_final < min_orbit[0]:
+        min_orbit = (d_final, window_s)
+    isp_g0 = sc.thruster.isp_s * constants.G0
+    dv_used = float(sum(isp_g0 * math.log(b.mass_start_kg / b.mass_end_kg)
+                        for b in truth.burns if b.mass_end_kg > 0.0))
+    counters = fsw.counters
+    if on_progress is not None:
+        on_progress(1.0)
+    return SimulationResult(
+        controller=controller,
+        seed=seed,
+        alpha_deg=math.degrees(sc.errors.pointing_sigma_rad),
+        miss_distance_m=float(np.linalg.norm(miss_vec)),
+        miss_rtn_m=[float(x) for x in rtn_matrix(rs, vs).T @ miss_vec],
+        min_distance_to_orbit_m=min_orbit[0],
+        min_distance_to_orbit_t_s=min_orbit[1],
+        final_distance_to_orbit_m=d_final,
+        final_mean_element_errors=final_element_errors(r, v, rs, vs),
+        dv_used_mps=dv_used,
+        dv_commanded_mps=float(counters.dv_commanded_mps),
+        dv_planned_mps=dv_planned,
+        propellant_kg=float(mass0 - truth.mass_kg),
+        final_r_eci_m=[float(x) for x in r],
+        final_v_eci_mps=[float(x) for x in v],
+        arcs_flown=arcs,
+        replans=int(counters.replans),
+        fsw_counters=dict(counters.as_dict()),
+        wall_s=time.perf_counter() - wall0,
+        series=series,
+    )
