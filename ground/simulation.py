@@ -33,9 +33,10 @@ import numpy as np
 from flight import _core, constants
 from flight.ekf import EkfSettings
 from flight.errors import InputError
-from ground.cli.plan_cmd import config_from_scenario
+from ground.frames import rtn_matrix
+from ground.planning import config_from_scenario
 from ground.scenario import Scenario
-from ground.slot import distance_to_orbit, rtn_matrix, slot_propagator
+from ground.slot import distance_to_orbit, slot_propagator
 from ground.truth import TruthModel
 
 #: Controllers this loop can fly now.

@@ -11,26 +11,12 @@ from __future__ import annotations
 import numpy as np
 
 from flight import _core
-from flight.elements import MeanElements
 from ground.force_model import GRAVITY_MODELS
+from ground.frames import osculating_state
 from ground.scenario import Scenario
 
 #: Tight tolerances: the slot is a reference, its integration error must be far below a metre.
 SLOT_OPTIONS = _core.PropagatorOptions(rtol=1e-12, atol=1e-6)
-
-
-def osculating_state(mean: MeanElements) -> tuple[np.ndarray, np.ndarray]:
-    """(r_eci, v_eci) of first-order mean elements (mean -> osculating -> Cartesian)."""
-    s = _core.qns_to_cartesian(_core.mean_to_osculating(mean))
-    return np.asarray(s.r_eci), np.asarray(s.v_eci)
-
-
-def rtn_matrix(r: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Columns R, T, N of the instantaneous RTN frame (R = r/|r|, N = r x v / |r x v|)."""
-    rr = r / np.linalg.norm(r)
-    nn = np.cross(r, v)
-    nn /= np.linalg.norm(nn)
-    return np.column_stack([rr, np.cross(nn, rr), nn])
 
 
 def slot_propagator(scenario: Scenario) -> _core.Propagator:

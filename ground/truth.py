@@ -13,17 +13,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flight import _core, constants
-from flight.elements import CartesianState, MeanElements, qns_to_cartesian
+from flight.elements import CartesianState
 from flight.errors import InputError
-from flight.mean_osc import mean_to_osculating
 from ground.force_model import build_force_model
+from ground.frames import rtn_matrix, state_from_mean
 from ground.scenario import Scenario
 from ground.thrust_errors import ArcExecution, draw_arc
-
-
-def state_from_mean(mean: MeanElements) -> CartesianState:
-    """The osculating Cartesian state of mean elements (first-order J2 mapping)."""
-    return qns_to_cartesian(mean_to_osculating(mean))
 
 
 def force_model_for(scenario: Scenario) -> _core.ForceModel:
@@ -121,11 +116,7 @@ class TruthModel:
         dv_flown = size * execution.magnitude_factor
         s = self.propagator.state()
         r, v = np.asarray(s.r_eci), np.asarray(s.v_eci)
-        n_hat = np.cross(r, v)
-        n_hat /= np.linalg.norm(n_hat)
-        r_hat = r / np.linalg.norm(r)
-        rtn = np.column_stack([r_hat, np.cross(n_hat, r_hat), n_hat])
-        v_new = v + rtn @ (dv_flown * execution.dir_rtn)
+        v_new = v + rtn_matrix(r, v) @ (dv_flown * execution.dir_rtn)
         m1 = m0 * math.exp(-dv_flown / (th.isp_s * constants.G0))
         self.force.mass_kg = m1
         self.propagator.reset(CartesianState(r, v_new), t0)

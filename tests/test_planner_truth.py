@@ -18,23 +18,11 @@ import numpy as np
 import pytest
 
 from flight import _core, planner
+from ground.frames import osculating_state, rtn_matrix
 from ground.scenario import load_scenario
 
 OPTS = _core.PropagatorOptions(rtol=1e-12, atol=1e-6)
 GRAVITY = _core.GravityModel.j2_j6
-
-
-def osculating_state(mean):
-    s = _core.qns_to_cartesian(_core.mean_to_osculating(mean))
-    return np.asarray(s.r_eci), np.asarray(s.v_eci)
-
-
-def rtn_matrix(r, v):
-    """Columns R, T, N of the instantaneous RTN frame (R = r/|r|, N = r x v / |r x v|)."""
-    rr = r / np.linalg.norm(r)
-    nn = np.cross(r, v)
-    nn /= np.linalg.norm(nn)
-    return np.column_stack([rr, np.cross(nn, rr), nn])
 
 
 def propagate(r, v, t0, t1, accel_rtn=(0.0, 0.0, 0.0)):

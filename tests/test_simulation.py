@@ -17,10 +17,11 @@ import pytest
 
 from flight import _core
 from flight.errors import InputError
+from ground.frames import rtn_matrix
 from ground.run_kinds import RUN_KINDS
 from ground.scenario import load_scenario
 from ground.simulation import simulate, with_alpha
-from ground.slot import distance_to_orbit, rtn_matrix
+from ground.slot import distance_to_orbit
 
 
 @pytest.fixture(scope="module")

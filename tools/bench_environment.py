@@ -14,8 +14,9 @@ import time
 import numpy as np
 
 from flight import _core
+from ground.frames import state_from_mean
 from ground.scenario import load_scenario
-from ground.truth import force_model_for, state_from_mean
+from ground.truth import force_model_for
 
 REPEATS = 5
 

@@ -5,8 +5,9 @@ from __future__ import annotations
 import argparse
 import math
 
-from flight import constants, planner
-from ground.scenario import Scenario, load_scenario
+from flight import constants
+from ground.planning import plan_scenario
+from ground.scenario import load_scenario
 from ground.serialize import qns_dict
 from ground.units import KM, rad_to_deg
 
@@ -23,21 +24,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("scenario", help="scenario TOML file (docs/scenario.md)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-
-
-def config_from_scenario(sc: Scenario) -> planner.PlannerConfig:
-    sc.require_thrust()
-    return planner.PlannerConfig(
-        mass_kg=sc.spacecraft.mass_kg,
-        thrust_n=sc.thruster.thrust_n,
-        isp_s=sc.thruster.isp_s,
-        mode=sc.thruster.mode,
-    )
-
-
-def plan_scenario(sc: Scenario) -> planner.Plan:
-    return planner.plan(sc.initial.elements, sc.target.elements, sc.window_s,
-                        config_from_scenario(sc))
 
 
 def run(args: argparse.Namespace) -> dict:

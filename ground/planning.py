@@ -1,0 +1,24 @@
+"""Planning a scenario: the flight planner's configuration from a scenario's spacecraft and
+thruster, and the plan of its initial and target mean elements over its window."""
+
+from __future__ import annotations
+
+from flight import planner
+from ground.scenario import Scenario
+
+
+def config_from_scenario(sc: Scenario) -> planner.PlannerConfig:
+    """Planner settings from the scenario (raises ScenarioError when the thrust is 0)."""
+    sc.require_thrust()
+    return planner.PlannerConfig(
+        mass_kg=sc.spacecraft.mass_kg,
+        thrust_n=sc.thruster.thrust_n,
+        isp_s=sc.thruster.isp_s,
+        mode=sc.thruster.mode,
+    )
+
+
+def plan_scenario(sc: Scenario) -> planner.Plan:
+    """The J2-optimised plan of the scenario."""
+    return planner.plan(sc.initial.elements, sc.target.elements, sc.window_s,
+                        config_from_scenario(sc))
