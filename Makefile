@@ -14,7 +14,7 @@ PIP := $(VPY) -m pip --disable-pip-version-check
 EDITABLE_FLAGS := --no-build-isolation -Cbuild-dir=$(BUILD_DIR) \
   -Ccmake.define.CUBECORR_BUILD_TESTS=ON
 
-.PHONY: demo test build sysdeps ctest pytest lint bench clean
+.PHONY: demo test build sysdeps ctest pytest ruff lint bench clean
 
 # Until the end-to-end demo (issue 11) exists: the J2 plan of the default scenario against the
 # direct baseline, and one day of the default orbit in the full truth model.
@@ -23,7 +23,7 @@ demo: build
 	$(VENV)/bin/cubecorr propagate --duration-s 86400 --drag harris-priester --srp --third-body
 
 test: build
-	$(MAKE) --no-print-directory ctest pytest
+	$(MAKE) --no-print-directory ctest pytest ruff
 
 ctest:
 	ctest --test-dir $(BUILD_DIR) --output-on-failure -j2
@@ -31,8 +31,10 @@ ctest:
 pytest:
 	$(VPY) -m pytest -n 2 -q
 
-lint: build
+ruff:
 	$(VENV)/bin/ruff check flight ground tools tests
+
+lint: build ruff
 
 bench: build
 	$(VPY) tools/bench_propagate.py
