@@ -28,8 +28,10 @@ add_library(cubecorr_core STATIC ${CUBECORR_CORE_SOURCES})
 target_include_directories(cubecorr_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/core_cpp/include)
 target_link_libraries(cubecorr_core PUBLIC Eigen3::Eigen)
 target_compile_options(cubecorr_core PRIVATE ${CUBECORR_FLIGHT_FLAGS} -fno-exceptions)
-# Eigen must never allocate behind our back; fixed-size types only in the flight core.
-target_compile_definitions(cubecorr_core PUBLIC EIGEN_NO_MALLOC_IN_FIXED=1)
+# Fixed-size Eigen types only in the flight core. EIGEN_NO_MALLOC turns any heap allocation by
+# Eigen inside these sources into an eigen_assert failure in assert-enabled (Debug) builds; it
+# is a no-op under NDEBUG, so the proof of "no heap" is the allocation-counting tests.
+target_compile_definitions(cubecorr_core PRIVATE EIGEN_NO_MALLOC)
 
 # Ground-only truth model (integrator, force models). Never linked into the FSW image.
 file(GLOB CUBECORR_SIM_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/core_cpp/sim/*.cpp)

@@ -19,6 +19,9 @@ from flight.errors import InputError
 from ground.campaign_store import CampaignStore
 from ground.run_kinds import RUN_KINDS
 
+#: Local worker processes allowed (a guard against typos like 100000, which would fork-bomb).
+MAX_WORKERS = 256
+
 
 @dataclass(frozen=True)
 class CampaignSpec:
@@ -73,7 +76,7 @@ def _dask(spec: CampaignSpec, todo: list[int], scheduler: str) -> Iterator[tuple
 
     try:
         client = Client(scheduler, timeout="10s")
-    except (OSError, TimeoutError) as err:
+    except (OSError, TimeoutError, ValueError) as err:
         raise InputError(f"--scheduler {scheduler}: cannot reach the Dask scheduler ({err})") \
             from err
     try:
@@ -90,12 +93,13 @@ def run_campaign(spec: CampaignSpec, store: CampaignStore, *, workers: int = 1,
                  scheduler: str | None = None,
                  on_progress: Callable[[int, int], None] | None = None) -> CampaignOutcome:
     """Run every unfinished member of ``spec``; each result is committed as it arrives."""
-    if workers < 1:
-        raise InputError(f"--workers must be >= 1 (got {workers})")
+    if not 1 <= workers <= MAX_WORKERS:
+        raise InputError(f"--workers must be in [1, {MAX_WORKERS}] (got {workers})")
     cid = spec.campaign_id
     store.ensure_campaign(cid, spec.config())
     done = store.finished_indices(cid)
     todo = [i for i in range(len(spec.runs)) if i not in done]
+    workers = min(workers, max(len(todo), 1))  # no idle processes
     source = _dask(spec, todo, scheduler) if scheduler else _local(spec, todo, workers)
     completed = 0
     for index, result, wall in source:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import dataclass
-from datetime import UTC, datetime
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +18,7 @@ from flight import constants
 from flight.elements import MeanElements
 from flight.errors import InputError
 from ground.schema import SCHEMA, Key
+from ground.timescales import parse_utc
 from ground.units import KM
 
 #: The shipped default scenario (the paper's setting).
@@ -125,7 +126,11 @@ def _check_value(section: str, name: str, key: Key, value: Any, where: str) -> A
                             f"(got {value!r})")
     if key.kind is int and not isinstance(value, int):
         raise ScenarioError(f"{label} must be an integer in {key.range_text()} (got {value!r})")
-    if not key.admits(float(value)):
+    try:
+        number = float(value)
+    except OverflowError:
+        number = math.inf
+    if not key.admits(number):
         raise ScenarioError(f"{label} must be in {key.range_text()} {key.unit} (got {value!r})"
                             .replace("  ", " "))
     return key.kind(value)
@@ -157,13 +162,9 @@ def _merge(doc: dict[str, Any], where: str) -> dict[str, dict[str, Any]]:
 
 def _parse_epoch(text: str, label: str) -> datetime:
     try:
-        epoch = datetime.fromisoformat(text.replace("Z", "+00:00"))
+        return parse_utc(text)
     except ValueError as err:
-        raise ScenarioError(f"{label} must be ISO 8601 UTC like 2027-03-01T00:00:00Z "
-                            f"(got {text!r})") from err
-    if epoch.tzinfo is None:
-        raise ScenarioError(f"{label} must carry a UTC offset or Z (got {text!r})")
-    return epoch.astimezone(UTC)
+        raise ScenarioError(f"{label} {err}") from err
 
 
 def _orbit(section: str, body: dict[str, Any], raw: dict[str, Any], where: str) -> OrbitSpec:
@@ -222,6 +223,9 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
         text = p.read_text(encoding="utf-8")
     except OSError as err:
         raise ScenarioError(f"{p}: cannot read scenario file ({err.strerror})") from err
+    except UnicodeDecodeError as err:
+        raise ScenarioError(f"{p}: not a UTF-8 text file ({err.reason} at byte {err.start})") \
+            from err
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:

@@ -130,5 +130,9 @@ def test_bad_store_and_bad_scheduler_are_clear_errors(tmp_path):
         CampaignStore(bad).finished_indices("x")
     with pytest.raises(ValueError, match="kind must be one of"):
         CampaignSpec("nope", [])
-    with CampaignStore(tmp_path / "ok.db") as st, pytest.raises(ValueError, match="--workers"):
-        run_campaign(spec(), st, workers=0)
+    with CampaignStore(tmp_path / "ok.db") as st:
+        for workers in (0, 100000):
+            with pytest.raises(ValueError, match="--workers"):
+                run_campaign(spec(), st, workers=workers)
+        with pytest.raises(ValueError, match="--scheduler garbage"):
+            run_campaign(spec(), st, scheduler="garbage")

@@ -71,6 +71,8 @@ def test_human_output_names_the_elements(capsys):
         (["--mass-kg", "-1"], "mass_kg"),
         (["--mass-kg", "nan"], "mass_kg"),
         (["--epoch", "yesterday"], "epoch"),
+        (["--epoch", "9999-12-31T23:00:00-05:00"], "epoch"),
+        (["--epoch", "2027-03-01T00:00:00"], "epoch"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(capsys, argv, fragment):

@@ -297,7 +297,7 @@ def test_drag_scale_finite_and_unobservable_at_747_km(campaign):
     print(f"k_drag at 747 km after 2.5 h: {k[:, -1].mean():.4f} +- {k[:, -1].std():.1e} "
           f"(from {K0}), sigma {sig[:, -1].mean():.5f} (random walk alone {sig_rw:.5f})")
     assert np.allclose(sig[:, -1], sig_rw, rtol=1e-5)  # measured: 2e-7 below it
-    assert np.all(np.abs(k[:, -1] - K0) < 0.01)  # measured spread 1e-4
+    assert np.all(np.abs(k[:, -1] - K0) < 1e-3)  # measured spread 1e-4
 
 
 def test_drag_scale_converges_where_drag_is_observable(low_campaign):

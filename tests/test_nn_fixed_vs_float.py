@@ -25,12 +25,17 @@ STEPS = 2000
 # thirds of the error is int8 weight rounding). The assertion stays at 1 %; strict xfail makes
 # the suite fail loudly the day it passes (e.g. on the trained network of issue 7), so that the
 # marker is then removed. The issue stays open on this figure.
-LSTM_MISS = pytest.mark.xfail(strict=True, reason="issue 8 open: LSTM fixed-vs-float max 1.99 % "
-                              "of range > 1 % on the untrained random network")
+LSTM_MISS = pytest.mark.xfail(strict=True, raises=AssertionError,
+                              reason="issue 8 open: LSTM fixed-vs-float max 1.99 % of range > 1 % "
+                              "on the untrained random network")
+#: What the LSTM reaches today (measured 1.99 %), held by a test that is not xfail, so that a
+#: regression of the quantiser cannot hide behind the marker above.
+MEASURED_WORST = {"lstm": 0.021, "gru": 0.01}
 
 
-@pytest.mark.parametrize("cell", [pytest.param("lstm", marks=LSTM_MISS), "gru"])
-def test_fixed_within_one_percent_of_range(cell):
+def worst_relative_error(cell: str) -> tuple[np.ndarray, int]:
+    """Max |y_fixed - y_float| / range per output over the evaluation sequences, and the
+    number of clamped inputs."""
     rng = np.random.default_rng(21)
     w = random_weights(rng, cell, N_FEATURES, 128, N_OUTPUTS, 3)
     calib = feature_sequences(rng, 16, 500)  # covers the generator's amplitude range
@@ -48,6 +53,19 @@ def test_fixed_within_one_percent_of_range(cell):
         print(f"{cell}: range {np.round(rng_out, 4)}  max/range {np.round(rel_max, 4)}  "
               f"mean/range {np.round(rel_mean, 5)}")
         worst = np.maximum(worst, rel_max)
+    return worst, fixed.counters["inputs_clamped"]
+
+
+@pytest.mark.parametrize("cell", [pytest.param("lstm", marks=LSTM_MISS), "gru"])
+def test_fixed_within_one_percent_of_range(cell):
+    worst, clamped = worst_relative_error(cell)
     # Quantisation error only: every input stayed inside its calibrated int16 range.
-    assert fixed.counters["inputs_clamped"] == 0
+    assert clamped == 0
     assert np.all(worst <= 0.01), f"max error / range per output: {worst}"
+
+
+@pytest.mark.parametrize("cell", ["lstm", "gru"])
+def test_fixed_error_does_not_regress(cell):
+    worst, clamped = worst_relative_error(cell)
+    assert clamped == 0
+    assert worst.max() <= MEASURED_WORST[cell]

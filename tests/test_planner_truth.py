@@ -65,8 +65,12 @@ def slot_at_end(sc):
     return propagate(r, v, 0.0, sc.window_s)
 
 
-@pytest.mark.parametrize(("mode", "bound_m"), [("impulsive", 1000.0), ("finite", 1000.0)])
-def test_default_scenario_ends_within_1_km_of_the_target_slot(scenario, mode, bound_m):
+# The bound (1 km) and the measured miss, pinned to +-20 m so that a regression that
+# stays under 1 km still fails.
+@pytest.mark.parametrize(("mode", "bound_m", "measured_m"),
+                         [("impulsive", 1000.0, 200.0), ("finite", 1000.0, 341.0)])
+def test_default_scenario_ends_within_1_km_of_the_target_slot(scenario, mode, bound_m,
+                                                               measured_m):
     sc = scenario
     cfg = planner.PlannerConfig(sc.spacecraft.mass_kg, sc.thruster.thrust_n, sc.thruster.isp_s,
                                 mode=mode)
@@ -77,6 +81,7 @@ def test_default_scenario_ends_within_1_km_of_the_target_slot(scenario, mode, bo
     rtn = rtn_matrix(rs, vs).T @ (r - rs)
     print(f"{mode}: miss {miss:.1f} m, RTN {rtn.round(1)}, dv {plan.total_dv_mps:.3f} m/s")
     assert miss < bound_m
+    assert abs(miss - measured_m) < 20.0
     # Without the plan the spacecraft is thousands of km away: the test can fail.
     r0, _ = propagate(*osculating_state(sc.initial.elements), 0.0, sc.window_s)
     assert np.linalg.norm(r0 - rs) > 1.0e6

@@ -160,8 +160,9 @@ def test_two_hours_agree_with_scipy(gravity, degree, e):
     r0, v0 = leo_state(e)
     force = _core.ForceModel(_core.gravity_model_from_name(gravity))
     dr, st, acc, rej = _compare(force, degree, None, r0, v0, 1e-12, 1e-6)
-    # Measured: |dr| ~ 1e-7 m; accepted steps 65 vs 64 (e = 0.001), no rejections.
-    assert dr < 0.01
+    # Measured: |dr| ~ 1e-7 m; accepted steps 65 vs 64 (e = 0.001), no rejections. The bound is
+    # 100x the measured agreement, so a mm-level step-control or dense-output bug fails.
+    assert dr < 1e-5
     assert abs(st.steps_accepted - acc) <= max(1, 0.05 * acc)
     assert abs((st.steps_accepted + st.steps_rejected) - (acc + rej)) <= max(1, 0.05 * (acc + rej))
 

@@ -115,3 +115,20 @@ def test_docs_list_every_key():
         assert f"[{section}]" in text, section
         for name in keys:
             assert f"`{name}`" in text, f"{section}.{name} undocumented"
+
+
+def test_hostile_files_are_clear_errors(tmp_path):
+    huge = tmp_path / "huge.toml"
+    huge.write_text("[spacecraft]\nmass_kg = 1" + "0" * 400 + "\n")
+    with pytest.raises(ScenarioError, match=r"spacecraft\.mass_kg must be in"):
+        load_scenario(huge)
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(b"\xff\xfe[initial]\x00\x81")
+    with pytest.raises(ScenarioError, match="not a UTF-8 text file"):
+        load_scenario(binary)
+    for text in ("9999-12-31T23:00:00-05:00", "0001-01-01T00:00:00+05:00",
+                 "2200-01-01T00:00:00Z"):
+        far = tmp_path / "far.toml"
+        far.write_text(f'[initial]\nepoch = "{text}"\n')
+        with pytest.raises(ScenarioError, match=r"initial\.epoch"):
+            load_scenario(far)

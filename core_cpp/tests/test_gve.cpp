@@ -159,6 +159,11 @@ TEST_CASE("gve: paper state space A(x) carries the corrected J2 u-row") {
   // difference is 3/4 n J2 (R/p)^2 * 2 (eta (2 - 3 s^2) ... ) and must be visible.
   const double k = kJ2 * (kREarth / a) * (kREarth / a);
   const double s2 = std::sin(1.717) * std::sin(1.717);
+  // Independent of j2_secular_rates: the J2 part of the u row written out from docs/gve.md,
+  // 3/4 n J2 (R/p)^2 (4 - 5 s^2 + eta (2 - 3 s^2)) with eta = 1 for e = 0. The rates use nbar
+  // where this uses n, an O(J2^2) difference: 1e-5 of the J2 part covers it.
+  const double j2_part = 0.75 * n * k * (4.0 - 5.0 * s2 + (2.0 - 3.0 * s2));
+  CHECK(ss.A(5) - n == doctest::Approx(j2_part).epsilon(1e-5));
   const double paper = n - 0.75 * k * n * (s2 * (5.0 - 3.0) + (2.0 - 4.0));
   CHECK(std::fabs(ss.A(5) - paper) > 1e-3 * std::fabs(ss.A(5) - n));
 }

@@ -65,8 +65,7 @@ def request_from_args(args: argparse.Namespace) -> propagation.PropagationReques
     try:
         epoch = parse_utc(args.epoch)
     except ValueError as err:
-        raise InputError(f"--epoch must be ISO 8601 UTC like 2027-03-01T00:00:00Z "
-                         f"(got {args.epoch!r})") from err
+        raise InputError(f"--epoch {err}") from err
     return propagation.PropagationRequest(
         initial=initial,
         duration_s=args.duration_s,
