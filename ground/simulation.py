@@ -139,7 +139,7 @@ def with_alpha(scenario: Scenario, alpha_deg: float | None) -> Scenario:
                                             pointing_sigma_rad=math.radians(alpha_deg)))
 
 
-def _corrector(name: str, settings: SimulationSettings) -> _core.Corrector:
+def make_corrector(name: str, settings: SimulationSettings) -> _core.Corrector:
     if name == "open-loop":
         return _core.OpenLoopCorrector()
     if name == "feedback":
@@ -152,7 +152,7 @@ def _corrector(name: str, settings: SimulationSettings) -> _core.Corrector:
     raise InputError(f"controller must be one of {', '.join(CONTROLLERS)} (got {name!r})")
 
 
-def _fsw_config(scenario: Scenario, settings: SimulationSettings,
+def fsw_config(scenario: Scenario, settings: SimulationSettings,
                 controller: str) -> _core.FswConfig:
     sc, gn = scenario.spacecraft, scenario.gnss
     ekf = EkfSettings(ballistic_m2kg=sc.cd * sc.area_m2 / sc.mass_kg,
@@ -207,7 +207,7 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
     seed = sc.seed if seed is None else int(seed)
     if seed < 0:
         raise InputError(f"seed must be >= 0 (got {seed})")
-    corrector = _corrector(controller, settings)
+    corrector = make_corrector(controller, settings)
     wall0 = time.perf_counter()
 
     rng_thrust, rng_gnss, rng_init = (np.random.default_rng(s)
@@ -229,7 +229,7 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
     sig_r, sig_v = max(gn.pos_sigma_m, 1e-3), max(gn.vel_sigma_mps, 1e-6)
     p0 = np.diag([sig_r**2] * 3 + [sig_v**2] * 3 + [settings.bias_prior_sigma_rad**2] * 2
                  + [settings.drag_prior_sigma**2])
-    fsw = _core.FlightSoftware(_fsw_config(sc, settings, controller), corrector)
+    fsw = _core.FlightSoftware(fsw_config(sc, settings, controller), corrector)
     fsw.start(_core.PlanRequest(sc.initial.elements, sc.target.elements, window_s), x0, p0, 0)
     dv_planned = float(fsw.initial_plan.total_dv_mps)
     mass0 = truth.mass_kg

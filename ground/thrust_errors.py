@@ -3,8 +3,9 @@
 Per burn arc the direction error is two small rotations about the axes perpendicular to the
 commanded direction, each drawn from N(0, alpha) (the paper's pointing accuracy alpha, 1 sigma per
 axis); a fixed misalignment rotates every arc by the same angle about the second perpendicular
-axis p2, tilting it towards p1; the magnitude is scaled by 1 + N(0, magnitude_sigma). Draws come from the caller's seeded
-NumPy generator, in a fixed order per arc, so a scenario and seed reproduce every arc.
+axis p2, tilting it towards p1; the magnitude is scaled by 1 + N(0, magnitude_sigma). Draws come
+from the caller's seeded NumPy generator, in a fixed order per arc, so a scenario and seed
+reproduce every arc.
 """
 
 from __future__ import annotations

@@ -12,7 +12,14 @@ import sys
 from collections.abc import Sequence
 
 from flight.errors import InputError
-from ground.cli import montecarlo_cmd, pil_cmd, plan_cmd, propagate_cmd, simulate_cmd
+from ground.cli import (
+    bench_cmd,
+    montecarlo_cmd,
+    pil_cmd,
+    plan_cmd,
+    propagate_cmd,
+    simulate_cmd,
+)
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
@@ -25,6 +32,7 @@ COMMANDS = {
     "plan": plan_cmd,
     "simulate": simulate_cmd,
     "montecarlo": montecarlo_cmd,
+    "bench": bench_cmd,
     "pil": pil_cmd,
 }
 
