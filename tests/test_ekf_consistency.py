@@ -203,6 +203,10 @@ def test_time_averaged_nees_and_nis_inside_95pct_chi2_bounds(campaign):
           + ", ".join(f"{v:.2f}" for v in phases))
     assert lo8 < nees_avg.mean() < hi8
     assert lo6 < nis_avg.mean() < hi6
+    # Bar-Shalom's per-epoch check: a fully consistent filter would have ~95 % of the epochs'
+    # run-averaged NEES inside the band. Measured 79 % (white acceleration noise cannot follow
+    # the orbit-correlated J3-J6 error at every epoch, docs/ekf.md); held as a regression bound.
+    assert frac >= 0.75
     # Every phase (coast, burns, outage, after it) is consistent too, not only the average:
     for (a, b), value in zip(PHASES, phases, strict=True):
         assert lo8 < value < hi8, (a, b, value)
