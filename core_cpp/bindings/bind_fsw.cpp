@@ -12,6 +12,7 @@
 #include "bind_common.hpp"
 #include "cubecorr/corrector.hpp"
 #include "cubecorr/fsw_tick.hpp"
+#include "cubecorr/secular_rates.hpp"
 
 namespace py = pybind11;
 
@@ -58,6 +59,49 @@ void bind_fsw(py::module_& m) {
       py::arg("estimate"), py::arg("planned"), py::arg("time_remaining_s"),
       "feedback's end-of-window position error proxy [m] (corrector.hpp)");
 
+  m.def(
+      "predicted_end_error_differential_m",
+      [](const MeanElements& est, const MeanElements& planned, const Plan& plan, double t_plan_s,
+         const MeanElements& target, double t_rem) {
+        double miss = 0.0;
+        raise_if_error(predicted_end_error_differential_m(est, planned, plan, t_plan_s, target,
+                                                          t_rem, &miss),
+                       "predicted_end_error_differential_m");
+        return miss;
+      },
+      py::arg("estimate"), py::arg("planned"), py::arg("plan"), py::arg("t_plan_s"),
+      py::arg("target"), py::arg("time_remaining_s"),
+      "feedback's differential end-of-window error proxy [m] (corrector.hpp)");
+  m.def(
+      "secular_propagate_second_order",
+      [](const MeanElements& x, double dt_s) {
+        MeanElements out;
+        raise_if_error(secular_propagate_second_order(x, dt_s, &out),
+                       "secular_propagate_second_order");
+        return out;
+      },
+      py::arg("mean"), py::arg("dt_s"), "mean elements carried with the second-order rates");
+  py::class_<SecularRates>(m, "SecularRates", "Second-order secular rates [rad/s]")
+      .def_readonly("mean_motion", &SecularRates::mean_motion)
+      .def_readonly("raan_dot", &SecularRates::raan_dot)
+      .def_readonly("argp_dot", &SecularRates::argp_dot)
+      .def_readonly("u_dot", &SecularRates::u_dot);
+  m.def(
+      "secular_rates_second_order",
+      [](double a, double e, double i, bool j2_squared, bool j4, bool j6, bool a_is_drift) {
+        SecularRates r;
+        SecularTerms t;
+        t.j2_squared = j2_squared;
+        t.j4 = j4;
+        t.j6 = j6;
+        t.a_is_drift = a_is_drift;
+        raise_if_error(secular_rates_second_order(a, e, i, &r, t), "secular_rates_second_order");
+        return r;
+      },
+      py::arg("a"), py::arg("e"), py::arg("i"), py::arg("j2_squared") = true,
+      py::arg("j4") = true, py::arg("j6") = true,
+      py::arg("a_is_drift") = true, "Brouwer secular rates with J2^2 and J4 (secular_rates.hpp)");
+
   py::class_<FswConfig>(m, "FswConfig", "flight-software tick configuration (fsw_tick.hpp)")
       .def(py::init<>())
       .def_readwrite("ekf", &FswConfig::ekf)
@@ -68,6 +112,7 @@ void bind_fsw(py::module_& m) {
       .def_readwrite("min_replan_window_s", &FswConfig::min_replan_window_s)
       .def_readwrite("min_replan_interval_s", &FswConfig::min_replan_interval_s)
       .def_readwrite("compensate_bias", &FswConfig::compensate_bias)
+      .def_readwrite("second_order_reference", &FswConfig::second_order_reference)
       .def_readwrite("impulse_pointing_var_rad2", &FswConfig::impulse_pointing_var_rad2)
       .def_readwrite("arc_execution_sigma_rad", &FswConfig::arc_execution_sigma_rad)
       .def_readwrite("gate_reset_count", &FswConfig::gate_reset_count)

@@ -6,6 +6,7 @@
 #include "cubecorr/gve.hpp"
 #include "cubecorr/j2_secular.hpp"
 #include "cubecorr/mean_osc.hpp"
+#include "cubecorr/secular_rates.hpp"
 
 namespace cubecorr {
 
@@ -44,6 +45,20 @@ Status rate_partials(const MeanElements& m, RatePartials* out) {
   out->draan_da = (ap.raan_dot - am.raan_dot) / (2.0 * kDa);
   out->du_di = (ip.u_dot - im.u_dot) / (2.0 * kDi);
   out->draan_di = (ip.raan_dot - im.raan_dot) / (2.0 * kDi);
+  return Status::kOk;
+}
+
+// Second-order minus first-order (Kozai) secular rates of u and RAAN [rad/s] at (a, e, i).
+Status extra_rates(const MeanElements& m, double* du_dot, double* draan_dot) {
+  const double e = std::hypot(m.ex, m.ey);
+  J2Rates k{};
+  Status s = j2_secular_rates(m.a, e, m.i, &k);
+  if (!ok(s)) return s;
+  SecularRates r{};
+  s = secular_rates_second_order(m.a, e, m.i, &r);
+  if (!ok(s)) return s;
+  *du_dot = r.u_dot - k.u_dot;
+  *draan_dot = r.raan_dot - k.raan_dot;
   return Status::kOk;
 }
 
@@ -89,6 +104,73 @@ Status predicted_end_error_m(const MeanElements& estimate, const MeanElements& p
   return Status::kOk;
 }
 
+Status predicted_end_error_differential_m(const MeanElements& estimate,
+                                          const MeanElements& planned, const Plan& plan,
+                                          const double t_plan_s, const MeanElements& target,
+                                          const double time_remaining_s,
+                                          double* const miss_m) noexcept {
+  if (miss_m == nullptr) return Status::kFswBadArgument;
+  if (!finite_elements(estimate) || !finite_elements(planned) || !finite_elements(target) ||
+      !std::isfinite(time_remaining_s) || !std::isfinite(t_plan_s)) {
+    return Status::kNonFinite;
+  }
+  if (plan.n_arcs < 0 || plan.n_arcs > kPlanMaxArcs) return Status::kFswBadArgument;
+  RatePartials p{};
+  Status s = rate_partials(planned, &p);
+  if (!ok(s)) return s;
+  const double t_rem = time_remaining_s > 0.0 ? time_remaining_s : 0.0;
+  double t_end = t_plan_s + t_rem;
+  if (t_end > plan.window_s) t_end = plan.window_s;
+  if (t_end < t_plan_s) t_end = t_plan_s;
+  // Second-order drift the Kozai plan model misses over the rest of its path.
+  double extra_u = 0.0, extra_raan = 0.0;
+  double t_prev = t_plan_s;
+  MeanElements seg = planned;
+  for (int k = 0; k < plan.n_arcs; ++k) {  // bounded by kPlanMaxArcs
+    const BurnArc& arc = plan.arcs[static_cast<std::size_t>(k)];
+    if (arc.t_center_s <= t_plan_s) continue;
+    const double t_c = arc.t_center_s < t_end ? arc.t_center_s : t_end;
+    double du_dot = 0.0, draan_dot = 0.0;
+    s = extra_rates(seg, &du_dot, &draan_dot);
+    if (!ok(s)) return s;
+    extra_u += du_dot * (t_c - t_prev);
+    extra_raan += draan_dot * (t_c - t_prev);
+    t_prev = t_c;
+    seg = arc.waypoint;
+    if (t_c >= t_end) break;
+  }
+  if (t_end > t_prev) {
+    double du_dot = 0.0, draan_dot = 0.0;
+    s = extra_rates(seg, &du_dot, &draan_dot);
+    if (!ok(s)) return s;
+    extra_u += du_dot * (t_end - t_prev);
+    extra_raan += draan_dot * (t_end - t_prev);
+  }
+  MeanElements plan_end{};
+  s = propagate_plan(plan, t_end, &plan_end);
+  if (!ok(s)) return s;
+  MeanElements target_end{};
+  s = secular_propagate_second_order(target, t_rem, &target_end);
+  if (!ok(s)) return s;
+  const double da = estimate.a - planned.a;
+  const double di = estimate.i - planned.i;
+  // Mean u here, not the first-order true u of predicted_end_error_m: the plan's Kozai e-vector
+  // turns (-1.6 rad in 30 days) while the estimate's and the slot's J3-frozen ones do not, so
+  // 2 e |de| of the true-u difference (up to 4e-3 rad, measured) is a model artefact; the
+  // estimate and the slot share their e-vector in the truth, and the plan closes in mean u.
+  const double du = wrap_pi(estimate.u - planned.u);
+  const double draan = wrap_pi(estimate.raan - planned.raan);
+  const double du_end = du + (p.du_da * da + p.du_di * di) * t_rem + extra_u +
+                        wrap_pi(plan_end.u - target_end.u);
+  const double draan_end = draan + (p.draan_da * da + p.draan_di * di) * t_rem + extra_raan +
+                           wrap_pi(plan_end.raan - target_end.raan);
+  const double along = du_end + std::cos(target_end.i) * draan_end;
+  const double cross = std::sin(target_end.i) * draan_end;
+  *miss_m = target_end.a * std::hypot(along, cross);
+  if (!std::isfinite(*miss_m)) return Status::kNonFinite;
+  return Status::kOk;
+}
+
 Status retarget_gain(const Plan& plan, const double t_plan_s,
                      Eigen::Matrix<double, 2, 3>* const g) noexcept {
   if (g == nullptr) return Status::kFswBadArgument;
@@ -113,7 +195,12 @@ Status FeedbackCorrector::decide(const DecisionInput& in, Adjustment* out) noexc
   if (!finite_elements(in.estimate) || !finite_elements(in.planned)) return Status::kNonFinite;
 
   double miss = 0.0;
-  Status s = predicted_end_error_m(in.estimate, in.planned, in.time_to_window_end_s, &miss);
+  Status s = in.have_target
+                 ? predicted_end_error_differential_m(in.estimate, in.planned, *in.plan,
+                                                      in.t_plan_s, in.target,
+                                                      in.time_to_window_end_s, &miss)
+                 : predicted_end_error_m(in.estimate, in.planned, in.time_to_window_end_s,
+                                         &miss);
   if (!ok(s)) return s;
   out->predicted_miss_m = miss;
   if (in.replan_allowed && miss > cfg_.replan_threshold_m) {

@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "cubecorr/j2_secular.hpp"
+#include "cubecorr/secular_rates.hpp"
 
 namespace cubecorr {
 
@@ -198,7 +199,16 @@ bool FlightSoftware::coast_a_error(const MeanElements& planned, double* const da
   }
   const double du_da = (up.u_dot - dn.u_dot) / 20.0;
   if (!(std::abs(du_da) > 0.0) || !std::isfinite(slope)) return true;
-  *da_m = slope / du_da;
+  // The estimate follows the second-order secular rates, the plan's model the Kozai rates: the
+  // common-mode part of the phase slope (J2^2, J4, J6; secular_rates.hpp) is not an a error.
+  J2Rates k1{};
+  SecularRates k2{};
+  double extra = 0.0;
+  if (cfg_.second_order_reference && ok(j2_secular_rates(planned.a, e, planned.i, &k1)) &&
+      ok(secular_rates_second_order(planned.a, e, planned.i, &k2))) {
+    extra = k2.u_dot - k1.u_dot;
+  }
+  *da_m = (slope - extra) / du_da;
   return true;
 }
 
@@ -264,6 +274,13 @@ Status FlightSoftware::target_drift_at(const std::int64_t t_ns, MeanElements* co
   return j2_secular_propagate(first_plan_.target_drift, ns_to_seconds(t_ns - t0_ns_), out);
 }
 
+Status FlightSoftware::target_second_order_at(const std::int64_t t_ns,
+                                              MeanElements* const out) const noexcept {
+  if (out == nullptr) return Status::kFswBadArgument;
+  return secular_propagate_second_order(first_plan_.target_drift,
+                                        ns_to_seconds(t_ns - t0_ns_), out);
+}
+
 Status FlightSoftware::replan(const std::int64_t t_ns) noexcept {
   PlanRequest req{};
   Status s = ekf_.mean_elements(&req.initial);
@@ -279,8 +296,11 @@ Status FlightSoftware::replan(const std::int64_t t_ns) noexcept {
     double da_coast = 0.0;
     if (coast_a_error(pl, &da_coast)) req.initial.a += (pl.a + da_coast) - est.a;
   }
+  // The target where the second-order secular model puts it now (the plan then carries it on
+  // with Kozai rates, like the spacecraft: the common-mode drift cancels at the window end).
   MeanElements td{};
-  s = target_drift_at(t_ns, &td);
+  s = cfg_.second_order_reference ? target_second_order_at(t_ns, &td)
+                                  : target_drift_at(t_ns, &td);
   if (!ok(s)) return s;
   // The planner takes first-order mean elements and derives the drift-consistent a from their
   // exact energy, which depends on where on the orbit they are; find the first-order a whose
@@ -341,6 +361,14 @@ void FlightSoftware::decide(const std::int64_t t_ns, const bool before_arc) noex
                           ok(propagate_plan(plan_, t_plan, &in.planned));
   double da_coast = 0.0;
   if (have_input && coast_a_error(in.planned, &da_coast)) in.estimate.a = in.planned.a + da_coast;
+  in.have_target = cfg_.second_order_reference && have_input &&
+                   ok(target_second_order_at(t_ns, &in.target));
+  // A re-plan on the instantaneous a error alone (12 m of EKF noise reads as tens of km at the
+  // window end) is not allowed: wait until the coast phase fit pins a.
+  if (in.have_target && !(avg_n_ >= kFswMinAvgSamples &&
+                          fit_span_s_ >= cfg_.phase_fit_min_span_s)) {
+    in.replan_allowed = false;
+  }
   if (!have_input) {
     ++counters_.estimate_failures;
   } else if (!ok(corrector_->decide(in, &adj)) || !adj.dv_correction_rtn_mps.allFinite() ||

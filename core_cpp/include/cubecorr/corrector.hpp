@@ -39,6 +39,11 @@ struct DecisionInput {
   CorrVec2 bias_sigma_rad{CorrVec2::Zero()};  // its 1 sigma [rad]
   double mass_kg{0.0};           // onboard mass estimate [kg]
   Vec3 last_cmd_dv_rtn_mps{Vec3::Zero()};     // dv of the last commanded arc [m/s]
+  // The target slot at t_ns under the second-order secular rates (secular_rates.hpp), drift-
+  // consistent a. When have_target, feedback predicts the end-of-window error differentially
+  // (predicted_end_error_differential_m); otherwise with predicted_end_error_m.
+  bool have_target{false};
+  MeanElements target{};
 };
 
 // The corrector's answer.
@@ -116,6 +121,20 @@ class FeedbackCorrector final : public Corrector {
 // The end-of-window error proxy of FeedbackCorrector (exposed for tests and telemetry).
 Status predicted_end_error_m(const MeanElements& estimate, const MeanElements& planned,
                              double time_remaining_s, double* miss_m) noexcept;
+
+// The differential end-of-window error proxy: the estimate carried to the window end along the
+// plan's remaining path with the second-order secular rates (secular_rates.hpp), against the
+// target slot carried there with the same rates, so that their common J2^2/J4/J6 drift
+// cancels as it does in the truth:
+//   x_end   = planned(T) + [x_est - x_planned](t) + (Kozai partials) T_rem
+//             + integral_t^T (rate2 - rate1)(plan path) ds        (x = true u, RAAN)
+//   miss    = a sqrt((du_end + cos i dRA_end)^2 + (sin i dRA_end)^2),  d.._end = x_end - target(T)
+// planned(T) = propagate_plan(plan, t_plan_s + T_rem); the path integral is piecewise constant
+// between the remaining arcs' centres (a, e, i of planned, then of each arc's waypoint).
+Status predicted_end_error_differential_m(const MeanElements& estimate,
+                                          const MeanElements& planned, const Plan& plan,
+                                          double t_plan_s, const MeanElements& target,
+                                          double time_remaining_s, double* miss_m) noexcept;
 
 // The a and i rows of the control matrix (per unit dv [m/s]) at the plan's state at t_plan_s,
 // scaled to metres: row 0 da [m], row 1 a di [m].

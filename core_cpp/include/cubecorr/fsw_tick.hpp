@@ -70,6 +70,13 @@ struct FswConfig {
   // docs/closed-loop.md).
   double min_replan_interval_s{0.0};
   bool compensate_bias{true};              // feed the EKF's pointing bias into the command
+  // Compare with a second-order reference (secular_rates.hpp; docs/closed-loop.md): feedback's
+  // end-error proxy becomes differential (the target carried with the same J2^2/J4/J6 rates),
+  // re-plans aim at the second-order target and wait for the coast phase fit, and the phase
+  // fit removes the common-mode second-order slope. Off by default: measured better at
+  // alpha = 0 (J2-J6, seeds 1-3: 6.0/18.3/18.0 -> 0.42/4.95/17.3 km) but not at alpha = 10 deg
+  // (full model: 90.9/99.3/70.0 -> 69.9/155.9/68.9 km); docs/closed-loop.md.
+  bool second_order_reference{false};
   // Pointing-bias covariance added at each impulsive command, per axis [rad^2]: the per-arc
   // execution error the EKF cannot predict. (1 deg)^2 by default.
   double impulse_pointing_var_rad2{(kPi / 180.0) * (kPi / 180.0)};
@@ -161,6 +168,9 @@ class FlightSoftware {
   Status estimate_drift(MeanElements* out) const noexcept;
   // The target slot's planner-model mean elements at t (drift-consistent a).
   Status target_drift_at(std::int64_t t_ns, MeanElements* out) const noexcept;
+  // The same target carried from the epoch with the second-order secular rates
+  // (secular_rates.hpp): the reference of the re-plans and of feedback's end-error proxy.
+  Status target_second_order_at(std::int64_t t_ns, MeanElements* out) const noexcept;
 
  private:
   Status predict_to(std::int64_t t_ns) noexcept;
