@@ -40,6 +40,7 @@ from flight.ekf import (
     ekf_process_noise,
     make_ekf,
 )
+from ground.bench import NumpyEkfModel
 
 NS = 1_000_000_000
 DT = 10.0
@@ -63,106 +64,7 @@ def scenario(n: int, cfg):
     return x0, p0, t, u, meas
 
 
-def _skew(a):
-    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-
-
-class NumpyModel:
-    """The EKF's process model re-implemented in NumPy from the equations of docs/ekf.md
-    (what a ground-side Python filter would run). Checked against the C++ f and F before timing."""
-
-    def __init__(self, cfg) -> None:
-        self.c = cfg
-        self.bands = np.array(_core.EXPONENTIAL_BANDS)
-
-    def thrust(self, u, b):
-        mag = float(np.linalg.norm(u))
-        if mag == 0.0:
-            return np.zeros(3), np.zeros((3, 2))
-        z = u / mag
-        xt = np.cross(z, [0.0, 0.0, 1.0])
-        if np.linalg.norm(xt) < 1e-3:
-            xt = np.cross(z, [1.0, 0.0, 0.0])
-        xt /= np.linalg.norm(xt)
-        yt = np.cross(z, xt)
-        c1, s1, c2, s2 = math.cos(b[0]), math.sin(b[0]), math.cos(b[1]), math.sin(b[1])
-        w = mag * (z * c1 * c2 + xt * s1 * c2 + yt * s2)
-        dw = mag * np.column_stack([z * (-s1 * c2) + xt * (c1 * c2),
-                                    z * (-c1 * s2) + xt * (-s1 * s2) + yt * c2])
-        return w, dw
-
-    def deriv(self, x, u):
-        c = self.c
-        r, v, b, k = x[:3], x[3:6], x[6:8], x[8]
-        rn = float(np.linalg.norm(r))
-        r2 = rn * rn
-        zc = r[2]
-        s = zc * zc / r2
-        cj = -1.5 * c.j2 * c.mu * c.r_ref**2
-        d = np.array([1 - 5 * s, 1 - 5 * s, 3 - 5 * s])
-        g = d * r
-        a = -c.mu / rn**3 * r + cj / rn**5 * g
-        rh = r / rn
-        grad_s = -2 * zc * zc / r2**2 * r
-        grad_s[2] += 2 * zc / r2
-        grav_grad = (c.mu / rn**3 * (3 * np.outer(rh, rh) - np.eye(3))
-                     + cj / rn**5 * (np.diag(d) - 5 * np.outer(r, grad_s))
-                     - 5 * cj / rn**7 * np.outer(g, r))
-        om = np.array([0.0, 0.0, c.omega_earth])
-        vr = v - np.cross(om, r)
-        vn = float(np.linalg.norm(vr))
-        h0, rho0, scale_h = self.bands[_core.exponential_band(rn - c.r_ref)]
-        rho = rho0 * math.exp(-(rn - c.r_ref - h0) / scale_h)
-        hb = 0.5 * c.ballistic_m2kg
-        dn = -hb * rho * vn * vr
-        a = a + k * dn
-        h = np.cross(r, v)
-        hn = float(np.linalg.norm(h))
-        n_hat = h / hn
-        t_hat = np.cross(n_hat, rh)
-        w, dw = self.thrust(u, b)
-        c_rtn = np.column_stack([rh, t_hat, n_hat])
-        a = a + c_rtn @ w
-        dq = vn * np.eye(3) + np.outer(vr, vr) / vn
-        dad_dv = -k * hb * rho * dq
-        dad_dr = -k * hb * (-rho / scale_h) * vn * np.outer(vr, rh) - dad_dv @ _skew(om)
-        dr_hat = (np.eye(3) - np.outer(rh, rh)) / rn
-        proj_n = (np.eye(3) - np.outer(n_hat, n_hat)) / hn
-        dn_dr, dn_dv = -proj_n @ _skew(v), proj_n @ _skew(r)
-        dt_dr = -_skew(rh) @ dn_dr + _skew(n_hat) @ dr_hat
-        dt_dv = -_skew(rh) @ dn_dv
-        jac = np.zeros((6, 9))
-        jac[:3, 3:6] = np.eye(3)
-        jac[3:, :3] = grav_grad + dad_dr + w[0] * dr_hat + w[1] * dt_dr + w[2] * dn_dr
-        jac[3:, 3:6] = dad_dv + w[1] * dt_dv + w[2] * dn_dv
-        jac[3:, 6:8] = c_rtn @ dw
-        jac[3:, 8] = dn
-        xd = np.zeros(9)
-        xd[:3], xd[3:6] = v, a
-        return xd, jac
-
-    def propagate(self, x, dt, u):
-        n = math.ceil(dt / self.c.h_max_s)
-        h = dt / n if n else 0.0
-        phi = np.eye(9)
-
-        def rhs(xx, pp):
-            xd, jac = self.deriv(xx, u)
-            dp = np.zeros((9, 9))
-            dp[:6] = jac @ pp
-            return xd, dp
-
-        for _ in range(n):  # classic RK4 on (x, Phi)
-            k1 = rhs(x, phi)
-            k2 = rhs(x + 0.5 * h * k1[0], phi + 0.5 * h * k1[1])
-            k3 = rhs(x + 0.5 * h * k2[0], phi + 0.5 * h * k2[1])
-            k4 = rhs(x + h * k3[0], phi + h * k3[1])
-            x = x + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-            phi = phi + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-        return x, phi
-
-
-def check_numpy_model(model: NumpyModel, cfg, x0, u) -> float:
+def check_numpy_model(model: NumpyEkfModel, cfg, x0, u) -> float:
     """Max relative difference of the NumPy f and F against the C++ ones (thrusting state)."""
     worst = 0.0
     for uk in (np.zeros(3), u[0], np.array([1e-3, 0.0, 3e-3])):
@@ -174,7 +76,7 @@ def check_numpy_model(model: NumpyModel, cfg, x0, u) -> float:
     return worst
 
 
-def bench_filterpy(cfg, x0, p0, u, meas, model: NumpyModel | None = None) -> list[int]:
+def bench_filterpy(cfg, x0, p0, u, meas, model: NumpyEkfModel | None = None) -> list[int]:
     """filterpy with the model from the C++ bindings (model None) or from NumPy."""
     prop = ((lambda x, uk: _core.ekf_propagate(x, DT, uk, cfg)) if model is None
             else (lambda x, uk: model.propagate(x, DT, uk)))
@@ -239,7 +141,7 @@ def main() -> None:
     native_s = statistics.median(bench_cpp_native(settings, x0, p0, t, u, meas, args.repeats))
     cpp_py_us = statistics.median(bench_cpp_python(settings, x0, p0, t, u, meas)) / 1e3
     fp_us = statistics.median(bench_filterpy(cfg, x0, p0, u, meas)) / 1e3
-    model = NumpyModel(cfg)
+    model = NumpyEkfModel(cfg)
     model_diff = check_numpy_model(model, cfg, x0, u)
     if not model_diff < 1e-10:
         raise SystemExit(f"NumPy model disagrees with the C++ model: {model_diff:.2e}")
