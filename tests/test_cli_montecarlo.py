@@ -11,21 +11,9 @@ import pytest
 
 import ground.cli as cli
 
-# 3-day J2-J6-only missions (the same short scenario as tests/test_cli_simulate.py).
-SHORT = """
-[window]
-days = 3.0
-[target]
-raan_deg = 30.02
-u_deg = 10.0
-altitude_km = 747.5
-i_deg = 98.381
-[environment]
-drag = "none"
-srp = false
-third_body = false
-"""
+from scenarios import SHORT_J2J6_MISSION
 
+SHORT = SHORT_J2J6_MISSION
 
 
 def run_cli(capsys, *argv):

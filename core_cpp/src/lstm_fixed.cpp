@@ -1,5 +1,6 @@
 // Fixed-point LSTM/GRU forward pass (lstm_fixed.hpp; formats and rules in docs/inference.md).
 #include "cubecorr/lstm_fixed.hpp"
+#include "cubecorr/rnn_sequence.hpp"
 
 #include <cmath>
 #include <cstring>
@@ -412,13 +413,7 @@ Status FixedRnn::step_q(const std::int16_t* xq, const std::size_t nx, std::int32
 
 Status FixedRnn::run(const double* xs, const std::size_t steps, const std::size_t nx, double* ys,
                      const std::size_t ny) {
-  if (!loaded_) return Status::kNnNotLoaded;
-  if (steps > 0 && (xs == nullptr || ys == nullptr)) return Status::kNnBadShape;
-  for (std::size_t t = 0; t < steps; ++t) {
-    const Status s = step(xs + t * nx, nx, ys + t * ny, ny);
-    if (!ok(s)) return s;
-  }
-  return Status::kOk;
+  return run_sequence(*this, xs, steps, nx, ys, ny);
 }
 
 void FixedRnn::matvec(const Mat& mat, const std::int16_t* x, const std::int32_t* m,

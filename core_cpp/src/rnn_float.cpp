@@ -1,5 +1,6 @@
 // Float32 LSTM/GRU reference forward pass (rnn_float.hpp).
 #include "cubecorr/rnn_float.hpp"
+#include "cubecorr/rnn_sequence.hpp"
 
 #include <Eigen/Core>
 #include <cmath>
@@ -150,13 +151,7 @@ Status FloatRnn::step(const double* x, const std::size_t nx, double* y, const st
 
 Status FloatRnn::run(const double* xs, const std::size_t steps, const std::size_t nx, double* ys,
                      const std::size_t ny) {
-  if (!loaded_) return Status::kNnNotLoaded;
-  if (steps > 0 && (xs == nullptr || ys == nullptr)) return Status::kNnBadShape;
-  for (std::size_t t = 0; t < steps; ++t) {
-    const Status s = step(xs + t * nx, nx, ys + t * ny, ny);
-    if (!ok(s)) return s;
-  }
-  return Status::kOk;
+  return run_sequence(*this, xs, steps, nx, ys, ny);
 }
 
 }  // namespace cubecorr::nn
