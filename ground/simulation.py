@@ -36,11 +36,13 @@ from flight.errors import InputError
 from ground.frames import rtn_matrix
 from ground.planning import config_from_scenario
 from ground.scenario import Scenario
-from ground.slot import distance_to_orbit, slot_propagator
+from ground.slot import distance_to_orbit, frozen_e_center, slot_propagator
 from ground.truth import TruthModel
 
 #: Controllers this loop can fly now.
 CONTROLLERS: tuple[str, ...] = ("open-loop", "feedback")
+#: Controllers that trim in the reserve at the window's end (the others fly the plan to it).
+TRIMMING_CONTROLLERS: tuple[str, ...] = ("feedback",)
 #: Controllers the scenario schema knows but this increment does not build yet.
 LATER_CONTROLLERS: tuple[str, ...] = ("oracle", "lstm", "gru", "lstm-float")
 
@@ -64,14 +66,23 @@ class SimulationSettings:
     min_replan_interval_s: float = 0.0
     compensate_bias: bool = True
     replan_threshold_m: float = 500.0  #: feedback: re-plan threshold [m]
+    #: Terminal trim (fsw_tick.hpp FswConfig::trim_*; docs/closed-loop.md "Terminal trim"):
+    #: the reserve at the window's end, planned without manoeuvres, in which the trimming
+    #: controllers close the last errors [s] (0: off), the trim decision spacing [s] and the
+    #: margin before the window end after which no trim starts [s].
+    trim_reserve_s: float = 86400.0
+    trim_interval_s: float = 1500.0
+    trim_end_margin_s: float = 600.0
 
     def validate(self) -> None:
-        for name in ("series_interval_s", "coast_decision_interval_s", "replan_threshold_m"):
+        for name in ("series_interval_s", "coast_decision_interval_s", "replan_threshold_m",
+                     "trim_interval_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise InputError(f"simulation.{name} must be finite and > 0 (got {value!r})")
         for name in ("bias_prior_sigma_rad", "drag_prior_sigma", "decision_lead_s",
-                     "min_replan_window_s", "min_replan_interval_s"):
+                     "min_replan_window_s", "min_replan_interval_s", "trim_reserve_s",
+                     "trim_end_margin_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise InputError(f"simulation.{name} must be finite and >= 0 (got {value!r})")
@@ -172,6 +183,16 @@ def fsw_config(scenario: Scenario, settings: SimulationSettings,
     er = scenario.errors
     cfg.arc_execution_sigma_rad = max(math.hypot(er.pointing_sigma_rad, er.misalignment_rad,
                                                  er.magnitude_sigma), math.radians(1.0))
+    if controller in TRIMMING_CONTROLLERS and settings.trim_reserve_s > 0.0:
+        if not settings.trim_reserve_s < scenario.window_s:
+            raise InputError(f"simulation.trim_reserve_s must be shorter than the window "
+                             f"({scenario.window_s} s; got {settings.trim_reserve_s})")
+        cfg.trim_reserve_s = settings.trim_reserve_s
+        cfg.trim_interval_s = settings.trim_interval_s
+        cfg.trim_end_margin_s = settings.trim_end_margin_s
+        # The target's e-vector model: the ground's fit of the slot's libration centre.
+        cfg.have_target_e_center = True
+        cfg.target_e_center_ex, cfg.target_e_center_ey = frozen_e_center(scenario)
     return cfg
 
 

@@ -8,6 +8,8 @@ window end. The same helpers serve tests/test_planner_truth.py's open-loop fligh
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from flight import _core
@@ -27,6 +29,35 @@ def slot_propagator(scenario: Scenario) -> _core.Propagator:
     r, v = osculating_state(scenario.target.elements)
     prop.reset(r, v, 0.0)
     return prop
+
+
+def frozen_e_center(scenario: Scenario, span_s: float = 3.0 * 86400.0,
+                    step_s: float = 60.0) -> tuple[float, float]:
+    """The point (ex, ey) about which the slot's first-order mean e-vector librates.
+
+    Under J2 and the odd zonals (J3, J5) the mean e-vector of a near-frozen orbit circles a
+    frozen point c at the apsidal rate w (Cook 1966, Geophys. J. R. Astr. Soc. 10, 245). The
+    slot is flown in the truth gravity over ``span_s`` and ``e(t) = c + R(w t) (e0' - c)`` is
+    fitted by linear least squares for (c, e0'), w the Kozai argp rate of the target. This is
+    the ground's product the flight software uses as its target e-vector model (fsw_tick.hpp
+    ``target_e_center``): the J3-only value is 7 % (8e-5, about 550 m of position) off for the
+    default slot (J5 and the J2^2 terms; docs/closed-loop.md).
+    """
+    prop = slot_propagator(scenario)
+    t = np.arange(0.0, span_s + 0.5 * step_s, step_s)
+    states = np.asarray(prop.propagate_through(t))
+    e = np.array([(m.ex, m.ey) for m in (
+        _core.osculating_to_mean(_core.cartesian_to_qns(_core.CartesianState(row[:3], row[3:])))
+        for row in states)])
+    tgt = scenario.target.elements
+    w = _core.j2_secular_rates(tgt.a, math.hypot(tgt.ex, tgt.ey), tgt.i).argp_dot
+    c, s = np.cos(w * t), np.sin(w * t)
+    # e = (I - R) c + R e0' : rows (ex, ey) for each sample, unknowns (cx, cy, e0x, e0y).
+    design = np.zeros((2 * t.size, 4))
+    design[0::2] = np.column_stack([1.0 - c, s, c, -s])
+    design[1::2] = np.column_stack([-s, 1.0 - c, s, c])
+    sol = np.linalg.lstsq(design, e.reshape(-1), rcond=None)[0]
+    return float(sol[0]), float(sol[1])
 
 
 def distance_to_orbit(r_sc: np.ndarray, slot_rv: np.ndarray) -> np.ndarray:

@@ -32,7 +32,9 @@ void bind_fsw(py::module_& m) {
       .def_readwrite("damping_fraction", &FeedbackConfig::damping_fraction)
       .def_readwrite("cap_fraction", &FeedbackConfig::cap_fraction)
       .def_readwrite("cap_abs_mps", &FeedbackConfig::cap_abs_mps)
-      .def_readwrite("deadband_m", &FeedbackConfig::deadband_m);
+      .def_readwrite("deadband_m", &FeedbackConfig::deadband_m)
+      .def_readwrite("trim_damping", &FeedbackConfig::trim_damping)
+      .def_readwrite("trim_max_dv_mps", &FeedbackConfig::trim_max_dv_mps);
 
   py::class_<Corrector>(m, "Corrector", "Low-level corrector interface (decide at each epoch)")
       .def_property_readonly("name", &Corrector::name);
@@ -117,7 +119,14 @@ void bind_fsw(py::module_& m) {
       .def_readwrite("arc_execution_sigma_rad", &FswConfig::arc_execution_sigma_rad)
       .def_readwrite("gate_reset_count", &FswConfig::gate_reset_count)
       .def_readwrite("averaging_interval_s", &FswConfig::averaging_interval_s)
-      .def_readwrite("phase_fit_min_span_s", &FswConfig::phase_fit_min_span_s);
+      .def_readwrite("phase_fit_min_span_s", &FswConfig::phase_fit_min_span_s)
+      .def_readwrite("trim_reserve_s", &FswConfig::trim_reserve_s)
+      .def_readwrite("trim_interval_s", &FswConfig::trim_interval_s)
+      .def_readwrite("trim_end_margin_s", &FswConfig::trim_end_margin_s)
+      .def_readwrite("trim_min_dv_mps", &FswConfig::trim_min_dv_mps)
+      .def_readwrite("have_target_e_center", &FswConfig::have_target_e_center)
+      .def_readwrite("target_e_center_ex", &FswConfig::target_e_center_ex)
+      .def_readwrite("target_e_center_ey", &FswConfig::target_e_center_ey);
 
   py::class_<ThrustCommand>(m, "ThrustCommand", "one thrust command of the tick")
       .def(py::init<>())
@@ -149,6 +158,9 @@ void bind_fsw(py::module_& m) {
       .def_readonly("dv_commanded_mps", &FswCounters::dv_commanded_mps)
       .def_readonly("dv_corrections_mps", &FswCounters::dv_corrections_mps)
       .def_readonly("last_predicted_miss_m", &FswCounters::last_predicted_miss_m)
+      .def_readonly("trim_decisions", &FswCounters::trim_decisions)
+      .def_readonly("trims", &FswCounters::trims)
+      .def_readonly("dv_trims_mps", &FswCounters::dv_trims_mps)
       .def("as_dict", [](const FswCounters& c) {
         py::dict d;
         d["ticks"] = c.ticks;
@@ -167,6 +179,9 @@ void bind_fsw(py::module_& m) {
         d["dv_commanded_mps"] = c.dv_commanded_mps;
         d["dv_corrections_mps"] = c.dv_corrections_mps;
         d["last_predicted_miss_m"] = c.last_predicted_miss_m;
+        d["trim_decisions"] = c.trim_decisions;
+        d["trims"] = c.trims;
+        d["dv_trims_mps"] = c.dv_trims_mps;
         return d;
       });
 

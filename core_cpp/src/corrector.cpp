@@ -7,6 +7,7 @@
 #include "cubecorr/j2_secular.hpp"
 #include "cubecorr/mean_osc.hpp"
 #include "cubecorr/secular_rates.hpp"
+#include "cubecorr/terminal_trim.hpp"
 
 namespace cubecorr {
 
@@ -75,7 +76,9 @@ Status FeedbackCorrector::init(const FeedbackConfig& cfg) noexcept {
                     std::isfinite(cfg.damping_fraction) && cfg.damping_fraction >= 0.0 &&
                     std::isfinite(cfg.cap_fraction) && cfg.cap_fraction >= 0.0 &&
                     std::isfinite(cfg.cap_abs_mps) && cfg.cap_abs_mps >= 0.0 &&
-                    std::isfinite(cfg.deadband_m) && cfg.deadband_m >= 0.0;
+                    std::isfinite(cfg.deadband_m) && cfg.deadband_m >= 0.0 &&
+                    std::isfinite(cfg.trim_damping) && cfg.trim_damping >= 0.0 &&
+                    std::isfinite(cfg.trim_max_dv_mps) && cfg.trim_max_dv_mps > 0.0;
   if (!good) return Status::kFswBadConfig;
   cfg_ = cfg;
   return Status::kOk;
@@ -189,10 +192,27 @@ Status retarget_gain(const Plan& plan, const double t_plan_s,
   return Status::kOk;
 }
 
+Status FeedbackCorrector::decide_trim(const DecisionInput& in, Adjustment* out) const noexcept {
+  if (!in.have_target || !finite_elements(in.target)) return Status::kFswBadArgument;
+  Vec6 x{};
+  Status s = trim_relative_state(in.estimate, in.target, &x);
+  if (!ok(s)) return s;
+  out->predicted_miss_m = x.norm();
+  Vec3 dv{};
+  s = trim_first_dv(in.estimate, in.target, in.time_to_window_end_s, in.trim_interval_s,
+                    in.trim_last_start_s, cfg_.trim_damping, &dv);
+  if (!ok(s)) return s;
+  const double size = dv.norm();
+  if (size > cfg_.trim_max_dv_mps) dv *= cfg_.trim_max_dv_mps / size;
+  out->dv_correction_rtn_mps = dv;
+  return Status::kOk;
+}
+
 Status FeedbackCorrector::decide(const DecisionInput& in, Adjustment* out) noexcept {
   if (out == nullptr || in.plan == nullptr) return Status::kFswBadArgument;
   *out = Adjustment{};
   if (!finite_elements(in.estimate) || !finite_elements(in.planned)) return Status::kNonFinite;
+  if (in.trim) return decide_trim(in, out);
 
   double miss = 0.0;
   Status s = in.have_target

@@ -6,6 +6,7 @@
 
 #include "cubecorr/j2_secular.hpp"
 #include "cubecorr/secular_rates.hpp"
+#include "cubecorr/terminal_trim.hpp"
 
 namespace cubecorr {
 
@@ -46,7 +47,11 @@ Status FlightSoftware::init(const FswConfig& cfg, Corrector* const corrector) no
                     finite_nonneg(cfg.impulse_pointing_var_rad2) &&
                     finite_nonneg(cfg.arc_execution_sigma_rad) && cfg.gate_reset_count > 0 &&
                     std::isfinite(cfg.averaging_interval_s) && cfg.averaging_interval_s > 0.0 &&
-                    finite_nonneg(cfg.phase_fit_min_span_s);
+                    finite_nonneg(cfg.phase_fit_min_span_s) && finite_nonneg(cfg.trim_reserve_s) &&
+                    std::isfinite(cfg.trim_interval_s) && cfg.trim_interval_s > 0.0 &&
+                    finite_nonneg(cfg.trim_end_margin_s) && finite_nonneg(cfg.trim_min_dv_mps) &&
+                    std::isfinite(cfg.target_e_center_ex) &&
+                    std::isfinite(cfg.target_e_center_ey);
   if (!good) return Status::kFswBadConfig;
   Status s = check_ekf_config(cfg.ekf);
   if (!ok(s)) return s;
@@ -66,7 +71,11 @@ Status FlightSoftware::start(const PlanRequest& req, const EkfVec& x0, const Ekf
   started_ = false;
   Status s = planner_.init(cfg_.planner);  // the configured wet mass (a re-plan changes it)
   if (!ok(s)) return s;
-  s = planner_.plan(req, &scratch_);
+  // The planned sequence leaves the trim reserve at the end of the window.
+  if (!(cfg_.trim_reserve_s < req.window_s)) return Status::kFswBadArgument;
+  PlanRequest planned_req = req;
+  planned_req.window_s = req.window_s - cfg_.trim_reserve_s;
+  s = planner_.plan(planned_req, &scratch_);
   if (!ok(s)) return s;
   s = ekf_.reset(x0, P0, t0_ns);
   if (!ok(s)) return s;
@@ -92,6 +101,7 @@ Status FlightSoftware::start(const PlanRequest& req, const EkfVec& x0, const Ekf
   arc_dv_norm_ = 0.0;
   gated_run_ = 0;
   reset_average();
+  next_trim_ns_ = window_end_ns_ - seconds_to_ns(cfg_.trim_reserve_s);
   counters_ = FswCounters{};
   started_ = true;
   return Status::kOk;
@@ -122,6 +132,10 @@ std::int64_t FlightSoftware::next_event_ns() const noexcept {
     }
   }
   if (next_coast_ns_ < window_end_ns_ && next_coast_ns_ < t) t = next_coast_ns_;
+  if (cfg_.trim_reserve_s > 0.0 && next_arc_ >= plan_.n_arcs) {
+    const std::int64_t tt = arc_on_ && arc_end_ns_ > next_trim_ns_ ? arc_end_ns_ : next_trim_ns_;
+    if (in_trim_phase(tt) && tt < t) t = tt;
+  }
   if (ekf_.time_ns() < window_end_ns_ && window_end_ns_ < t) t = window_end_ns_;
   // No longer than the EKF chunk budget ahead, so that an event-only caller never meets
   // kFswGapTooLong.
@@ -277,8 +291,25 @@ Status FlightSoftware::target_drift_at(const std::int64_t t_ns, MeanElements* co
 Status FlightSoftware::target_second_order_at(const std::int64_t t_ns,
                                               MeanElements* const out) const noexcept {
   if (out == nullptr) return Status::kFswBadArgument;
-  return secular_propagate_second_order(first_plan_.target_drift,
-                                        ns_to_seconds(t_ns - t0_ns_), out);
+  const MeanElements& t0 = first_plan_.target_drift;
+  const Status s = secular_propagate_second_order(t0, ns_to_seconds(t_ns - t0_ns_), out);
+  if (!ok(s)) return s;
+  // The e-vector librates about the frozen point c at argp_dot: e(t) = c + R(w t) (e0 - c),
+  // where the propagation above gave R(w t) e0.
+  double cx = cfg_.target_e_center_ex, cy = cfg_.target_e_center_ey;
+  if (!cfg_.have_target_e_center) {
+    cx = 0.0;
+    cy = -kJ3 * kREarth * std::sin(t0.i) / (2.0 * kJ2 * t0.a);  // J3 frozen e, argp = 90 deg
+  }
+  const double e0 = std::hypot(t0.ex, t0.ey), e1 = std::hypot(out->ex, out->ey);
+  double c = 1.0, sn = 0.0;
+  if (e0 > 0.0) {  // the rotation R(w t) recovered from e0 -> R e0 (|e| is unchanged)
+    c = (t0.ex * out->ex + t0.ey * out->ey) / (e0 * e1);
+    sn = (t0.ex * out->ey - t0.ey * out->ex) / (e0 * e1);
+  }
+  out->ex += cx - (c * cx - sn * cy);
+  out->ey += cy - (sn * cx + c * cy);
+  return Status::kOk;
 }
 
 Status FlightSoftware::replan(const std::int64_t t_ns) noexcept {
@@ -315,7 +346,7 @@ Status FlightSoftware::replan(const std::int64_t t_ns) noexcept {
     tm.a += td.a - d.a;
   }
   req.target = tm;
-  req.window_s = ns_to_seconds(window_end_ns_ - t_ns);
+  req.window_s = ns_to_seconds(window_end_ns_ - t_ns) - cfg_.trim_reserve_s;
   PlannerConfig pc = cfg_.planner;
   pc.mass_kg = mass_kg_;  // the onboard estimate after the arcs flown so far
   s = planner_.init(pc);
@@ -391,6 +422,14 @@ void FlightSoftware::decide(const std::int64_t t_ns, const bool before_arc) noex
   if (shift < -cfg_.decision_lead_s) shift = -cfg_.decision_lead_s;
   if (shift > cfg_.max_timing_shift_s) shift = cfg_.max_timing_shift_s;
   std::int64_t start = plan_to_ns(arc_start_s_plan(next_arc_)) + seconds_to_ns(shift);
+  // A forward shift must not push the arc past the window end (the arc's planned duration,
+  // scaled to the corrected dv).
+  const BurnArc& arc = plan_.arcs[static_cast<std::size_t>(next_arc_)];
+  const double dv_plan = arc.dv_rtn_mps.norm();
+  const double dv_new = (arc.dv_rtn_mps + pending_correction_).norm();
+  const double dur = dv_plan > 0.0 ? arc.duration_s * dv_new / dv_plan : 0.0;
+  const std::int64_t latest = window_end_ns_ - seconds_to_ns(std::isfinite(dur) ? dur : 0.0);
+  if (shift > 0.0 && start > latest) start = latest;
   if (start < t_ns) start = t_ns;
   arc_start_ns_ = start;
   decided_ = true;
@@ -406,6 +445,14 @@ Status FlightSoftware::issue(const std::int64_t t_ns, ThrustCommand* const cmd) 
   last_maneuver_ = arc.maneuver;
   const Vec3 correction = pending_correction_;
   pending_correction_ = Vec3::Zero();
+  if (!(std::isfinite(size) && size > 0.0)) return Status::kOk;  // nothing to fly
+  return fire(t_ns, dv, correction, index, arc.maneuver, cmd);
+}
+
+Status FlightSoftware::fire(const std::int64_t t_ns, const Vec3& dv, const Vec3& correction,
+                            const int index, const int maneuver,
+                            ThrustCommand* const cmd) noexcept {
+  const double size = dv.norm();
   if (!(std::isfinite(size) && size > 0.0)) return Status::kOk;  // nothing to fly
 
   // Desired achieved direction d; pre-rotate the command so that the EKF's model of the
@@ -430,7 +477,7 @@ Status FlightSoftware::issue(const std::int64_t t_ns, ThrustCommand* const cmd) 
   const double m1 = m0 * std::exp(-size / ve);  // Tsiolkovsky
   cmd->fire = true;
   cmd->arc_index = index;
-  cmd->maneuver = arc.maneuver;
+  cmd->maneuver = maneuver;
   cmd->t_start_ns = t_ns;
   cmd->dir_rtn = dir;
   cmd->dv_rtn_mps = dv;
@@ -448,7 +495,10 @@ Status FlightSoftware::issue(const std::int64_t t_ns, ThrustCommand* const cmd) 
     p.block<3, 3>(kEkfIdxV, kEkfIdxV) +=
         (size * size * cfg_.impulse_pointing_var_rad2) * Mat3::Identity();
     const Status s = ekf_.reset(x, p, ekf_.time_ns());
-    if (!ok(s)) return s;
+    if (!ok(s)) {
+      *cmd = ThrustCommand{};  // refused: nothing fires, the filter is unchanged
+      return s;
+    }
   } else {
     const double mdot = cfg_.planner.thrust_n / ve;  // [kg/s]
     const double duration = (m0 - m1) / mdot;
@@ -504,6 +554,57 @@ Status FlightSoftware::tick(const std::int64_t t_ns, const GnssMeasurement* cons
   if (next_arc_ < plan_.n_arcs && decided_ && t_ns >= arc_start_ns_ && !arc_on_) {
     s = issue(t_ns, cmd);
     if (!ok(s)) return s;
+  }
+  if (cfg_.trim_reserve_s > 0.0 && next_arc_ >= plan_.n_arcs && !arc_on_ && !cmd->fire &&
+      t_ns >= next_trim_ns_ && in_trim_phase(t_ns)) {
+    s = trim(t_ns, cmd);
+    if (!ok(s)) return s;
+  }
+  return Status::kOk;
+}
+
+bool FlightSoftware::in_trim_phase(const std::int64_t t_ns) const noexcept {
+  return t_ns >= window_end_ns_ - seconds_to_ns(cfg_.trim_reserve_s) &&
+         t_ns <= window_end_ns_ - seconds_to_ns(cfg_.trim_end_margin_s);
+}
+
+Status FlightSoftware::trim(const std::int64_t t_ns, ThrustCommand* const cmd) noexcept {
+  next_trim_ns_ = t_ns + seconds_to_ns(cfg_.trim_interval_s);
+  ++counters_.decisions;
+  ++counters_.trim_decisions;
+  DecisionInput in{};
+  in.t_ns = t_ns;
+  in.t_plan_s = plan_.window_s;
+  in.time_to_window_end_s = ns_to_seconds(window_end_ns_ - t_ns);
+  in.trim = true;
+  in.trim_interval_s = cfg_.trim_interval_s;
+  in.trim_last_start_s = in.time_to_window_end_s - cfg_.trim_end_margin_s;
+  in.plan = &plan_;
+  in.bias_rad = ekf_.pointing_bias();
+  in.bias_sigma_rad = ekf_.pointing_bias_sigma();
+  in.mass_kg = mass_kg_;
+  in.last_cmd_dv_rtn_mps = last_cmd_dv_;
+  const bool have_input = ok(estimate_drift(&in.estimate)) &&
+                          ok(propagate_plan(plan_, plan_.window_s, &in.planned)) &&
+                          ok(target_second_order_at(t_ns, &in.target));
+  if (!have_input) {
+    ++counters_.estimate_failures;
+    return Status::kOk;
+  }
+  in.have_target = true;
+  Adjustment adj{};
+  if (!ok(corrector_->decide(in, &adj)) || !adj.dv_correction_rtn_mps.allFinite()) {
+    ++counters_.corrector_failures;
+    return Status::kOk;
+  }
+  counters_.last_predicted_miss_m = adj.predicted_miss_m;
+  const Vec3 dv = adj.dv_correction_rtn_mps;
+  if (!(dv.norm() >= cfg_.trim_min_dv_mps)) return Status::kOk;
+  const Status s = fire(t_ns, dv, dv, -1, kFswTrimManeuver, cmd);
+  if (!ok(s)) return s;
+  if (cmd->fire) {
+    ++counters_.trims;
+    counters_.dv_trims_mps += dv.norm();
   }
   return Status::kOk;
 }

@@ -31,6 +31,12 @@ struct DecisionInput {
   double time_to_window_end_s{0.0};
   bool before_arc{false};        // true: decision before plan->arcs[arc_index]; false: coast
   bool replan_allowed{false};    // at a manoeuvre boundary with enough window left
+  // Terminal trim (terminal_trim.hpp; fsw_tick.hpp FswConfig::trim_reserve_s): true at a trim
+  // decision in the reserve after the planned sequence. dv_correction_rtn_mps is then the
+  // whole trim arc, fired now; `target` holds the target slot (have_target is true).
+  bool trim{false};
+  double trim_interval_s{0.0};    // spacing of the trim decisions [s]
+  double trim_last_start_s{0.0};  // latest trim start, from t_ns [s]
   int arc_index{-1};             // next arc of the plan (-1: none left)
   const Plan* plan{nullptr};     // the plan being flown (never null when the tick calls)
   MeanElements estimate{};       // EKF estimate, drift-consistent mean elements (planner form)
@@ -87,6 +93,10 @@ struct FeedbackConfig {
   // Dead band [m] on each re-targeted error (a, and i as a di): below it the arc flies as
   // planned. Off by default: 10 m was measured no better (docs/closed-loop.md).
   double deadband_m{0.0};
+  // Terminal trim (terminal_trim.hpp): least-squares damping as a fraction of the mean
+  // diagonal of G G^T (regularises the last, short horizons) and the largest trim [m/s].
+  double trim_damping{1e-6};
+  double trim_max_dv_mps{2.0};
 };
 
 // `feedback`: linearised-GVE re-targeting of the next waypoint from the EKF's mean elements,
@@ -115,6 +125,8 @@ class FeedbackCorrector final : public Corrector {
   const FeedbackConfig& config() const noexcept { return cfg_; }
 
  private:
+  // In the trim reserve: the first dv of the terminal-trim horizon (terminal_trim.hpp).
+  Status decide_trim(const DecisionInput& in, Adjustment* out) const noexcept;
   FeedbackConfig cfg_{};
 };
 

@@ -57,6 +57,7 @@ inline constexpr int kFswTargetIter = 4;         // first-order target a from it
 inline constexpr std::int64_t kNsPerS = 1000000000;
 // Fewest samples of the coast-averaged a error before a decision uses the average (10 x 60 s).
 inline constexpr int kFswMinAvgSamples = 10;
+inline constexpr int kFswTrimManeuver = 4;       // ThrustCommand::maneuver of a trim arc
 
 struct FswConfig {
   EkfConfig ekf{};
@@ -99,6 +100,23 @@ struct FswConfig {
   // centimetres where the averaged energy leaves metres. 3 orbits (~18 000 s) average the
   // orbital-period terms of the first-order mean u.
   double phase_fit_min_span_s{18000.0};
+  // Terminal trim (terminal_trim.hpp; docs/closed-loop.md "Terminal trim"). The planned
+  // sequence is planned for the window minus trim_reserve_s [s] (0: off, the plan ends with
+  // the window); in the reserve, every trim_interval_s [s] (> 0) the corrector is asked for a
+  // trim (DecisionInput::trim) against the target slot, fired at once when at least
+  // trim_min_dv_mps [m/s] (a smaller one is not worth its execution error); no trim starts
+  // later than trim_end_margin_s [s] before the window end.
+  double trim_reserve_s{0.0};
+  double trim_interval_s{1500.0};
+  double trim_end_margin_s{600.0};
+  double trim_min_dv_mps{5e-4};
+  // The target slot's mean e-vector librates about a frozen point (J3; Cook 1966) at the
+  // apsidal rate, while the first-order model turns it about zero. target_e_center (ex, ey):
+  // that point, e.g. from the ground's propagation of the slot (ground/slot.py); when
+  // have_target_e_center is false the J3 frozen value (0, -J3 R sin i / (2 J2 a)) is used.
+  bool have_target_e_center{false};
+  double target_e_center_ex{0.0};
+  double target_e_center_ey{0.0};
 };
 
 // One thrust command. Finite: fire for duration_s from t_start_ns along dir_rtn at thrust_n.
@@ -107,7 +125,7 @@ struct ThrustCommand {
   bool fire{false};
   bool impulsive{false};
   int arc_index{-1};                  // index in the plan flown at the time
-  int maneuver{-1};                   // 0..3 = M1..M4
+  int maneuver{-1};                   // 0..3 = M1..M4, 4 = terminal trim
   std::int64_t t_start_ns{0};
   double duration_s{0.0};             // [s]
   double thrust_n{0.0};               // [N]
@@ -134,6 +152,9 @@ struct FswCounters {
   double dv_commanded_mps{0.0};          // sum of |dv| commanded
   double dv_corrections_mps{0.0};        // sum of |dv correction|
   double last_predicted_miss_m{0.0};     // the corrector's proxy at the last decision
+  std::uint32_t trim_decisions{0};       // terminal-trim decisions
+  std::uint32_t trims{0};                // trim arcs commanded
+  double dv_trims_mps{0.0};              // sum of |trim dv| commanded
 };
 
 class FlightSoftware {
@@ -183,6 +204,11 @@ class FlightSoftware {
   void decide(std::int64_t t_ns, bool before_arc) noexcept;
   Status replan(std::int64_t t_ns) noexcept;
   Status issue(std::int64_t t_ns, ThrustCommand* cmd) noexcept;
+  // Command dv (RTN, desired achieved) now: bias pre-rotation, duration, EKF hold/step, mass.
+  Status fire(std::int64_t t_ns, const Vec3& dv, const Vec3& correction, int arc_index,
+              int maneuver, ThrustCommand* cmd) noexcept;
+  bool in_trim_phase(std::int64_t t_ns) const noexcept;
+  Status trim(std::int64_t t_ns, ThrustCommand* cmd) noexcept;
   double arc_start_s_plan(int k) const noexcept;
   std::int64_t chunk_ns() const noexcept;
   std::int64_t plan_to_ns(double t_plan_s) const noexcept;
@@ -222,6 +248,7 @@ class FlightSoftware {
   std::int64_t fit_t0_ns_{0};
   double fit_st_{0.0}, fit_stt_{0.0}, fit_sy_{0.0}, fit_sty_{0.0}, fit_span_s_{0.0};
   std::int64_t next_avg_ns_{0};
+  std::int64_t next_trim_ns_{0};        // next terminal-trim decision
   FswCounters counters_{};
 };
 
