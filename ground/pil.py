@@ -29,10 +29,13 @@ import shutil
 import subprocess
 import sys
 import zlib
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from ground import cpu_profiles
+from ground.cpu_profiles import CpuProfile
 
 # The PIL builds the flight sources of a source checkout (it is a developer tool).
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,31 +56,8 @@ NEWLIB_SPECS = Path("/usr/lib/arm-none-eabi/newlib/rdimon.specs")
 CXX_HEADERS = Path("/usr/include/newlib/c++")
 
 
-@dataclass(frozen=True)
-class CpuProfile:
-    """A CubeSat-class CPU the instruction count is converted for (estimated time = n CPI / f)."""
-
-    name: str
-    core: str
-    clock_hz: float
-    cpi: float  #: assumed cycles per instruction
-    cpi_source: str
-    sram_bytes: int | None
-    flash_bytes: int | None
-
-
-PROFILES: dict[str, CpuProfile] = {
-    "stm32f7": CpuProfile("stm32f7", "Cortex-M7", 216e6, 1.0,
-                          "assumption: single issue, zero-wait flash via ART/ITCM, no stalls "
-                          "(the M7 is dual issue, so CPI < 1 is possible; cache misses raise it)",
-                          512 * 1024, 2 * 1024 * 1024),
-    "stm32h7": CpuProfile("stm32h7", "Cortex-M7", 480e6, 1.0, "assumption, as stm32f7",
-                          1024 * 1024, 2 * 1024 * 1024),
-    "zynq7020": CpuProfile("zynq7020", "Cortex-A9", 667e6, 1.0,
-                           "assumption: the count is for Thumb-2 M7 code, only indicative on A9",
-                           None, None),
-}
-# Issue 10 target for the paper-sized 3 x 128 LSTM step.
+#: Issue 10 target for the paper-sized 3 x 128 LSTM step (= the stm32f7 budget of
+#: ground/data/cpu_profiles.toml: 2.5 ms at 216 MHz, CPI 1).
 LSTM_STEP_BUDGET_INSTRUCTIONS = 540_000
 
 
@@ -95,10 +75,25 @@ class PilCaseSpec:
     hidden: int
     steps: int
     seed: int
+    #: Features (calibration and sequence) multiplied by this: a gain of 100 drives layer 0's
+    #: multiplier shifts below 33, which takes the Cortex-M kernel's 64-bit epilogue path.
+    input_gain: float = 1.0
+
+
+def step_key(spec: PilCaseSpec) -> str:
+    """The issue-10 function key of a case's step(): lstm_step_fixed or gru_step_fixed."""
+    return f"{spec.cell}_step_fixed"
 
 
 SMALL = PilCaseSpec("small_lstm_2x32", "lstm", 2, 32, 20, 7)
 PAPER = PilCaseSpec("paper_lstm_3x128", "lstm", 3, 128, 8, 3)
+WIDE = PilCaseSpec("wide_input_lstm_2x32", "lstm", 2, 32, 12, 11, input_gain=100.0)
+SMALL_GRU = PilCaseSpec("small_gru_2x32", "gru", 2, 32, 12, 5)
+PAPER_GRU = PilCaseSpec("paper_gru_3x128", "gru", 3, 128, 6, 4)
+#: The cases the test suite builds: every kernel path of the target, each a few seconds.
+TEST_CASES = [SMALL, WIDE, SMALL_GRU]
+#: Everything: the test cases and the paper-sized networks the budgets are about.
+ALL_CASES = [*TEST_CASES, PAPER, PAPER_GRU]
 
 
 @dataclass
@@ -129,6 +124,7 @@ class FunctionCount:
 @dataclass
 class CaseResult:
     name: str
+    cell: str
     layers: int
     hidden: int
     blob_bytes: int
@@ -181,8 +177,8 @@ def golden(spec: PilCaseSpec) -> GoldenCase:
 
     rng = np.random.default_rng(spec.seed)
     w = random_weights(rng, spec.cell, N_FEATURES, spec.hidden, N_OUTPUTS, spec.layers)
-    blob = write_fixed_blob(quantize(w, feature_sequences(rng, 4, 300)))
-    xs = feature_sequences(rng, 1, spec.steps)[0]
+    blob = write_fixed_blob(quantize(w, feature_sequences(rng, 4, 300) * spec.input_gain))
+    xs = feature_sequences(rng, 1, spec.steps)[0] * spec.input_gain
     net = load_network(blob)
     assert isinstance(net, FixedNetwork)
     net.reset()
@@ -224,7 +220,8 @@ def write_header(cases: list[GoldenCase], path: Path) -> None:
     for c in cases:
         ident = _c_ident(c.spec.name)
         out.append(f'  {{"{c.spec.name}", kBlob_{ident}, {len(c.blob)}, {c.xs.shape[0]}, '
-                   f"{c.xs.shape[1]}, {c.y_bits.shape[1]}, kXs_{ident}}},")
+                   f"{c.xs.shape[1]}, {c.y_bits.shape[1]}, kXs_{ident}, "
+                   f'"{step_key(c.spec)}"}},')
     out.extend(["};", "}  // namespace pil", ""])
     path.write_text("\n".join(out))
 
@@ -341,10 +338,10 @@ def compare(cases: list[GoldenCase], out: str) -> list[CaseResult]:
         for p in ("step", "step_q"):
             if states.get(p) != (g.h_crc, g.c_crc):
                 bad.append(f"{p}: state CRC {states.get(p)} != host {(g.h_crc, g.c_crc)}")
-        if "lstm_step_fixed" not in funcs:
-            bad.append("no lstm_step_fixed timing")
-        results.append(CaseResult(name=name, layers=g.spec.layers, hidden=g.spec.hidden,
-                                  blob_bytes=len(g.blob), steps=g.spec.steps,
+        if step_key(g.spec) not in funcs:
+            bad.append(f"no {step_key(g.spec)} timing")
+        results.append(CaseResult(name=name, cell=g.spec.cell, layers=g.spec.layers,
+                                  hidden=g.spec.hidden, blob_bytes=len(g.blob), steps=g.spec.steps,
                                   bit_exact=not bad, mismatches=bad, functions=funcs))
     return results
 
@@ -362,17 +359,64 @@ def run_pil(specs: list[PilCaseSpec], build_dir: Path, profile: str = "stm32f7",
                      stack_bytes=_int_line(out, _STACK),
                      sizeof_fixed_rnn=_int_line(out, _SIZEOF), global_functions=glob,
                      sections=sections,
-                     profile=PROFILES[profile], raw_output=out)
+                     profile=cpu_profiles.load(profile), raw_output=out)
 
 
 def _time_us(instructions: float, p: CpuProfile) -> float:
-    return instructions * p.cpi / p.clock_hz * 1e6
+    return p.time_us(instructions)
+
+
+def timed_functions(r: PilResult) -> dict[str, tuple[str, FunctionCount]]:
+    """Function key -> (case, count), each key from the largest case that times it (the
+    paper-sized networks when they ran)."""
+    out: dict[str, tuple[str, FunctionCount]] = {}
+    for c in sorted(r.cases, key=lambda c: c.layers * c.hidden):
+        for k, f in c.functions.items():
+            if k != "empty":
+                out[k] = (c.name, f)
+    return out
+
+
+@dataclass(frozen=True)
+class Verdict:
+    function: str
+    instructions: int | None  #: None: not measured on the target (yet)
+    est_us: float | None
+    budget_us: float
+    budget_instructions: int
+    case: str | None
+
+    @property
+    def verdict(self) -> str:
+        if self.instructions is None:
+            return "not measured"
+        return "pass" if self.instructions <= self.budget_instructions else "fail"
+
+
+def verdicts(r: PilResult) -> list[Verdict]:
+    """Every budgeted function of the profile against what the target measured."""
+    p = r.profile
+    timed = timed_functions(r)
+    out = []
+    for fn_key, budget in p.budgets_us.items():
+        case, f = timed.get(fn_key, (None, None))
+        n = None if f is None else f.instructions
+        out.append(Verdict(fn_key, n, None if n is None else p.time_us(n), budget,
+                           p.budget_instructions(fn_key), case))
+    return out
+
+
+def memory_verdict(r: PilResult) -> str:
+    p = r.profile
+    ok = p.sram_bytes is None or r.ram_bytes <= p.sram_bytes
+    ok = ok and (p.flash_bytes is None or r.flash_bytes <= p.flash_bytes)
+    return "pass" if ok else "fail"
 
 
 def to_json(r: PilResult) -> dict:
-    """The issue-10 JSON object. ``functions`` holds the largest (timing) case; every case is
-    under ``cases``."""
-    main = max(r.cases, key=lambda c: c.layers * c.hidden)
+    """The issue-10 JSON object. ``functions`` holds each function from the largest case that
+    times it; every case is under ``cases``; ``verdicts`` is pass/fail per budgeted function
+    (functions not on the target yet are listed under ``not_measured``) and for ``memory``."""
     p = r.profile
 
     def fn(f: FunctionCount) -> dict:
@@ -380,18 +424,12 @@ def to_json(r: PilResult) -> dict:
                 "instructions_max": f.ticks_max * 40, "reps": f.reps,
                 "est_us": _time_us(f.instructions, p)}
 
-    step = main.functions.get("lstm_step_fixed")
-    paper = main.layers == 3 and main.hidden == 128
-    verdicts = {}
-    if step is not None and paper:
-        verdicts["lstm_step_fixed"] = ("pass" if step.instructions <= LSTM_STEP_BUDGET_INSTRUCTIONS
-                                       else "fail")
-    if p.sram_bytes is not None and p.flash_bytes is not None:
-        verdicts["memory"] = ("pass" if r.ram_bytes <= p.sram_bytes
-                              and r.flash_bytes <= p.flash_bytes else "fail")
+    timed = timed_functions(r)
+    vs = verdicts(r)
+    verdict = {v.function: v.verdict for v in vs if v.instructions is not None}
+    verdict["memory"] = memory_verdict(r)
     return {
-        "functions": {k: fn(v) for k, v in main.functions.items() if k != "empty"},
-        "functions_case": main.name,
+        "functions": {k: {**fn(f), "case": case} for k, (case, f) in timed.items()},
         "bit_exact": r.bit_exact,
         "flash_bytes": r.flash_bytes,
         "ram_bytes": r.ram_bytes,
@@ -399,10 +437,15 @@ def to_json(r: PilResult) -> dict:
         "sizeof_fixed_rnn": r.sizeof_fixed_rnn,
         "global_functions": {k: fn(v) for k, v in r.global_functions.items()},
         "sections": r.sections,
-        "profile": asdict(p),
-        "verdicts": verdicts,
+        "profile": p.to_dict(),
+        "verdicts": verdict,
+        "budgets": [{"function": v.function, "instructions": v.instructions,
+                     "est_us": v.est_us, "budget_us": v.budget_us,
+                     "budget_instructions": v.budget_instructions, "case": v.case,
+                     "verdict": v.verdict} for v in vs],
+        "not_measured": [v.function for v in vs if v.instructions is None],
         "lstm_step_budget_instructions": LSTM_STEP_BUDGET_INSTRUCTIONS,
-        "cases": [{"name": c.name, "layers": c.layers, "hidden": c.hidden,
+        "cases": [{"name": c.name, "cell": c.cell, "layers": c.layers, "hidden": c.hidden,
                    "blob_bytes": c.blob_bytes, "steps": c.steps, "bit_exact": c.bit_exact,
                    "mismatches": c.mismatches,
                    "functions": {k: fn(v) for k, v in c.functions.items()}} for c in r.cases],
@@ -418,7 +461,8 @@ def render_table(r: PilResult) -> str:
     out.append(f"profile {p.name}: {p.core} {p.clock_hz / 1e6:.0f} MHz, CPI {p.cpi:g} "
                f"({p.cpi_source})")
     for c in r.cases:
-        out.append(f"\n{c.name}: {c.layers} x {c.hidden} LSTM, blob {c.blob_bytes} B, "
+        out.append(f"\n{c.name}: {c.layers} x {c.hidden} {c.cell.upper()}, "
+                   f"blob {c.blob_bytes} B, "
                    f"{c.steps} steps, bit-exact vs host: {'yes' if c.bit_exact else 'NO'}")
         for m in c.mismatches:
             out.append(f"  mismatch: {m}")
@@ -435,22 +479,30 @@ def render_table(r: PilResult) -> str:
     out.append(f"\nflash {r.flash_bytes:,} B, RAM {r.ram_bytes:,} B (incl. {stack_region:,}"
           f" B stack region, {r.sections.get('.heap', 0):,} B heap reserve), stack high-water "
           f"{r.stack_bytes:,} B")
-    if p.sram_bytes is not None and p.flash_bytes is not None:
-        fits = r.ram_bytes <= p.sram_bytes and r.flash_bytes <= p.flash_bytes
-        out.append(f"fits {p.name} ({p.sram_bytes // 1024} KB SRAM, "
-                   f"{p.flash_bytes // 1024} KB flash): {'yes' if fits else 'NO'}")
+    out.append(f"\nbudgets, profile {p.name} (ground/data/cpu_profiles.toml):")
+    out.append(f"  {'function':<18}{'instr':>11}{'est. us':>11}{'budget us':>12}"
+               f"{'budget instr':>14}  verdict")
+    for v in verdicts(r):
+        n = "-" if v.instructions is None else f"{v.instructions:,}"
+        t = "-" if v.est_us is None else f"{v.est_us:.1f}"
+        out.append(f"  {v.function:<18}{n:>11}{t:>11}{v.budget_us:>12,.0f}"
+                   f"{v.budget_instructions:>14,}  {v.verdict}")
+    sram = "-" if p.sram_bytes is None else f"{p.sram_bytes // 1024} KB"
+    flash = "-" if p.flash_bytes is None else f"{p.flash_bytes // 1024} KB"
+    out.append(f"  {'memory':<18}RAM {r.ram_bytes:,} B of {sram}, flash {r.flash_bytes:,} B "
+               f"of {flash}  {memory_verdict(r)}")
     return "\n".join(out)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--small-only", action="store_true", help="only the 2 x 32 case")
-    ap.add_argument("--profile", choices=sorted(PROFILES), default="stm32f7")
+    ap.add_argument("--small-only", action="store_true", help="only the small test cases")
+    ap.add_argument("--profile", choices=cpu_profiles.names(), default=cpu_profiles.DEFAULT_PROFILE)
     ap.add_argument("--build-dir", type=Path, default=ROOT / "build" / "pil")
     ap.add_argument("--timeout", type=float, default=300.0, help="qemu timeout [s]")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
-    specs = [SMALL] if a.small_only else [SMALL, PAPER]
+    specs = TEST_CASES if a.small_only else ALL_CASES
     try:
         r = run_pil(specs, a.build_dir, a.profile, a.timeout)
     except ToolchainMissingError as e:

@@ -1,17 +1,19 @@
-"""Processor-in-the-loop (issue 10): the fixed-point LSTM step cross-compiled for a Cortex-M7 and
-run on QEMU mps2-an500 gives bit-identical results to the host, with a deterministic instruction
-count (ground/pil.py, docs/pil.md).
+"""Processor-in-the-loop (issue 10): the fixed-point LSTM/GRU step cross-compiled for a Cortex-M7
+and run on QEMU mps2-an500 gives bit-identical results to the host, with a deterministic
+instruction count (ground/pil.py, docs/pil.md).
 
-Only the 2 x 32 case runs here (a few seconds); ``python tools/pil.py`` adds the paper-sized
-3 x 128 network. The Makefile's APT_PACKAGES installs the toolchain, so CI runs these tests;
-elsewhere they skip with a message naming the missing Debian package.
+Only the small cases run here (``pil.TEST_CASES``: a 2 x 32 LSTM, one whose wide inputs take
+the SMLAD kernel's 64-bit epilogue, and a 2 x 32 GRU; a few seconds); ``cubecorr pil`` adds the
+paper-sized 3 x 128 networks. The Makefile's APT_PACKAGES installs the toolchain, so CI runs
+these tests; elsewhere they skip with a message naming the missing Debian package.
 """
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
-from ground import pil
+from ground import cpu_profiles, pil
 
 
 @pytest.fixture(scope="module")
@@ -25,20 +27,38 @@ def toolchain() -> None:
 @pytest.fixture(scope="module")
 def two_runs(toolchain, tmp_path_factory) -> tuple[pil.PilResult, pil.PilResult]:
     # Two independent builds (golden generation, cross-compile) and runs of the small case.
-    return tuple(pil.run_pil([pil.SMALL], tmp_path_factory.mktemp(f"pil{k}"), timeout_s=60.0)
+    return tuple(pil.run_pil(pil.TEST_CASES, tmp_path_factory.mktemp(f"pil{k}"), timeout_s=60.0)
                  for k in range(2))
 
 
 def test_target_outputs_equal_host_fixed_point(two_runs):
     r = two_runs[0]
-    (case,) = r.cases
-    assert case.mismatches == []
+    assert [c.name for c in r.cases] == [c.name for c in pil.TEST_CASES]
+    for case, spec in zip(r.cases, pil.TEST_CASES, strict=True):
+        assert case.mismatches == [], case.name
+        key = pil.step_key(spec)
+        print(f"\nPIL {case.name}: bit-exact, {key} "
+              f"{case.functions[key].instructions:,} instructions/step")
     assert r.bit_exact
-    print(f"\nPIL {case.name}: bit-exact, lstm_step_fixed "
-          f"{case.functions['lstm_step_fixed'].instructions:,} instructions/step")
+
+
+def test_wide_case_exercises_the_64_bit_epilogue():
+    # The WIDE case exists for the Cortex-M kernel's slow path (a multiplier shift < 33 on
+    # layer 0); the other LSTM cases take the 32-bit path (all shifts >= 33).
+    from ground.nn_synthetic import N_FEATURES, N_OUTPUTS, feature_sequences, random_weights
+    from ground.quantize import quantize
+
+    def min_shift(spec: pil.PilCaseSpec) -> int:
+        rng = np.random.default_rng(spec.seed)
+        w = random_weights(rng, spec.cell, N_FEATURES, spec.hidden, N_OUTPUTS, spec.layers)
+        m = quantize(w, feature_sequences(rng, 4, 300) * spec.input_gain)
+        return min(int(min(la.shift_x.min(), la.shift_h.min())) for la in m.layers)
+
+    assert min_shift(pil.WIDE) < 33 <= min_shift(pil.SMALL)
 
 
 def test_instruction_counts_positive_and_identical_across_runs(two_runs):
+    assert [c.functions for c in two_runs[0].cases] == [c.functions for c in two_runs[1].cases]
     a, b = (r.cases[0].functions for r in two_runs)
     for name in ("load", "lstm_step_fixed", "lstm_step_q", "quantize"):
         assert a[name].instructions > 0, name
@@ -53,7 +73,7 @@ def test_instruction_counts_positive_and_identical_across_runs(two_runs):
 
 def test_footprint_fits_the_stm32f7_profile(two_runs):
     r = two_runs[0]
-    p = pil.PROFILES["stm32f7"]
+    p = cpu_profiles.load("stm32f7")
     assert 0 < r.flash_bytes <= p.flash_bytes
     # The FixedRnn object (static capacity for 3 x 128) sits in .bss, not in a flash image.
     assert r.sections[".bss"] >= r.sizeof_fixed_rnn > 0
@@ -69,12 +89,17 @@ def test_json_has_the_issue_keys(two_runs):
     assert d["bit_exact"] is True
     assert d["functions"]["lstm_step_fixed"]["instructions"] > 0
     assert d["profile"]["name"] == "stm32f7" and d["profile"]["cpi"] == 1.0
+    assert d["functions"]["gru_step_fixed"]["instructions"] > 0
+    # Small cases only: the budgets are judged on what ran, and the rest is listed as such.
+    assert d["verdicts"]["lstm_step_fixed"] == "pass"
+    assert d["verdicts"]["memory"] == "pass"
+    assert "fsw_tick" in d["not_measured"] and "fsw_tick" not in d["verdicts"]
 
 
 def test_comparison_detects_a_changed_output(two_runs):
     # The check itself can fail: flip one output bit and one accumulator in the target's text.
     g = pil.golden(pil.SMALL)
-    out = two_runs[0].raw_output
+    out = two_runs[0].raw_output  # holds every test case; compare() picks SMALL's lines
     assert pil.compare([g], out)[0].bit_exact
     lines = out.splitlines()
     iy = next(i for i, ln in enumerate(lines) if ln.startswith("PIL y "))

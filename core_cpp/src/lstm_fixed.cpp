@@ -5,6 +5,10 @@
 #include <cmath>
 #include <cstring>
 
+#ifdef CUBECORR_NN_ARM_DSP
+#include <arm_acle.h>
+#endif
+
 #if defined(__x86_64__) && defined(__GNUC__)
 // GCC 12 reports -Wmaybe-uninitialized inside its own AVX-512 intrinsic headers (the
 // _mm512_undefined_* idiom, GCC bug 105593); silenced for the header's lines only.
@@ -29,6 +33,7 @@ bool finite_all(const double* x, const std::size_t n) {
   return true;
 }
 
+#ifndef CUBECORR_NN_ARM_DSP
 // Portable kernel, blocked layout (lstm_fixed.hpp). Per row the int32 sum is exact:
 // |sum| <= 127 * 32768 * kMaxHiddenPad < 2^29, so no overflow and any order gives the same value.
 void matvec_portable(const std::int8_t* w, const int blocks, const int pairs,
@@ -49,6 +54,109 @@ void matvec_portable(const std::int8_t* w, const int blocks, const int pairs,
     }
   }
 }
+#endif  // !CUBECORR_NN_ARM_DSP
+
+#ifdef CUBECORR_NN_ARM_DSP
+#define CUBECORR_DSP_INLINE inline __attribute__((always_inline))
+// Cortex-M DSP kernel (Armv7E-M: SMLAD = two signed 16 x 16 products added to an int32
+// accumulator, SXTB16 = sign-extend bytes 0 and 2 to two int16 lanes, optionally after a
+// rotation by 8 bits; Arm ARMv7-M Architecture Reference Manual A7.7.131 / A7.7.186). The idea is
+// CMSIS-NN's s8 kernels (weights widened in registers by SXTB16, inputs read as int16 pairs);
+// the code and the layout are this project's.
+//
+// Layout (load() builds it, see arena_index()): each 16-row block is four 4-row sub-blocks; a
+// sub-block holds, for every group of 8 columns, 8 bytes per row in the order
+// w0 w2 w1 w3 w4 w6 w5 w7. One 32-bit word [w0 w2 w1 w3] then gives (w0, w1) through SXTB16
+// and (w2, w3) through SXTB16 ROR #8, which pair with the input words (x0, x1) and (x2, x3)
+// as they lie in memory, so the inputs are used as stored.
+//
+// Inner loop, per 8 columns and 4 rows (32 MACs): 2 LDRD for the inputs, 4 LDRD for the
+// weights, 16 SXTB16, 16 SMLAD, CMP + BNE = 40 instructions, 1.25 per MAC. Four accumulators,
+// eight input lanes and three temporaries use 14 registers (r0-r12, lr), all GCC has.
+//
+// Exactness: SMLAD wraps its int32 sum (setting only the sticky Q flag), and every partial sum
+// of a row is bounded by sum |w| |x| <= 128 * 32768 * kMaxHiddenPad = 2^29 < 2^31 (|w| <= 128
+// for any int8, |x| <= 32768, at most kMaxHiddenPad = 128 columns). So no partial sum
+// overflows, and the int32 result equals the exact integer dot product, whatever the order of
+// the additions: the same integers as matvec_portable and the AVX-512 kernel.
+inline void dot4x8_dsp(const std::int8_t*& wp, const std::int16_t* x, const std::int16_t* xe,
+                       std::int32_t* acc) {
+  std::int32_t a0 = 0, a1 = 0, a2 = 0, a3 = 0;
+  const std::int16_t* xp = x;
+  std::uint32_t x0, x1, x2, x3, t1, t2, s;
+#define CUBECORR_DSP_ROW(A)                         \
+  "ldrd   %[t1], %[t2], [%[wp]], #8\n\t"            \
+  "sxtb16 %[s], %[t1]\n\t"                          \
+  "smlad  %[" A "], %[s], %[x0], %[" A "]\n\t"      \
+  "sxtb16 %[t1], %[t1], ror #8\n\t"                 \
+  "smlad  %[" A "], %[t1], %[x1], %[" A "]\n\t"     \
+  "sxtb16 %[s], %[t2]\n\t"                          \
+  "smlad  %[" A "], %[s], %[x2], %[" A "]\n\t"      \
+  "sxtb16 %[t2], %[t2], ror #8\n\t"                 \
+  "smlad  %[" A "], %[t2], %[x3], %[" A "]\n\t"
+  __asm__ volatile(
+      "1:\n\t"
+      "ldrd   %[x2], %[x3], [%[xp], #8]\n\t"
+      "ldrd   %[x0], %[x1], [%[xp]], #16\n\t"
+      CUBECORR_DSP_ROW("a0") CUBECORR_DSP_ROW("a1") CUBECORR_DSP_ROW("a2")
+      CUBECORR_DSP_ROW("a3")
+      "cmp    %[xp], %[xe]\n\t"
+      "bne    1b\n\t"
+      : [a0] "+r"(a0), [a1] "+r"(a1), [a2] "+r"(a2), [a3] "+r"(a3), [wp] "+r"(wp),
+        [xp] "+r"(xp), [x0] "=&r"(x0), [x1] "=&r"(x1), [x2] "=&r"(x2), [x3] "=&r"(x3),
+        [t1] "=&r"(t1), [t2] "=&r"(t2), [s] "=&r"(s)
+      : [xe] "r"(xe)
+      : "cc", "memory");
+#undef CUBECORR_DSP_ROW
+  acc[0] = a0;
+  acc[1] = a1;
+  acc[2] = a2;
+  acc[3] = a3;
+}
+
+// The whole matrix: blocks x 16 rows, 2 * pairs columns (a multiple of 8, at least 8, so the
+// do-while loop above runs at least once). Inputs and weights are 8-byte aligned (alignas(64)
+// arrays, matrix and sub-block offsets multiples of 32 bytes), as LDRD requires. `epi(row, acc)`
+// consumes each row's exact int32 dot product.
+template <class Epilogue>
+CUBECORR_DSP_INLINE void matvec_dsp_rows(const std::int8_t* w, const int blocks, const int pairs,
+                                         const std::int16_t* x, Epilogue epi) {
+  const std::int16_t* xe = x + 2 * pairs;
+  const std::int8_t* wp = w;
+  const int subs = blocks * (kRowBlock / 4);
+  for (int sb = 0; sb < subs; ++sb) {
+    std::int32_t acc[4];
+    dot4x8_dsp(wp, x, xe, acc);
+    const int r0 = 4 * sb;
+    epi(r0, acc[0]);
+    epi(r0 + 1, acc[1]);
+    epi(r0 + 2, acc[2]);
+    epi(r0 + 3, acc[3]);
+  }
+}
+
+void matvec_dsp(const std::int8_t* w, const int blocks, const int pairs, const std::int16_t* x,
+                const std::int32_t* m, const std::uint8_t* sh, std::int64_t* out) {
+  matvec_dsp_rows(w, blocks, pairs, x, [=](const int r, const std::int32_t a) {
+    out[r] = rescale_split(a, m[r], sh[r]);
+  });
+}
+
+// rescale_split() for a shift known to be >= 33: (H + 2^(sh-33)) >> (sh-32), |result| < 2^29.
+CUBECORR_DSP_INLINE std::int32_t rescale_hi(const std::int32_t acc, const std::int32_t m,
+                                            const int sh) {
+  const auto hi = static_cast<std::int32_t>((static_cast<std::int64_t>(acc) * m) >> 32);
+  return (hi + (std::int32_t{1} << (sh - 33))) >> (sh - 32);
+}
+
+// sat16(round_shift(v, 8)) on an int64 in 32-bit steps: SSAT when the shifted value fits int32.
+inline std::int32_t pre_q12_dsp(const std::int64_t v) {
+  const std::int64_t q = (v + (std::int64_t{1} << (kSumToPre - 1))) >> kSumToPre;
+  const auto q32 = static_cast<std::int32_t>(q);
+  if (q32 == q) return __ssat(q32, 16);
+  return q < 0 ? kInt16Min : kInt16Max;
+}
+#endif
 
 #if defined(__x86_64__) && defined(__GNUC__)
 #define CUBECORR_NN_AVX512 1
@@ -131,7 +239,7 @@ bool cpu_has_avx512_vnni() {
   return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
          __builtin_cpu_supports("avx512vnni");
 }
-#else
+#elif !defined(CUBECORR_NN_ARM_DSP)
 bool cpu_has_avx512_vnni() { return false; }
 #endif
 
@@ -230,6 +338,32 @@ void gru_n_portable(const std::int64_t* tx, const std::int64_t* th, const std::i
   gru_n_body(tx, th, bx, bh, rg, zg, hid, lbr, h);
 }
 
+#ifdef CUBECORR_NN_ARM_DSP
+// LSTM cells on the Cortex-M from ready Q3.12 pre-activations (gate rows i, f, g, o at 0, hid,
+// 2 hid, 3 hid): the integers of lstm_cells_body, with 32-bit arithmetic where the ranges allow
+// it and SSAT for the int16 clamps. |f c|, |i g| < 2^30 and each rounded term is at most 2^15,
+// so the cell sum fits int32; cn 2^up <= 2^15 2^12; o tanh < 2^30.
+void lstm_cells_dsp(const std::int32_t* __restrict pre, const int hid, const int cf,
+                    std::int16_t* __restrict c, std::int16_t* __restrict h) {
+  const int sc = 2 * kQ15Frac - cf;
+  const std::int32_t rc = 1 << (sc - 1);
+  const int up = cf < kPreFrac ? kPreFrac - cf : 0;
+  const int dn = cf > kPreFrac ? cf - kPreFrac : 0;
+  const std::int32_t rdn = dn > 0 ? 1 << (dn - 1) : 0;
+  for (int k = 0; k < hid; ++k) {
+    const std::int32_t i = table_lookup(kSigmoidTable, pre[k]);
+    const std::int32_t f = table_lookup(kSigmoidTable, pre[hid + k]);
+    const std::int32_t g = table_lookup(kTanhTable, pre[2 * hid + k]);
+    const std::int32_t o = table_lookup(kSigmoidTable, pre[3 * hid + k]);
+    const std::int32_t cn = __ssat(((f * c[k] + kHalfQ15) >> kQ15Frac) + ((i * g + rc) >> sc), 16);
+    c[k] = static_cast<std::int16_t>(cn);
+    const std::int32_t cq = __ssat((cn * (1 << up) + rdn) >> dn, 16);
+    h[k] = static_cast<std::int16_t>(
+        __ssat((o * table_lookup(kTanhTable, cq) + kHalfQ15) >> kQ15Frac, 16));
+  }
+}
+#endif
+
 #ifdef CUBECORR_NN_AVX512
 #define CUBECORR_NN_AVX512_TARGET \
   __attribute__((target("avx512f,avx512bw,avx512vl,avx512dq,prefer-vector-width=512")))
@@ -255,7 +389,12 @@ CUBECORR_NN_AVX512_TARGET void gru_n_avx512(const std::int64_t* tx, const std::i
 }  // namespace
 
 void FixedRnn::set_kernel(const NnKernel k) {
+#ifdef CUBECORR_NN_ARM_DSP
+  (void)k;
+  kernel_ = NnKernel::kArmDsp;  // the arena holds the DSP layout: no other kernel can read it
+#else
   kernel_ = (k == NnKernel::kAvx512Vnni && cpu_has_avx512_vnni()) ? k : NnKernel::kPortable;
+#endif
 }
 
 bool FixedRnn::place(Mat* m, std::size_t* off, const int rows, const int cols) {
@@ -267,17 +406,32 @@ bool FixedRnn::place(Mat* m, std::size_t* off, const int rows, const int cols) {
   return *off <= kFixedArenaBytes;
 }
 
+std::size_t FixedRnn::arena_index(const int r, const int c, const int pairs) {
+  const auto blk = static_cast<std::size_t>(r / kRowBlock);
+  const auto cols = static_cast<std::size_t>(2 * pairs);
+#ifdef CUBECORR_NN_ARM_DSP
+  // 4-row sub-blocks; per 8 columns, 8 bytes per row in the order w0 w2 w1 w3 w4 w6 w5 w7
+  // (matvec_dsp). The block is the same size as in the generic layout.
+  const int rb = r % kRowBlock;
+  const int cc = c % 8;
+  const int pos = (cc & 4) | ((cc & 1) << 1) | ((cc >> 1) & 1);
+  return blk * kRowBlock * cols + static_cast<std::size_t>(rb / 4) * 4 * cols +
+         static_cast<std::size_t>(c / 8) * 32 + static_cast<std::size_t>(rb % 4) * 8 +
+         static_cast<std::size_t>(pos);
+#else
+  (void)cols;
+  return ((blk * pairs + static_cast<std::size_t>(c / 2)) * kRowBlock +
+          static_cast<std::size_t>(r % kRowBlock)) *
+             2 +
+         static_cast<std::size_t>(c % 2);
+#endif
+}
+
 void FixedRnn::read_matrix(BlobReader* rd, const Mat& m, const int cols) {
   // Row-major int8 in the blob -> blocked layout (lstm_fixed.hpp).
   for (int r = 0; r < m.rows; ++r) {
     for (int c = 0; c < cols; ++c) {
-      const std::size_t idx =
-          ((static_cast<std::size_t>(r / kRowBlock) * m.pairs + static_cast<std::size_t>(c / 2)) *
-               kRowBlock +
-           static_cast<std::size_t>(r % kRowBlock)) *
-              2 +
-          static_cast<std::size_t>(c % 2);
-      arena_[m.off + idx] = rd->i8();
+      arena_[m.off + arena_index(r, c, m.pairs)] = rd->i8();
     }
   }
 }
@@ -306,8 +460,9 @@ Status FixedRnn::load(const std::uint8_t* blob, const std::size_t n) {
   std::memset(arena_, 0, sizeof arena_);
   std::memset(mult_x_, 0, sizeof mult_x_);
   std::memset(mult_h_, 0, sizeof mult_h_);
-  std::memset(shift_x_, 0, sizeof shift_x_);
-  std::memset(shift_h_, 0, sizeof shift_h_);
+  // Padded rows: m = 0 with the largest shift, so every rescale form gives exactly 0 there.
+  std::memset(shift_x_, kMaxShift, sizeof shift_x_);
+  std::memset(shift_h_, kMaxShift, sizeof shift_h_);
   std::memset(x0_, 0, sizeof x0_);
   std::memset(rh_, 0, sizeof rh_);
 
@@ -335,6 +490,15 @@ Status FixedRnn::load(const std::uint8_t* blob, const std::size_t n) {
     for (int r = 0; r < rows_; ++r) {
       bias_sum_[l][r] = static_cast<std::int64_t>(bias_x_[l][r]) + bias_h_[l][r];
     }
+#ifdef CUBECORR_NN_ARM_DSP
+    fast32_[l] = true;
+    for (int r = 0; r < rows_; ++r) {
+      fast32_[l] = fast32_[l] && shift_x_[l][r] >= 33 && shift_h_[l][r] >= 33;
+      const std::int64_t b = bias_sum_[l][r];
+      bias_sat_[l][r] = static_cast<std::int32_t>(
+          b > INT32_MAX ? std::int64_t{INT32_MAX} : (b < INT32_MIN ? std::int64_t{INT32_MIN} : b));
+    }
+#endif
     for (int r = 0; r < rows_; ++r) {
       good = good && mult_x_[l][r] >= 0 && mult_h_[l][r] >= 0 && shift_x_[l][r] >= kMinShift &&
              shift_x_[l][r] <= kMaxShift && shift_h_[l][r] >= kMinShift &&
@@ -419,6 +583,9 @@ Status FixedRnn::run(const double* xs, const std::size_t steps, const std::size_
 void FixedRnn::matvec(const Mat& mat, const std::int16_t* x, const std::int32_t* m,
                       const std::uint8_t* sh, std::int64_t* out) const {
   const std::int8_t* w = arena_ + mat.off;
+#ifdef CUBECORR_NN_ARM_DSP
+  matvec_dsp(w, mat.blocks, mat.pairs, x, m, sh, out);
+#else
 #ifdef CUBECORR_NN_AVX512
   if (kernel_ == NnKernel::kAvx512Vnni) {
     matvec_avx512(w, mat.blocks, mat.pairs, x, m, sh, out);
@@ -426,10 +593,60 @@ void FixedRnn::matvec(const Mat& mat, const std::int16_t* x, const std::int32_t*
   }
 #endif
   matvec_portable(w, mat.blocks, mat.pairs, x, m, sh, out);
+#endif
 }
 
 void FixedRnn::layer_lstm(const int l, const std::int16_t* x) {
   const Layer& L = layers_[l];
+#ifdef CUBECORR_NN_ARM_DSP
+  // The same integers, fused for the Cortex-M: the W pass stores tx + bx + bh, the R pass's
+  // epilogue forms the Q3.12 pre-activation, so the cells only look up and combine.
+  if (fast32_[l]) {
+    // Every shift >= 33: |tx|, |th| < 2^29 (rescale_hi). With saturating int32 adds (QADD),
+    // pre = SSAT16(QADD(QADD(QADD(tx, sat32(b)), th), 128) >> 8) equals sat16(round_shift(tx +
+    // th + b, 8)): without saturation the sums are exact; once a partial sum saturates at
+    // +-(2^31 - 1), the true sum is beyond +-2^30 in the same direction, and the terms still to
+    // come (|th| + 128 < 2^30 - 2^23 - 2^8 short of crossing back) leave both the true and the
+    // saturated value beyond the Q3.12 limit 2^23, so both give the same clamp.
+    const std::int32_t* mx = mult_x_[l];
+    const std::uint8_t* sx = shift_x_[l];
+    const std::int32_t* mh = mult_h_[l];
+    const std::uint8_t* shh = shift_h_[l];
+    const std::int32_t* bias = bias_sat_[l];
+    std::int32_t* pre = pre_;
+    matvec_dsp_rows(arena_ + L.w.off, L.w.blocks, L.w.pairs, x,
+                    [=](const int r, const std::int32_t a) {
+                      pre[r] = __qadd(rescale_hi(a, mx[r], sx[r]), bias[r]);
+                    });
+    matvec_dsp_rows(arena_ + L.ra.off, L.ra.blocks, L.ra.pairs, h_[l],
+                    [=](const int r, const std::int32_t a) {
+                      const std::int32_t v = __qadd(__qadd(pre[r], rescale_hi(a, mh[r], shh[r])),
+                                                    1 << (kSumToPre - 1));
+                      pre[r] = __ssat(v >> kSumToPre, 16);
+                    });
+    lstm_cells_dsp(pre_, hdr_.hidden_size, hdr_.cell_frac[l], c_[l], h_[l]);
+    return;
+  }
+  {
+    const std::int32_t* mx = mult_x_[l];
+    const std::uint8_t* sx = shift_x_[l];
+    const std::int32_t* mh = mult_h_[l];
+    const std::uint8_t* shh = shift_h_[l];
+    const std::int64_t* bias = bias_sum_[l];
+    std::int64_t* u = tx_;
+    std::int32_t* pre = pre_;
+    matvec_dsp_rows(arena_ + L.w.off, L.w.blocks, L.w.pairs, x,
+                    [=](const int r, const std::int32_t a) {
+                      u[r] = rescale_split(a, mx[r], sx[r]) + bias[r];
+                    });
+    matvec_dsp_rows(arena_ + L.ra.off, L.ra.blocks, L.ra.pairs, h_[l],
+                    [=](const int r, const std::int32_t a) {
+                      pre[r] = pre_q12_dsp(u[r] + rescale_split(a, mh[r], shh[r]));
+                    });
+    lstm_cells_dsp(pre_, hdr_.hidden_size, hdr_.cell_frac[l], c_[l], h_[l]);
+    return;
+  }
+#endif
   matvec(L.w, x, mult_x_[l], shift_x_[l], tx_);
   matvec(L.ra, h_[l], mult_h_[l], shift_h_[l], th_);
   const int hid = hdr_.hidden_size;

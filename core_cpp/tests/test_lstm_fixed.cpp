@@ -162,6 +162,41 @@ TEST_CASE("fixed point: rounding, saturation, tables") {
   CHECK(q == 32767);
 }
 
+TEST_CASE("fixed point: rescale_split equals rescale for every shift") {
+  // The Cortex-M kernel's 32-bit rescale must give rescale()'s integers: all shifts, the
+  // accumulator and multiplier extremes, exact rounding ties, and a deterministic spread.
+  const std::int32_t accs[] = {0, 1, -1, 2, -2, 12345, -12345, (1 << 29), -(1 << 29),
+                               std::numeric_limits<std::int32_t>::max(),
+                               std::numeric_limits<std::int32_t>::min()};
+  const std::int32_t mults[] = {0, 1, (1 << 30), (1 << 30) + 1, 1518500250,
+                                std::numeric_limits<std::int32_t>::max()};
+  std::uint64_t lcg = 0x9E3779B97F4A7C15ull;
+  long checked = 0;
+  for (int sh = kMinShift; sh <= kMaxShift; ++sh) {
+    for (const std::int32_t a : accs) {
+      for (const std::int32_t m : mults) {
+        REQUIRE(rescale_split(a, m, sh) == rescale(a, m, sh));
+        ++checked;
+      }
+    }
+    // Ties: acc m = (2k + 1) 2^(sh-1) exactly, for m = 2^(sh-1-j) and acc = odd 2^j.
+    if (sh - 1 <= 30) {
+      const std::int32_t m = std::int32_t{1} << (sh - 1);
+      for (const std::int32_t a : {1, -1, 3, -3, 1001, -1001}) {
+        REQUIRE(rescale_split(a, m, sh) == rescale(a, m, sh));
+      }
+    }
+    for (int k = 0; k < 4000; ++k) {
+      lcg = lcg * 6364136223846793005ull + 1442695040888963407ull;
+      const auto a = static_cast<std::int32_t>(lcg >> 32);
+      const auto m = static_cast<std::int32_t>((lcg >> 1) & 0x7FFFFFFFu);
+      REQUIRE(rescale_split(a, m, sh) == rescale(a, m, sh));
+      ++checked;
+    }
+  }
+  CHECK(checked > 47 * 4000);
+}
+
 TEST_CASE("flight blob: a valid blob loads; each corruption is rejected with its status") {
   const auto good = make_blob(CellType::kLstm, WeightType::kInt8, 2, 5, 8, 3, 0, 1);
   REQUIRE(g_fixed.load(good.data(), good.size()) == Status::kOk);

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from flight.errors import InputError
-from ground import pil
+from ground import cpu_profiles, pil
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -18,9 +18,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "bit for bit against the host and reports instructions per function, estimated time "
         "on a CPU profile, and the flash/RAM footprint. Needs a source checkout.",
     )
-    p.add_argument("--profile", choices=sorted(pil.PROFILES), default="stm32f7",
-                   help="CPU budget profile (default stm32f7)")
-    p.add_argument("--small-only", action="store_true", help="only the 2 x 32 LSTM case")
+    p.add_argument("--profile", choices=cpu_profiles.names(),
+                   default=cpu_profiles.DEFAULT_PROFILE,
+                   help="CPU budget profile from ground/data/cpu_profiles.toml (default stm32f7)")
+    p.add_argument("--small-only", action="store_true", help="only the small (2 x 32) test cases")
     p.add_argument("--build-dir", type=Path, default=pil.ROOT / "build" / "pil",
                    help="where the generated vectors and the image go")
     p.add_argument("--timeout", type=float, default=300.0, help="qemu timeout [s]")
@@ -33,7 +34,7 @@ def run(args: argparse.Namespace) -> dict:
                          "the package): run it from a clone")
     if not args.timeout > 0:
         raise InputError(f"--timeout must be > 0 s (got {args.timeout})")
-    specs = [pil.SMALL] if args.small_only else [pil.SMALL, pil.PAPER]
+    specs = pil.TEST_CASES if args.small_only else pil.ALL_CASES
     try:
         result = pil.run_pil(specs, args.build_dir, args.profile, args.timeout)
     except pil.ToolchainMissingError as err:

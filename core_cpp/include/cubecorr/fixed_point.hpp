@@ -54,6 +54,20 @@ constexpr std::int64_t rescale(const std::int32_t acc, const std::int32_t m, con
   return round_shift(static_cast<std::int64_t>(acc) * m, sh);
 }
 
+// rescale() in 32-bit steps, for cores without a 64-bit shifter (Cortex-M). Equal to rescale()
+// for every acc, m in [0, 2^31) and sh in [kMinShift, kMaxShift]: write p = acc m = H 2^32 + L
+// (H = p >> 32, 0 <= L < 2^32). For sh >= 33 the rounding constant 2^(sh-1) only touches H, and
+// floor((H 2^32 + L + 2^(sh-1)) / 2^sh) = (H + 2^(sh-33)) >> (sh-32), because L / 2^sh is below
+// the 2^(32-sh) spacing of the quotient's fractional part and cannot carry into it. No int32
+// overflow: |p| < 2^62 gives |H| <= 2^30, and 2^(sh-33) <= 2^29. Shorter shifts use rescale().
+// tests: core_cpp/tests/test_lstm_fixed.cpp checks equality over all shifts and edge values.
+constexpr std::int64_t rescale_split(const std::int32_t acc, const std::int32_t m, const int sh) {
+  const std::int64_t p = static_cast<std::int64_t>(acc) * m;
+  if (sh < 33) return round_shift(p, sh);
+  const auto hi = static_cast<std::int32_t>(p >> 32);
+  return (hi + (std::int32_t{1} << (sh - 33))) >> (sh - 32);
+}
+
 // Q0.15 x Q0.15 -> Q0.15, rounded half up and saturated (only -1 * -1 saturates).
 constexpr std::int16_t mul_q15(const std::int16_t a, const std::int16_t b) {
   return sat16(round_shift(static_cast<std::int32_t>(a) * b, kQ15Frac));

@@ -61,10 +61,17 @@ inline constexpr std::size_t kFixedArenaBytes =
     static_cast<std::size_t>(kMaxRowsPad + kRowBlock) *
     (kMaxInputPad + (kMaxLayers - 1) * kMaxHiddenPad + kMaxLayers * kMaxHiddenPad);
 
-// Which matvec kernel runs. Both give identical integers (exact integer sums); the SIMD one is
-// the host build's AVX-512 VNNI path (chosen at load() when the CPU has it), the portable one is
-// what every other target, the Cortex-M7 included, compiles.
-enum class NnKernel : std::uint8_t { kPortable = 0, kAvx512Vnni = 1 };
+// Cortex-M cores with the DSP extension (Armv7E-M: M4, M7, M33 with DSP) use the SMLAD kernel
+// and its own weight layout (lstm_fixed.cpp, matvec_dsp); every other build uses the layout above.
+#if defined(__ARM_FEATURE_DSP) && defined(__ARM_FEATURE_SIMD32) && defined(__thumb2__)
+#define CUBECORR_NN_ARM_DSP 1
+#endif
+
+// Which matvec kernel runs. All give identical integers (exact integer sums, no overflow): the
+// host build's AVX-512 VNNI path (chosen at load() when the CPU has it), the portable one (other
+// hosts), and on Armv7E-M targets (the Cortex-M7 of the PIL) the SMLAD kernel, which is the
+// only kernel there because the weight layout is chosen at compile time.
+enum class NnKernel : std::uint8_t { kPortable = 0, kAvx512Vnni = 1, kArmDsp = 2 };
 
 // Telemetry counters since load(). Input problems are counted, never asserted.
 struct NnCounters {
@@ -129,6 +136,9 @@ class FixedRnn {
 
   bool place(Mat* m, std::size_t* off, int rows, int cols);
   void read_matrix(BlobReader* rd, const Mat& m, int cols);
+  // Byte offset of element (r, c) inside a matrix with `pairs` column pairs (the layout above,
+  // or the DSP one on Armv7E-M).
+  static std::size_t arena_index(int r, int c, int pairs);
   void advance(const std::int16_t* xq, std::int32_t* yq);  // one step on validated input
   void layer_lstm(int l, const std::int16_t* x);
   void layer_gru(int l, const std::int16_t* x);
@@ -164,6 +174,13 @@ class FixedRnn {
   alignas(64) std::int64_t tx_[kRowArray]{};
   alignas(64) std::int64_t th_[kRowArray]{};
   std::int32_t gate_[kMaxGateRows]{};  // GRU r, z (Q0.15)
+#ifdef CUBECORR_NN_ARM_DSP
+  std::int32_t pre_[kRowArray]{};  // LSTM: Q3.12 pre-activations (fused epilogue)
+  // Per layer: every multiplier shift >= 33, so each rescaled term fits 30 bits and the LSTM
+  // pre-activation can be formed with saturating 32-bit adds (lstm_fixed.cpp, layer_lstm).
+  bool fast32_[kMaxLayers]{};
+  std::int32_t bias_sat_[kMaxLayers][kMaxGateRows]{};  // bias_x + bias_h saturated to int32
+#endif
   NnCounters counters_{};
 };
 

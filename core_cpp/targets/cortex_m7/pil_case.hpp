@@ -15,6 +15,7 @@ struct Case {
   int nx;                    // features per row
   int ny;                    // outputs per step
   const double* xs;          // steps x nx, row-major
+  const char* step_name;     // timing key of step(): lstm_step_fixed or gru_step_fixed
 };
 
 }  // namespace pil

@@ -163,7 +163,7 @@ int run_case(const pil::Case& cs) {
 
   t_load.print(cs.name, "load");
   t_reset.print(cs.name, "reset");
-  t_step.print(cs.name, "lstm_step_fixed");
+  t_step.print(cs.name, cs.step_name);
   t_quant.print(cs.name, "quantize");
   t_step_q.print(cs.name, "lstm_step_q");
   t_empty.print(cs.name, "empty");
