@@ -196,6 +196,17 @@ def final_element_errors(r: np.ndarray, v: np.ndarray, r_slot: np.ndarray,
     }
 
 
+def element_sample(x_sc: np.ndarray, x_slot: np.ndarray) -> dict[str, float]:
+    """One sample of the element histories (``series``): the spacecraft's first-order mean a and
+    i, and its mean-element errors to the slot (as :func:`final_element_errors`, keys
+    ``err_*``). x_sc, x_slot: ECI (r, v) [m, m/s]."""
+    m_sc = _mean_of(x_sc[:3], x_sc[3:])
+    out = {"mean_a_m": m_sc.a, "mean_i_rad": m_sc.i}
+    errors = final_element_errors(x_sc[:3], x_sc[3:], x_slot[:3], x_slot[3:])
+    out.update({f"err_{k}": v for k, v in errors.items()})
+    return out
+
+
 def simulate(scenario: Scenario, controller: str, seed: int | None = None,
              alpha_deg: float | None = None, settings: SimulationSettings | None = None,
              on_progress: Callable[[float], None] | None = None) -> SimulationResult:
@@ -286,6 +297,8 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
                 series["bias2_rad"].append(float(est[7]))
                 series["mass_kg"].append(float(truth.mass_kg))
                 series["predicted_miss_m"].append(float(fsw.counters.last_predicted_miss_m))
+                for key, value in element_sample(states[-1], slots[-1]).items():
+                    series.setdefault(key, []).append(float(value))
                 if on_progress is not None:
                     on_progress(float(t_s[-1]) / window_s)
             i = j

@@ -48,6 +48,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="SQLite campaign store (default %(default)s)")
     p.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler tcp://HOST:PORT")
+    p.add_argument("--figures", default=None, metavar="DIR",
+                   help="write the campaign's figures (PNG + CSV: miss and dv against alpha) "
+                   "from the store into DIR")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
@@ -119,8 +122,19 @@ def summarise(rows: list) -> list[dict]:
     return out
 
 
+def figures_dir(text: str | None) -> Path | None:
+    """--figures DIR: None when not given; refused when it names an existing non-directory."""
+    if text is None:
+        return None
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"--figures {text}: exists and is not a directory")
+    return path
+
+
 def run(args: argparse.Namespace) -> dict:
     spec = build_spec(args)
+    fig_dir = figures_dir(args.figures)
     bar = None
     progress = None
     if sys.stderr.isatty():
@@ -140,9 +154,15 @@ def run(args: argparse.Namespace) -> dict:
             if bar is not None:
                 bar.close()
         rows = store.runs(outcome.campaign_id)
+        figures = []
+        if fig_dir is not None:
+            from ground.figures import campaign_figures  # matplotlib only when asked for
+
+            figures = campaign_figures(store, outcome.campaign_id, fig_dir)
     return {"campaign_id": outcome.campaign_id, "db": str(args.db),
             "runs_completed": outcome.runs_completed, "runs_skipped": outcome.runs_skipped,
-            "runs_total": len(spec.runs), "summary": summarise(rows)}
+            "runs_total": len(spec.runs), "summary": summarise(rows),
+            "figures": [str(f.png) for f in figures]}
 
 
 def render(out: dict) -> str:
@@ -153,4 +173,5 @@ def render(out: dict) -> str:
         lines.append(f"  {p['controller']:<12} {p['alpha_deg']:11.1f} {p['runs']:5d} "
                      f"{p['mean_miss_m'] / 1e3:15.3f} {p['p50_miss_m'] / 1e3:9.3f} "
                      f"{p['p95_miss_m'] / 1e3:9.3f} {p['mean_dv_mps']:14.3f}")
+    lines += [f"  figure {png}" for png in out.get("figures", [])]
     return "\n".join(lines)
