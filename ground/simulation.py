@@ -73,10 +73,12 @@ class SimulationSettings:
     trim_reserve_s: float = 86400.0
     trim_interval_s: float = 1500.0
     trim_end_margin_s: float = 600.0
+    #: feedback: the latest trim opportunity its least-squares horizon uses [s]
+    trim_horizon_s: float = 21600.0
 
     def validate(self) -> None:
         for name in ("series_interval_s", "coast_decision_interval_s", "replan_threshold_m",
-                     "trim_interval_s"):
+                     "trim_interval_s", "trim_horizon_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise InputError(f"simulation.{name} must be finite and > 0 (got {value!r})")
@@ -156,6 +158,7 @@ def make_corrector(name: str, settings: SimulationSettings) -> _core.Corrector:
     if name == "feedback":
         cfg = _core.FeedbackConfig()
         cfg.replan_threshold_m = settings.replan_threshold_m
+        cfg.trim_horizon_s = settings.trim_horizon_s
         return _core.FeedbackCorrector(cfg)
     if name in LATER_CONTROLLERS:
         raise InputError(f"controller {name!r} is not built yet (this increment flies "

@@ -105,15 +105,18 @@ Status trim_relative_state(const MeanElements& chaser, const MeanElements& targe
 
 Status trim_first_dv(const MeanElements& estimate, const MeanElements& target,
                      const double time_to_end_s, const double interval_s,
-                     const double last_start_s, const double damping,
+                     const double last_start_s, const double horizon_s,
+                     const double damping,
                      Vec3* const dv_rtn_mps) noexcept {
   if (dv_rtn_mps == nullptr) return Status::kFswBadArgument;
   *dv_rtn_mps = Vec3::Zero();
   if (!std::isfinite(time_to_end_s) || !std::isfinite(interval_s) ||
-      !std::isfinite(last_start_s) || !std::isfinite(damping)) {
+      !std::isfinite(last_start_s) || !std::isfinite(damping) || std::isnan(horizon_s)) {
     return Status::kNonFinite;
   }
-  if (!(interval_s > 0.0) || damping < 0.0) return Status::kFswBadArgument;
+  if (!(interval_s > 0.0) || damping < 0.0 || !(horizon_s > 0.0)) {
+    return Status::kFswBadArgument;
+  }
   if (last_start_s < 0.0 || time_to_end_s < last_start_s) return Status::kOk;  // none left
   Vec6 x{};
   Status s = trim_relative_state(estimate, target, &x);
@@ -129,7 +132,7 @@ Status trim_first_dv(const MeanElements& estimate, const MeanElements& target,
   int n = 0;
   for (int k = 0; k < kTrimMaxSlots; ++k) {
     const double tau = static_cast<double>(k) * interval_s;
-    if (tau > last_start_s) break;
+    if (tau > last_start_s || tau > horizon_s) break;
     const Mat63 gk = dyn.phi(time_to_end_s - tau) *
                      trim_control(dyn.a, v, estimate.u + dyn.u_dot * tau);
     if (k == 0) g0 = gk;

@@ -97,6 +97,8 @@ struct FeedbackConfig {
   // diagonal of G G^T (regularises the last, short horizons) and the largest trim [m/s].
   double trim_damping{1e-6};
   double trim_max_dv_mps{2.0};
+  // Latest trim opportunity the horizon uses [s] (terminal_trim.hpp: front-loads the trims).
+  double trim_horizon_s{21600.0};
 };
 
 // `feedback`: linearised-GVE re-targeting of the next waypoint from the EKF's mean elements,

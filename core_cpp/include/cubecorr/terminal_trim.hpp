@@ -12,11 +12,16 @@
 // An impulse dv (RTN) at argument of latitude u (Gauss, near-circular; D'Amico eq. 2.38):
 //   dx = (a / v) [[0, 2, 0], [-2, 0, 0], [sin u, 2 cos u, 0], [-cos u, 2 sin u, 0],
 //                 [0, 0, cos u], [0, 0, sin u]] dv.
-// Trim opportunities at tau_k = k * interval (k = 0 .. K-1, tau_k <= last_start); the dv of
+// Trim opportunities at tau_k = k * interval (k = 0 .. K-1, tau_k <= min(last_start,
+// horizon)); the dv of
 // all of them that cancels the free end state Phi(T) x with the least sum |dv_k|^2 is
 //   dv = -G^T (G G^T + lambda I)^-1 Phi(T) x,   G_k = Phi(T - tau_k) B(u_k),
 // and only dv_0 is flown now: the next decision solves again from the new estimate, so each
 // trim's execution error (about sin(alpha) of its size) is taken out by the following ones.
+// The horizon (shorter than the reserve) front-loads the correction: with every opportunity to
+// the end, the least-squares spread closes the error linearly in time and leaves the largest
+// trims, and so the largest execution errors, for the last orbits (measured:
+// docs/closed-loop.md).
 //
 // Flight discipline: no heap, no exceptions, no recursion, loops bounded by kTrimMaxSlots.
 #pragma once
@@ -35,10 +40,11 @@ Status trim_relative_state(const MeanElements& chaser, const MeanElements& targe
 
 // The first trim dv [m/s, RTN] of the horizon (see the header comment). time_to_end_s: time
 // to the window end; interval_s: spacing of the opportunities; last_start_s: the latest
-// opportunity (from now) that may still fire; damping: lambda as a fraction of the mean
-// diagonal of G G^T (>= 0, regularises a horizon with few opportunities).
+// opportunity (from now) that may still fire; horizon_s: the latest opportunity used (> 0);
+// damping: lambda as a fraction of the mean diagonal of G G^T (>= 0, regularises a horizon
+// with few opportunities).
 Status trim_first_dv(const MeanElements& estimate, const MeanElements& target,
                      double time_to_end_s, double interval_s, double last_start_s,
-                     double damping, Vec3* dv_rtn_mps) noexcept;
+                     double horizon_s, double damping, Vec3* dv_rtn_mps) noexcept;
 
 }  // namespace cubecorr
