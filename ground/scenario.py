@@ -47,12 +47,14 @@ class Spacecraft:
     area_m2: float
     cd: float
     cr: float
+    dry_mass_kg: float = 0.0  #: no burn takes the mass below this (propellant exhausted)
 
     @classmethod
     def default(cls) -> Spacecraft:
         """The schema's defaults (the default scenario's 6U CubeSat)."""
         keys = SCHEMA["spacecraft"]
-        return cls(*(float(keys[k].default) for k in ("mass_kg", "area_m2", "cd", "cr")))
+        return cls(*(float(keys[k].default) for k in ("mass_kg", "area_m2", "cd", "cr",
+                                                     "dry_mass_kg")))
 
 
 @dataclass(frozen=True)
@@ -199,12 +201,16 @@ def scenario_from_dict(doc: dict[str, Any], where: str = "<dict>") -> Scenario:
             raise ScenarioError(f"{where}: target.epoch must equal initial.epoch")
     sc, th, er, gn, en = (body[k] for k in ("spacecraft", "thruster", "errors", "gnss",
                                            "environment"))
+    if not sc["dry_mass_kg"] < sc["mass_kg"]:
+        raise ScenarioError(f"{where}: spacecraft.dry_mass_kg must be below spacecraft.mass_kg "
+                            f"({sc['mass_kg']} kg; got {sc['dry_mass_kg']} kg)")
     return Scenario(
         epoch=epoch,
         initial=_orbit("initial", body["initial"], doc, where),
         target=_orbit("target", body["target"], doc, where),
         window_s=body["window"]["days"] * 86400.0,
-        spacecraft=Spacecraft(sc["mass_kg"], sc["area_m2"], sc["cd"], sc["cr"]),
+        spacecraft=Spacecraft(sc["mass_kg"], sc["area_m2"], sc["cd"], sc["cr"],
+                              sc["dry_mass_kg"]),
         thruster=Thruster(th["thrust_mN"] * 1e-3, th["isp_s"], th["mode"]),
         errors=ThrustErrors(math.radians(er["pointing_sigma_deg"]),
                             math.radians(er["misalignment_deg"]), er["magnitude_sigma"]),

@@ -79,6 +79,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "area_m2": Key(float, 0.06, "cross-section for drag and SRP", "m^2", lo=0.0, hi=100.0),
         "cd": Key(float, 2.2, "drag coefficient", "", lo=0.0, hi=10.0),
         "cr": Key(float, 1.3, "radiation-pressure coefficient", "", lo=0.0, hi=2.0),
+        "dry_mass_kg": Key(float, 0.0, "mass with empty tanks: no burn goes below it (0: the "
+                           "whole mass is propellant); must be below mass_kg", "kg", lo=0.0,
+                           hi=1000.0),
     },
     "thruster": {
         "thrust_mN": Key(float, 50.0, "thrust (0 allowed only when no burn is planned)", "mN",

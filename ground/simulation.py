@@ -75,6 +75,9 @@ class SimulationSettings:
     trim_end_margin_s: float = 600.0
     #: feedback: the latest trim opportunity its least-squares horizon uses [s]
     trim_horizon_s: float = 21600.0
+    #: The run ends with status "reentry" when the truth's altitude above the equatorial
+    #: radius falls below this [m] (100 km: the Karman line, where a CubeSat re-enters).
+    altitude_floor_m: float = 100e3
 
     def validate(self) -> None:
         for name in ("series_interval_s", "coast_decision_interval_s", "replan_threshold_m",
@@ -84,7 +87,7 @@ class SimulationSettings:
                 raise InputError(f"simulation.{name} must be finite and > 0 (got {value!r})")
         for name in ("bias_prior_sigma_rad", "drag_prior_sigma", "decision_lead_s",
                      "min_replan_window_s", "min_replan_interval_s", "trim_reserve_s",
-                     "trim_end_margin_s"):
+                     "trim_end_margin_s", "altitude_floor_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise InputError(f"simulation.{name} must be finite and >= 0 (got {value!r})")
@@ -114,6 +117,10 @@ class SimulationResult:
     fsw_counters: dict[str, float]
     wall_s: float
     series: dict[str, list[float]] = field(default_factory=dict)
+    #: "ok" (flown to the window end) or "reentry" (below the altitude floor at end_t_s)
+    status: str = "ok"
+    end_t_s: float = 0.0  #: when the run ended: the window end, or the re-entry time [s]
+    propellant_exhausted: bool = False  #: a burn was cut short: the tank ran dry
 
     def as_dict(self) -> dict:
         return {
@@ -137,6 +144,9 @@ class SimulationResult:
             "fsw_counters": self.fsw_counters,
             "wall_s": self.wall_s,
             "series": self.series,
+            "status": self.status,
+            "end_t_s": self.end_t_s,
+            "propellant_exhausted": self.propellant_exhausted,
         }
 
 
@@ -181,6 +191,7 @@ def fsw_config(scenario: Scenario, settings: SimulationSettings,
     cfg.min_replan_interval_s = settings.min_replan_interval_s
     # open-loop flies the plan as is; the bias feedback is part of the feedback controller.
     cfg.compensate_bias = settings.compensate_bias and controller == "feedback"
+    cfg.dry_mass_kg = sc.dry_mass_kg
     # The thruster's execution accuracy is a spec the flight software knows (the paper's
     # alpha): it widens the EKF's velocity covariance at each arc's end. 1 deg at least.
     er = scenario.errors
@@ -197,6 +208,13 @@ def fsw_config(scenario: Scenario, settings: SimulationSettings,
         cfg.have_target_e_center = True
         cfg.target_e_center_ex, cfg.target_e_center_ey = frozen_e_center(scenario)
     return cfg
+
+
+def first_below_floor(states: np.ndarray, floor_m: float) -> int | None:
+    """Index of the first state (N, >= 3) whose altitude above the equatorial radius is below
+    floor_m, or None."""
+    low = np.flatnonzero(np.linalg.norm(states[:, :3], axis=1) - constants.R_EARTH < floor_m)
+    return int(low[0]) if low.size else None
 
 
 def _mean_of(r: np.ndarray, v: np.ndarray) -> _core.MeanElements:
@@ -273,13 +291,14 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
     min_orbit = (math.inf, 0.0)
     i = 0
     arcs = 0
+    reentry: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, truth rv, slot rv)
 
     def sweep(j_end: int) -> None:
         """Truth and slot through fixes i..j_end-1, noise added, ticked in sub-batches that end
         at series samples."""
-        nonlocal i, min_orbit
+        nonlocal i, min_orbit, reentry
         nonlocal next_sample_s
-        while i < j_end:
+        while i < j_end and reentry is None:
             # Batches end at the first fix at or after the next sample time.
             nxt = max(int(np.searchsorted(fix_ns, round(next_sample_s * _NS), side="left")) + 1,
                       i + 1)
@@ -287,6 +306,10 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
             t_s = fix_ns[i:j] / _NS
             states = np.asarray(truth.propagator.propagate_through(t_s))
             slots = np.asarray(slot.propagate_through(t_s))
+            low = first_below_floor(states, settings.altitude_floor_m)
+            if low is not None:  # the run ends there (status "reentry")
+                reentry = (float(t_s[low]), states[low].copy(), slots[low].copy())
+                return
             d_orb = distance_to_orbit(states[:, :3], slots)
             k = int(np.argmin(d_orb))
             if d_orb[k] < min_orbit[0]:
@@ -319,7 +342,7 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
         ev_capped = min(ev, window_end_ns)
         j_end = int(np.searchsorted(fix_ns, ev_capped, side="left"))  # fixes strictly before
         sweep(j_end)
-        if ev >= window_end_ns or ev == _NEVER:
+        if ev >= window_end_ns or ev == _NEVER or reentry is not None:
             break
         t_ev = ev / _NS
         truth.coast_to(t_ev)
@@ -345,17 +368,23 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
 
     # Serve the remaining fixes up to the window end, then the end itself.
     sweep(fix_ns.size)
-    truth.coast_to(window_s)
-    slot.propagate_to(window_s)
-    if fsw.ekf.time_ns < window_end_ns:
-        fsw.tick(window_end_ns)
-    s_end, q_end = truth.state(), slot.state()
-    r, v = np.asarray(s_end.r_eci), np.asarray(s_end.v_eci)
-    rs, vs = np.asarray(q_end.r_eci), np.asarray(q_end.v_eci)
+    if reentry is None:
+        truth.coast_to(window_s)
+        slot.propagate_to(window_s)
+        if fsw.ekf.time_ns < window_end_ns:
+            fsw.tick(window_end_ns)
+        s_end, q_end = truth.state(), slot.state()
+        r, v = np.asarray(s_end.r_eci), np.asarray(s_end.v_eci)
+        rs, vs = np.asarray(q_end.r_eci), np.asarray(q_end.v_eci)
+        status, end_t = "ok", window_s
+    else:
+        end_t, x_end, x_slot = reentry
+        r, v, rs, vs = x_end[:3], x_end[3:], x_slot[:3], x_slot[3:]
+        status = "reentry"
     miss_vec = r - rs
     d_final = float(distance_to_orbit(r[None, :], np.concatenate([rs, vs])[None, :])[0])
     if d_final < min_orbit[0]:
-        min_orbit = (d_final, window_s)
+        min_orbit = (d_final, end_t)
     isp_g0 = sc.thruster.isp_s * constants.G0
     dv_used = float(sum(isp_g0 * math.log(b.mass_start_kg / b.mass_end_kg)
                         for b in truth.burns if b.mass_end_kg > 0.0))
@@ -383,4 +412,7 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
         fsw_counters=dict(counters.as_dict()),
         wall_s=time.perf_counter() - wall0,
         series=series,
+        status=status,
+        end_t_s=end_t,
+        propellant_exhausted=truth.propellant_exhausted,
     )

@@ -46,6 +46,8 @@ class TruthModel:
     rng: np.random.Generator
     options: _core.PropagatorOptions = field(default_factory=_core.PropagatorOptions)
     burns: list[BurnRecord] = field(default_factory=list)
+    #: True once a burn was cut short because the tank ran dry (spacecraft.dry_mass_kg)
+    propellant_exhausted: bool = False
 
     def __post_init__(self) -> None:
         self.force = force_model_for(self.scenario)
@@ -75,11 +77,25 @@ class TruthModel:
                              er.magnitude_sigma, self.rng)
         t0, m0 = self.t_s, self.force.mass_kg
         thrust_n = th.thrust_n * execution.magnitude_factor
+        # The tank runs dry at the dry mass: the arc stops there (mdot = T / (Isp g0)).
+        if thrust_n > 0.0:
+            burn_s = (m0 - sc.spacecraft.dry_mass_kg) * th.isp_s * constants.G0 / thrust_n
+            if burn_s < duration_s:
+                self.propellant_exhausted = True
+                if burn_s <= 0.0:
+                    thrust_n = 0.0
+                else:
+                    return self._fly_arc(t0, burn_s, m0, thrust_n, execution)
         if thrust_n <= 0.0:  # a magnitude error of -100 % or worse: the thruster did not fire
             self.coast_to(t0 + duration_s)
             record = BurnRecord(t0, duration_s, m0, m0, execution)
             self.burns.append(record)
             return record
+        return self._fly_arc(t0, duration_s, m0, thrust_n, execution)
+
+    def _fly_arc(self, t0: float, duration_s: float, m0: float, thrust_n: float,
+                 execution: ArcExecution) -> BurnRecord:
+        th = self.scenario.thruster
         arc = _core.ThrustArc()
         arc.active = True
         arc.dir_rtn = execution.dir_rtn
@@ -114,6 +130,11 @@ class TruthModel:
         execution = draw_arc(dv_cmd / size, er.pointing_sigma_rad, er.misalignment_rad,
                              er.magnitude_sigma, self.rng)
         dv_flown = size * execution.magnitude_factor
+        dry = sc.spacecraft.dry_mass_kg
+        dv_left = (th.isp_s * constants.G0 * math.log(m0 / dry)) if dry > 0.0 else math.inf
+        if dv_flown > dv_left:  # the tank runs dry part-way
+            dv_flown = dv_left
+            self.propellant_exhausted = True
         s = self.propagator.state()
         r, v = np.asarray(s.r_eci), np.asarray(s.v_eci)
         v_new = v + rtn_matrix(r, v) @ (dv_flown * execution.dir_rtn)

@@ -20,7 +20,7 @@ from flight.errors import InputError
 from ground.frames import rtn_matrix
 from ground.run_kinds import RUN_KINDS
 from ground.scenario import load_scenario
-from ground.simulation import simulate, with_alpha
+from ground.simulation import SimulationSettings, simulate, with_alpha
 from ground.slot import distance_to_orbit
 
 
@@ -124,3 +124,37 @@ def test_unknown_and_later_controllers_are_refused(j2j6_only):
         simulate(j2j6_only, "pid")
     with pytest.raises(InputError, match="not built yet"):
         simulate(j2j6_only, "oracle")
+
+
+def test_a_run_below_the_altitude_floor_ends_with_status_reentry(j2j6_only):
+    # A floor of 740 km: the plan's first arcs lower the orbit to the 726 km transfer orbit.
+    r = simulate(j2j6_only, "open-loop", seed=1, alpha_deg=0.0,
+                 settings=SimulationSettings(altitude_floor_m=740e3))
+    assert r.status == "reentry"
+    assert 0.0 < r.end_t_s < 2.0 * 86400.0
+    assert np.linalg.norm(r.final_r_eci_m) - _core.R_EARTH < 740e3
+    assert r.as_dict()["status"] == "reentry"
+    ok = simulate(j2j6_only, "open-loop", seed=1, alpha_deg=0.0,
+                  settings=SimulationSettings(altitude_floor_m=700e3))
+    assert ok.status == "ok" and ok.end_t_s == j2j6_only.window_s
+
+
+def test_the_terminal_trim_closes_the_alpha_20_deg_miss_full_force_model():
+    # The issue's accuracy target (mean miss <= 1 km at alpha = 20 deg, full force model) is
+    # measured over 100 runs in docs/closed-loop.md; this pins it on two fixed seeds. Without
+    # the trim reserve feedback ends ~100 km off (the late M3/M4 arcs' execution errors).
+    sc = load_scenario(None)
+    rows = []
+    for seed in (1, 2):
+        trim = simulate(sc, "feedback", seed=seed, alpha_deg=20.0)
+        plain = simulate(sc, "feedback", seed=seed, alpha_deg=20.0,
+                         settings=SimulationSettings(trim_reserve_s=0.0))
+        rows.append((trim.miss_distance_m, plain.miss_distance_m))
+        print(f"seed {seed}: trim {trim.miss_distance_m:.0f} m ({trim.fsw_counters['trims']} "
+              f"trims, {trim.fsw_counters['dv_trims_mps']:.2f} m/s), no trim "
+              f"{plain.miss_distance_m / 1e3:.1f} km; dv {trim.dv_used_mps:.2f} / "
+              f"{plain.dv_used_mps:.2f} m/s")
+        assert trim.fsw_counters["trims"] > 0
+        assert plain.fsw_counters["trims"] == 0
+    assert np.mean([t for t, _ in rows]) < 1000.0
+    assert all(t < 0.05 * p for t, p in rows)

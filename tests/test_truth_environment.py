@@ -153,3 +153,31 @@ def test_impulsive_burn_adds_the_commanded_dv_and_spends_rocket_equation_mass():
     assert np.array_equal(np.asarray(after.r_eci), np.asarray(before.r_eci))
     assert rec.mass_end_kg == pytest.approx(12.0 * math.exp(-1.5 / (220.0 * constants.G0)))
     assert tm.mass_kg == rec.mass_end_kg
+
+
+def test_a_burn_stops_when_the_tank_runs_dry():
+    doc = default_doc()
+    doc["spacecraft"]["dry_mass_kg"] = 11.99  # 10 g: 0.05 N / (220 s g0) burns it in 431 s
+    tm = TruthModel(scenario_from_dict(doc), np.random.default_rng(3))
+    rec = tm.burn(600.0, np.array([0.0, 1.0, 0.0]))
+    burn_s = 0.01 * 220.0 * constants.G0 / 0.05
+    assert rec.duration_s == pytest.approx(burn_s, rel=1e-12)
+    assert tm.t_s == pytest.approx(burn_s, rel=1e-12)
+    assert rec.mass_end_kg == pytest.approx(11.99, rel=1e-12)
+    assert tm.propellant_exhausted
+    empty = tm.burn(100.0, np.array([0.0, 1.0, 0.0]))  # nothing left: a coast
+    assert empty.mass_end_kg == empty.mass_start_kg == tm.mass_kg
+    doc["thruster"]["mode"] = "impulsive"
+    tm = TruthModel(scenario_from_dict(doc), np.random.default_rng(4))
+    before = tm.state()
+    tm.impulse(np.array([0.0, 5.0, 0.0]))  # more than the 1.8 m/s the 10 g can give
+    dv = np.linalg.norm(np.asarray(tm.state().v_eci) - np.asarray(before.v_eci))
+    assert dv == pytest.approx(220.0 * constants.G0 * math.log(12.0 / 11.99), rel=1e-12)
+    assert tm.mass_kg == pytest.approx(11.99, rel=1e-12)
+
+
+def test_dry_mass_at_or_above_the_wet_mass_is_an_error_naming_the_key():
+    doc = default_doc()
+    doc["spacecraft"]["dry_mass_kg"] = 12.0
+    with pytest.raises(ScenarioError, match=r"spacecraft\.dry_mass_kg must be below"):
+        scenario_from_dict(doc)

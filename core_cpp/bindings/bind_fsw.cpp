@@ -127,7 +127,8 @@ void bind_fsw(py::module_& m) {
       .def_readwrite("trim_min_dv_mps", &FswConfig::trim_min_dv_mps)
       .def_readwrite("have_target_e_center", &FswConfig::have_target_e_center)
       .def_readwrite("target_e_center_ex", &FswConfig::target_e_center_ex)
-      .def_readwrite("target_e_center_ey", &FswConfig::target_e_center_ey);
+      .def_readwrite("target_e_center_ey", &FswConfig::target_e_center_ey)
+      .def_readwrite("dry_mass_kg", &FswConfig::dry_mass_kg);
 
   py::class_<ThrustCommand>(m, "ThrustCommand", "one thrust command of the tick")
       .def(py::init<>())
@@ -162,6 +163,9 @@ void bind_fsw(py::module_& m) {
       .def_readonly("trim_decisions", &FswCounters::trim_decisions)
       .def_readonly("trims", &FswCounters::trims)
       .def_readonly("dv_trims_mps", &FswCounters::dv_trims_mps)
+      .def_readonly("burns_clipped", &FswCounters::burns_clipped)
+      .def_readonly("burns_refused", &FswCounters::burns_refused)
+      .def_readonly("ekf_reset_failures", &FswCounters::ekf_reset_failures)
       .def("as_dict", [](const FswCounters& c) {
         py::dict d;
         d["ticks"] = c.ticks;
@@ -183,6 +187,9 @@ void bind_fsw(py::module_& m) {
         d["trim_decisions"] = c.trim_decisions;
         d["trims"] = c.trims;
         d["dv_trims_mps"] = c.dv_trims_mps;
+        d["burns_clipped"] = c.burns_clipped;
+        d["burns_refused"] = c.burns_refused;
+        d["ekf_reset_failures"] = c.ekf_reset_failures;
         return d;
       });
 

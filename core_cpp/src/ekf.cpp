@@ -2,6 +2,7 @@
 #include "cubecorr/ekf.hpp"
 
 #include <Eigen/Cholesky>
+#include <algorithm>
 #include <cmath>
 
 #include "cubecorr/atmosphere_exponential.hpp"
@@ -433,8 +434,10 @@ CartesianState Ekf::cartesian() const noexcept {
 }
 
 Vec2 Ekf::pointing_bias_sigma() const noexcept {
-  return Vec2(std::sqrt(P_(kEkfIdxBias, kEkfIdxBias)),
-              std::sqrt(P_(kEkfIdxBias + 1, kEkfIdxBias + 1)));
+  // P is kept symmetric positive definite, so a negative diagonal is rounding only: read 0
+  // rather than a NaN sigma.
+  return Vec2(std::sqrt(std::max(P_(kEkfIdxBias, kEkfIdxBias), 0.0)),
+              std::sqrt(std::max(P_(kEkfIdxBias + 1, kEkfIdxBias + 1), 0.0)));
 }
 
 Status Ekf::mean_elements(MeanElements* out) const noexcept {

@@ -51,7 +51,8 @@ Status FlightSoftware::init(const FswConfig& cfg, Corrector* const corrector) no
                     std::isfinite(cfg.trim_interval_s) && cfg.trim_interval_s > 0.0 &&
                     finite_nonneg(cfg.trim_end_margin_s) && finite_nonneg(cfg.trim_min_dv_mps) &&
                     std::isfinite(cfg.target_e_center_ex) &&
-                    std::isfinite(cfg.target_e_center_ey);
+                    std::isfinite(cfg.target_e_center_ey) && finite_nonneg(cfg.dry_mass_kg) &&
+                    cfg.dry_mass_kg < cfg.planner.mass_kg;
   if (!good) return Status::kFswBadConfig;
   Status s = check_ekf_config(cfg.ekf);
   if (!ok(s)) return s;
@@ -184,7 +185,9 @@ void FlightSoftware::inflate_velocity(const double var_m2s2) noexcept {
   if (!(var_m2s2 > 0.0)) return;
   EkfMat p = ekf_.covariance();
   p.block<3, 3>(kEkfIdxV, kEkfIdxV) += var_m2s2 * Mat3::Identity();
-  (void)ekf_.reset(ekf_.state(), p, ekf_.time_ns());  // same state: cannot fail on radius
+  // Same state, so only a non-finite or indefinite widening can be refused: counted, and the
+  // filter keeps its (narrower) covariance.
+  if (!ok(ekf_.reset(ekf_.state(), p, ekf_.time_ns()))) ++counters_.ekf_reset_failures;
 }
 
 void FlightSoftware::reset_average() noexcept {
@@ -452,13 +455,30 @@ Status FlightSoftware::issue(const std::int64_t t_ns, ThrustCommand* const cmd) 
 Status FlightSoftware::fire(const std::int64_t t_ns, const Vec3& dv, const Vec3& correction,
                             const int index, const int maneuver,
                             ThrustCommand* const cmd) noexcept {
-  const double size = dv.norm();
+  double size = dv.norm();
   if (!(std::isfinite(size) && size > 0.0)) return Status::kOk;  // nothing to fly
+  const double ve = cfg_.planner.isp_s * kG0;  // effective exhaust velocity [m/s]
+  // Propellant left: dv_max = ve ln(m / m_dry) (Tsiolkovsky). Below 1 mm/s nothing is flown.
+  constexpr double kMinDvLeft = 1e-3;  // [m/s]
+  double dv_scale = 1.0;
+  if (cfg_.dry_mass_kg > 0.0) {
+    const double dv_left = mass_kg_ > cfg_.dry_mass_kg
+                               ? ve * std::log(mass_kg_ / cfg_.dry_mass_kg) : 0.0;
+    if (!(dv_left >= kMinDvLeft)) {
+      ++counters_.burns_refused;
+      return Status::kOk;
+    }
+    if (size > dv_left) {
+      ++counters_.burns_clipped;
+      dv_scale = dv_left / size;
+      size = dv_left;
+    }
+  }
 
   // Desired achieved direction d; pre-rotate the command so that the EKF's model of the
   // achieved direction under its bias estimate equals d (fixed point: each step removes the
   // first-order error, so the residual shrinks like |b|^k).
-  const Vec3 d = dv / size;
+  const Vec3 d = dv / dv.norm();
   Vec3 dir = d;
   if (cfg_.compensate_bias) {
     const Vec2 b = ekf_.pointing_bias();
@@ -472,7 +492,6 @@ Status FlightSoftware::fire(const std::int64_t t_ns, const Vec3& dv, const Vec3&
       dir = next / nn;
     }
   }
-  const double ve = cfg_.planner.isp_s * kG0;  // effective exhaust velocity [m/s]
   const double m0 = mass_kg_;
   const double m1 = m0 * std::exp(-size / ve);  // Tsiolkovsky
   cmd->fire = true;
@@ -480,7 +499,7 @@ Status FlightSoftware::fire(const std::int64_t t_ns, const Vec3& dv, const Vec3&
   cmd->maneuver = maneuver;
   cmd->t_start_ns = t_ns;
   cmd->dir_rtn = dir;
-  cmd->dv_rtn_mps = dv;
+  cmd->dv_rtn_mps = dv_scale * dv;
   cmd->dv_correction_rtn_mps = correction;
   cmd->thrust_n = cfg_.planner.thrust_n;
   if (plan_.mode == ThrustMode::kImpulsive) {
@@ -510,7 +529,7 @@ Status FlightSoftware::fire(const std::int64_t t_ns, const Vec3& dv, const Vec3&
     arc_dv_norm_ = size;
   }
   mass_kg_ = m1;
-  last_cmd_dv_ = dv;
+  last_cmd_dv_ = dv_scale * dv;
   ++counters_.commands;
   counters_.dv_commanded_mps += size;
   counters_.dv_corrections_mps += correction.norm();

@@ -283,3 +283,162 @@ TEST_CASE("fsw: the target reference is the plan's drift-consistent Kozai target
   CHECK(std::abs(wrap_pi(t_end.raan - p_end.raan)) < 1e-8);
   CHECK(std::abs(wrap_pi(t_end.u - p_end.u)) < 1e-8);
 }
+
+namespace {
+
+// Asks for the largest forward shift before every arc.
+class ShiftCorrector final : public Corrector {
+ public:
+  Status decide(const DecisionInput& /*in*/, Adjustment* out) noexcept override {
+    *out = Adjustment{};
+    out->timing_shift_s = 1e6;  // clamped by the tick to max_timing_shift_s
+    return Status::kOk;
+  }
+  const char* name() const noexcept override { return "shift"; }
+};
+
+}  // namespace
+
+TEST_CASE("fsw: a forward timing shift never pushes an arc past the window end") {
+  auto f = std::make_unique<FlightSoftware>();
+  ShiftCorrector shift;
+  FswConfig cfg = default_config();
+  cfg.max_timing_shift_s = 300.0;  // the last arc ends 60 s before the window end (planner)
+  REQUIRE(f->init(cfg, &shift) == Status::kOk);
+  const PlanRequest req = default_request();
+  REQUIRE(f->start(req, initial_state(req), initial_cov(), 0) == Status::kOk);
+  const int n_arcs = f->plan().n_arcs;
+  int fired = 0, shifted_full = 0;
+  double latest_end_s = 0.0;
+  for (int k = 0; k < 100000; ++k) {
+    const std::int64_t t = f->next_event_ns();
+    if (t == std::numeric_limits<std::int64_t>::max() || t > f->window_end_ns()) break;
+    ThrustCommand cmd;
+    REQUIRE(f->tick(t, nullptr, &cmd) == Status::kOk);
+    if (!cmd.fire) continue;
+    const double planned_s = f->plan().arcs[static_cast<std::size_t>(cmd.arc_index)].t_start_s;
+    if (std::abs(static_cast<double>(cmd.t_start_ns) * 1e-9 - planned_s - 300.0) < 1e-6) {
+      ++shifted_full;
+    }
+    const double end_s = static_cast<double>(cmd.t_start_ns) * 1e-9 + cmd.duration_s;
+    if (end_s > latest_end_s) latest_end_s = end_s;
+    ++fired;
+    if (t >= f->window_end_ns()) break;
+  }
+  CHECK(fired == n_arcs);
+  CHECK(shifted_full >= n_arcs - 2);  // the shift is honoured where it fits
+  CHECK(latest_end_s <= static_cast<double>(f->window_end_ns()) * 1e-9);
+}
+
+TEST_CASE("fsw: a burn past the propellant is clipped, and with none left refused") {
+  auto f = std::make_unique<FlightSoftware>();
+  OpenLoopCorrector open;
+  FswConfig cfg = default_config();
+  cfg.compensate_bias = false;
+  const double ve = cfg.planner.isp_s * kG0;
+  cfg.dry_mass_kg = 11.995;  // 5 g of propellant: 0.90 m/s, less than the first 1.85 m/s arc
+  FswConfig bad = cfg;
+  bad.dry_mass_kg = cfg.planner.mass_kg;
+  CHECK(f->init(bad, &open) == Status::kFswBadConfig);
+  REQUIRE(f->init(cfg, &open) == Status::kOk);
+  const PlanRequest req = default_request();
+  REQUIRE(f->start(req, initial_state(req), initial_cov(), 0) == Status::kOk);
+  const double dv_left = ve * std::log(cfg.planner.mass_kg / cfg.dry_mass_kg);
+  REQUIRE(dv_left < f->plan().arcs[0].dv_rtn_mps.norm());
+  double first_dv = 0.0;
+  const int commands = [&] {
+    int n = 0;
+    for (int k = 0; k < 100000; ++k) {
+      const std::int64_t t = f->next_event_ns();
+      if (t == std::numeric_limits<std::int64_t>::max()) break;
+      ThrustCommand cmd;
+      REQUIRE(f->tick(t, nullptr, &cmd) == Status::kOk);
+      if (cmd.fire && n++ == 0) first_dv = cmd.dv_rtn_mps.norm();
+      if (t >= f->window_end_ns()) break;
+    }
+    return n;
+  }();
+  CHECK(commands == 1);
+  CHECK(first_dv == doctest::Approx(dv_left).epsilon(1e-12));
+  CHECK(f->mass_kg() == doctest::Approx(cfg.dry_mass_kg).epsilon(1e-12));
+  CHECK(f->counters().burns_clipped == 1);
+  CHECK(f->counters().burns_refused == static_cast<std::uint32_t>(f->plan().n_arcs - 1));
+  CHECK(f->counters().dv_commanded_mps == doctest::Approx(dv_left).epsilon(1e-12));
+}
+
+TEST_CASE("fsw: an impulsive command whose EKF step is refused does not fire") {
+  auto f = std::make_unique<FlightSoftware>();
+  OpenLoopCorrector open;
+  FswConfig cfg = default_config();
+  cfg.planner.mode = ThrustMode::kImpulsive;
+  cfg.impulse_pointing_var_rad2 = 1e308;  // finite, but |dv|^2 times it overflows P_vv
+  REQUIRE(f->init(cfg, &open) == Status::kOk);
+  const PlanRequest req = default_request();
+  REQUIRE(f->start(req, initial_state(req), initial_cov(), 0) == Status::kOk);
+  Status s = Status::kOk;
+  ThrustCommand cmd;
+  for (int k = 0; k < 1000 && ok(s); ++k) s = f->tick(f->next_event_ns(), nullptr, &cmd);
+  CHECK(s == Status::kNonFinite);
+  CHECK_FALSE(cmd.fire);
+  CHECK(f->counters().commands == 0);
+  CHECK(f->mass_kg() == cfg.planner.mass_kg);
+}
+
+TEST_CASE("fsw: terminal trims fly only in the reserve after the plan, and none open-loop") {
+  FswConfig cfg = default_config();
+  cfg.trim_reserve_s = 1.0 * kDay;
+  const PlanRequest req = default_request();
+  {
+    auto f = std::make_unique<FlightSoftware>();
+    FeedbackCorrector fb;
+    REQUIRE(fb.init(FeedbackConfig{}) == Status::kOk);
+    FswConfig too_long = cfg;
+    too_long.trim_reserve_s = req.window_s;
+    REQUIRE(f->init(too_long, &fb) == Status::kOk);
+    CHECK(f->start(req, initial_state(req), initial_cov(), 0) == Status::kFswBadArgument);
+  }
+  auto f = std::make_unique<FlightSoftware>();
+  FeedbackCorrector fb;
+  REQUIRE(fb.init(FeedbackConfig{}) == Status::kOk);
+  REQUIRE(f->init(cfg, &fb) == Status::kOk);
+  REQUIRE(f->start(req, initial_state(req), initial_cov(), 0) == Status::kOk);
+  const double reserve_start_s = req.window_s - cfg.trim_reserve_s;
+  CHECK(f->plan().window_s == doctest::Approx(reserve_start_s));
+  int trims = 0, plan_arcs = 0;
+  long allocs = 0;
+  allocs = cubecorr_test::count_allocations([&] {
+    for (int k = 0; k < 100000; ++k) {
+      const std::int64_t t = f->next_event_ns();
+      if (t == std::numeric_limits<std::int64_t>::max()) break;
+      ThrustCommand cmd;
+      REQUIRE(f->tick(t, nullptr, &cmd) == Status::kOk);
+      if (cmd.fire) {
+        const double t0 = static_cast<double>(cmd.t_start_ns) * 1e-9;
+        if (cmd.maneuver == kFswTrimManeuver) {
+          ++trims;
+          CHECK(cmd.arc_index == -1);
+          CHECK(t0 >= reserve_start_s);
+          CHECK(t0 <= req.window_s - cfg.trim_end_margin_s);
+          CHECK(cmd.dv_rtn_mps.norm() >= cfg.trim_min_dv_mps);
+        } else {
+          ++plan_arcs;
+          CHECK(t0 + cmd.duration_s <= reserve_start_s);
+        }
+      }
+      if (t >= f->window_end_ns()) break;
+    }
+  });
+  CHECK(allocs == 0);
+  CHECK(plan_arcs >= f->plan().n_arcs);  // re-plans included
+  CHECK(trims >= 1);  // the EKF's two-body + J2 coast drifts from the second-order target
+  CHECK(f->counters().trims == static_cast<std::uint32_t>(trims));
+  CHECK(f->counters().trim_decisions >= f->counters().trims);
+  // Open-loop never trims: its corrector answers zero.
+  auto g = std::make_unique<FlightSoftware>();
+  OpenLoopCorrector open;
+  REQUIRE(g->init(cfg, &open) == Status::kOk);
+  REQUIRE(g->start(req, initial_state(req), initial_cov(), 0) == Status::kOk);
+  run_events(g.get(), 100000);
+  CHECK(g->counters().trims == 0);
+  CHECK(g->counters().trim_decisions > 0);
+}

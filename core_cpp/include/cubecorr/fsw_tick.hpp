@@ -114,6 +114,10 @@ struct FswConfig {
   // apsidal rate, while the first-order model turns it about zero. target_e_center (ex, ey):
   // that point, e.g. from the ground's propagation of the slot (ground/slot.py); when
   // have_target_e_center is false the J3 frozen value (0, -J3 R sin i / (2 J2 a)) is used.
+  // Mass with empty tanks [kg] (>= 0, below planner.mass_kg): a command that would take the
+  // onboard mass below it is clipped to the dv left (burns_clipped), and with (almost) nothing
+  // left it is refused (burns_refused). 0: the whole mass is propellant.
+  double dry_mass_kg{0.0};
   bool have_target_e_center{false};
   double target_e_center_ex{0.0};
   double target_e_center_ey{0.0};
@@ -155,6 +159,9 @@ struct FswCounters {
   std::uint32_t trim_decisions{0};       // terminal-trim decisions
   std::uint32_t trims{0};                // trim arcs commanded
   double dv_trims_mps{0.0};              // sum of |trim dv| commanded
+  std::uint32_t burns_clipped{0};        // commands cut to the propellant left (dry_mass_kg)
+  std::uint32_t burns_refused{0};        // commands refused: no propellant left
+  std::uint32_t ekf_reset_failures{0};   // covariance widening refused by Ekf::reset
 };
 
 class FlightSoftware {
