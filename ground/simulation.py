@@ -17,8 +17,10 @@ Random streams: one ``SeedSequence(seed)`` spawns independent generators for the
 errors, the GNSS noise and the initial fix, so that two controllers run with the same seed see
 the same GNSS noise and the same per-arc execution draws (arc k gets draws k).
 
-Controllers: ``open-loop`` and ``feedback``. ``oracle`` (shooting on the truth model) and the
-learned ``lstm``/``gru`` are later work; they are refused with a clear error.
+Controllers: ``open-loop`` and ``feedback`` (C++, corrector.hpp), ``oracle`` (shooting on the
+truth model, :mod:`ground.oracle`), the learned ``lstm``/``gru`` (the flight blob in the C++
+fixed-point core, nn_corrector.hpp) and ``lstm-float`` (the exported ONNX model in ONNX Runtime,
+:mod:`ground.onnx_corrector`); docs/learning.md.
 """
 
 from __future__ import annotations
@@ -34,15 +36,17 @@ from flight import _core, constants
 from flight.ekf import EkfSettings
 from flight.errors import InputError
 from ground.frames import rtn_matrix
+from ground.learned import make_learned_corrector
+from ground.oracle import OracleConfig, OracleCorrector
 from ground.planning import config_from_scenario
 from ground.scenario import Scenario
 from ground.slot import distance_to_orbit, slot_propagator
 from ground.truth import TruthModel
 
 #: Controllers this loop can fly now.
-CONTROLLERS: tuple[str, ...] = ("open-loop", "feedback")
+CONTROLLERS: tuple[str, ...] = ("open-loop", "feedback", "oracle", "lstm", "gru", "lstm-float")
 #: Controllers the scenario schema knows but this increment does not build yet.
-LATER_CONTROLLERS: tuple[str, ...] = ("oracle", "lstm", "gru", "lstm-float")
+LATER_CONTROLLERS: tuple[str, ...] = ()
 
 _NS = 1_000_000_000
 _NEVER = 2**63 - 1
@@ -64,6 +68,10 @@ class SimulationSettings:
     min_replan_interval_s: float = 0.0
     compensate_bias: bool = True
     replan_threshold_m: float = 500.0  #: feedback: re-plan threshold [m]
+    #: lstm / gru / lstm-float: directory holding lstm/ and gru/ model dirs ("" = shipped).
+    model_dir: str = ""
+    #: oracle: shooting settings (ground.oracle.OracleConfig; None = its defaults).
+    oracle: OracleConfig | None = None
 
     def validate(self) -> None:
         for name in ("series_interval_s", "coast_decision_interval_s", "replan_threshold_m"):
@@ -101,6 +109,8 @@ class SimulationResult:
     fsw_counters: dict[str, float]
     wall_s: float
     series: dict[str, list[float]] = field(default_factory=dict)
+    #: oracle: one OracleDecision per arc decision (features and label; not in as_dict)
+    decisions: list = field(default_factory=list)
 
     def as_dict(self) -> dict:
         return {
@@ -139,7 +149,16 @@ def with_alpha(scenario: Scenario, alpha_deg: float | None) -> Scenario:
                                             pointing_sigma_rad=math.radians(alpha_deg)))
 
 
-def make_corrector(name: str, settings: SimulationSettings) -> _core.Corrector:
+def make_corrector(name: str, settings: SimulationSettings, truth: TruthModel | None = None,
+                   scenario: Scenario | None = None) -> _core.Corrector:
+    """The corrector ``name``; the oracle needs the run's truth model and scenario."""
+    if name == "oracle":
+        if truth is None or scenario is None:
+            raise InputError("controller 'oracle' needs the run's truth model and scenario")
+        return OracleCorrector(scenario, truth, settings.oracle or OracleConfig(),
+                               decision_lead_s=settings.decision_lead_s)
+    if name in ("lstm", "gru", "lstm-float"):
+        return make_learned_corrector(name, settings.model_dir)
     if name == "open-loop":
         return _core.OpenLoopCorrector()
     if name == "feedback":
@@ -207,12 +226,14 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
     seed = sc.seed if seed is None else int(seed)
     if seed < 0:
         raise InputError(f"seed must be >= 0 (got {seed})")
-    corrector = make_corrector(controller, settings)
+    if controller not in CONTROLLERS:
+        make_corrector(controller, settings)  # raises the one-line error
     wall0 = time.perf_counter()
 
     rng_thrust, rng_gnss, rng_init = (np.random.default_rng(s)
                                       for s in np.random.SeedSequence(seed).spawn(3))
     truth = TruthModel(sc, rng_thrust)
+    corrector = make_corrector(controller, settings, truth=truth, scenario=sc)
     slot = slot_propagator(sc)
     gn = sc.gnss
     window_s = sc.window_s
@@ -308,6 +329,8 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
             i += 1
         else:
             cmd = fsw.tick(ev)
+        if corrector.python_error:
+            raise RuntimeError(f"corrector {controller!r} failed: {corrector.python_error}")
         if cmd.fire:
             arcs += 1
             if cmd.impulsive:
@@ -359,4 +382,5 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
         fsw_counters=dict(counters.as_dict()),
         wall_s=time.perf_counter() - wall0,
         series=series,
+        decisions=list(getattr(corrector, "decisions", [])),
     )

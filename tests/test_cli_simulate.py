@@ -64,7 +64,6 @@ def test_text_output(capsys, short_scenario):
         (("--alpha", "-1"), SHORT, "--alpha"),
         (("--alpha", "nan"), SHORT, "--alpha"),
         (("--alpha", "inf"), SHORT, "--alpha"),
-        (("--controller", "oracle"), SHORT, "not built yet"),
         (("--controller", "pid"), SHORT, "--controller"),
         (("--seed", "-4"), SHORT, "--seed"),
     ],

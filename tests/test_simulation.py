@@ -119,8 +119,6 @@ def test_bad_alpha_is_refused(j2j6_only, alpha):
         with_alpha(j2j6_only, alpha)
 
 
-def test_unknown_and_later_controllers_are_refused(j2j6_only):
+def test_unknown_controllers_are_refused(j2j6_only):
     with pytest.raises(InputError, match="must be one of"):
         simulate(j2j6_only, "pid")
-    with pytest.raises(InputError, match="not built yet"):
-        simulate(j2j6_only, "oracle")

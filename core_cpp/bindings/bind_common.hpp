@@ -37,5 +37,6 @@ void bind_ekf(pybind11::module_& m);
 void bind_propagator(pybind11::module_& m);
 void bind_mean_osc(pybind11::module_& m);
 void bind_fsw(pybind11::module_& m);
+void bind_learning(pybind11::module_& m);
 
 }  // namespace cubecorr::bind

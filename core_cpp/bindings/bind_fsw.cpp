@@ -8,8 +8,10 @@
 #include <cstdint>
 #include <memory>
 #include <optional>
+#include <string>
 
 #include "bind_common.hpp"
+#include "py_corrector.hpp"
 #include "cubecorr/corrector.hpp"
 #include "cubecorr/fsw_tick.hpp"
 #include "cubecorr/secular_rates.hpp"
@@ -34,8 +36,19 @@ void bind_fsw(py::module_& m) {
       .def_readwrite("cap_abs_mps", &FeedbackConfig::cap_abs_mps)
       .def_readwrite("deadband_m", &FeedbackConfig::deadband_m);
 
-  py::class_<Corrector>(m, "Corrector", "Low-level corrector interface (decide at each epoch)")
-      .def_property_readonly("name", &Corrector::name);
+  py::class_<Corrector, PyCorrector>(m, "Corrector",
+                                     "Low-level corrector interface (decide at each epoch); "
+                                     "subclass it in Python with __init__(name) and decide(inp)")
+      .def(py::init<std::string>(), py::arg("name"))
+      .def_property_readonly("name", &Corrector::name)
+      .def_property_readonly("python_error",
+                             [](const Corrector& c) {
+                               const auto* p = dynamic_cast<const PyCorrector*>(&c);
+                               return p ? p->error() : std::string();
+                             })
+      .def("clear_python_error", [](Corrector& c) {
+        if (auto* p = dynamic_cast<PyCorrector*>(&c)) p->clear_error();
+      });
   py::class_<OpenLoopCorrector, Corrector>(m, "OpenLoopCorrector", "the plan as is")
       .def(py::init<>());
   py::class_<FeedbackCorrector, Corrector>(m, "FeedbackCorrector",

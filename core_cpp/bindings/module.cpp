@@ -21,4 +21,5 @@ PYBIND11_MODULE(_core, m) {
   cubecorr::bind::bind_propagator(m);
   cubecorr::bind::bind_mean_osc(m);
   cubecorr::bind::bind_fsw(m);
+  cubecorr::bind::bind_learning(m);
 }

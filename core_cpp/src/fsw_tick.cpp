@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 
+#include "cubecorr/arc_estimate.hpp"
 #include "cubecorr/j2_secular.hpp"
 #include "cubecorr/secular_rates.hpp"
 
@@ -93,6 +94,7 @@ Status FlightSoftware::start(const PlanRequest& req, const EkfVec& x0, const Ekf
   gated_run_ = 0;
   reset_average();
   counters_ = FswCounters{};
+  reset_arc_estimate();
   started_ = true;
   return Status::kOk;
 }
@@ -328,6 +330,7 @@ Status FlightSoftware::replan(const std::int64_t t_ns) noexcept {
   decided_ = false;
   pending_correction_ = Vec3::Zero();
   last_maneuver_ = -1;
+  reset_arc_estimate();
   reset_average();
   ++replans_;
   last_replan_ns_ = t_ns;
@@ -361,6 +364,16 @@ void FlightSoftware::decide(const std::int64_t t_ns, const bool before_arc) noex
                           ok(propagate_plan(plan_, t_plan, &in.planned));
   double da_coast = 0.0;
   if (have_input && coast_a_error(in.planned, &da_coast)) in.estimate.a = in.planned.a + da_coast;
+  if (have_input) update_arc_estimate(element_error(in.estimate, in.planned), before_arc);
+  in.have_last_achieved = have_achieved_;
+  in.last_achieved_dv_rtn_mps = last_achieved_dv_;
+  if (in.arc_index >= 0) {
+    const BurnArc& next = plan_.arcs[static_cast<std::size_t>(in.arc_index)];
+    in.next_waypoint = next.waypoint;
+    in.next_arc_dv_rtn_mps = next.dv_rtn_mps;
+    const double to_burn = ns_to_seconds(plan_to_ns(next.t_start_s) - t_ns);
+    in.time_to_next_burn_s = to_burn > 0.0 ? to_burn : 0.0;
+  }
   in.have_target = cfg_.second_order_reference && have_input &&
                    ok(target_second_order_at(t_ns, &in.target));
   // A re-plan on the instantaneous a error alone (12 m of EKF noise reads as tens of km at the
@@ -407,6 +420,7 @@ Status FlightSoftware::issue(const std::int64_t t_ns, ThrustCommand* const cmd) 
   const Vec3 correction = pending_correction_;
   pending_correction_ = Vec3::Zero();
   if (!(std::isfinite(size) && size > 0.0)) return Status::kOk;  // nothing to fly
+  achieved_pending_ = (index == err_arc_index_);
 
   // Desired achieved direction d; pre-rotate the command so that the EKF's model of the
   // achieved direction under its bias estimate equals d (fixed point: each step removes the
@@ -506,6 +520,33 @@ Status FlightSoftware::tick(const std::int64_t t_ns, const GnssMeasurement* cons
     if (!ok(s)) return s;
   }
   return Status::kOk;
+}
+
+void FlightSoftware::reset_arc_estimate() noexcept {
+  err_before_arc_ = Vec6::Zero();
+  err_arc_index_ = -1;
+  achieved_pending_ = false;
+  have_achieved_ = false;
+  last_achieved_dv_ = Vec3::Zero();
+}
+
+void FlightSoftware::update_arc_estimate(const Vec6& err_now, const bool before_arc) noexcept {
+  // The arc ended before this decision (arcs end before the next arc's decision, and coast
+  // decisions are never taken while one is on): its execution error is in err_now.
+  if (achieved_pending_ && !arc_on_) {
+    Vec3 v{};
+    if (ok(estimate_achieved_dv(plan_, err_arc_index_, err_before_arc_, err_now, last_cmd_dv_,
+                                &v))) {
+      last_achieved_dv_ = v;
+      have_achieved_ = true;
+    }
+    achieved_pending_ = false;
+    err_arc_index_ = -1;
+  }
+  if (before_arc) {
+    err_before_arc_ = err_now;
+    err_arc_index_ = next_arc_;
+  }
 }
 
 }  // namespace cubecorr

@@ -44,6 +44,18 @@ struct DecisionInput {
   // (predicted_end_error_differential_m); otherwise with predicted_end_error_m.
   bool have_target{false};
   MeanElements target{};
+  // Learning features (shared/DESIGN.md "Correction layer"; nn_features.hpp).
+  // The last arc's achieved dv in RTN as the EKF sees it across the arc (arc_estimate.hpp):
+  // the commanded dv plus the least-squares dv that explains the change of the (a, e-vector,
+  // i, RAAN) error from the decision before the arc to this one. have_last_achieved is false
+  // before the first arc and after a re-plan (the reference changed under the error).
+  bool have_last_achieved{false};
+  Vec3 last_achieved_dv_rtn_mps{Vec3::Zero()};
+  // The next arc's waypoint (drift-consistent mean elements after it) and its planned dv; zero
+  // when no arc is left (arc_index = -1).
+  MeanElements next_waypoint{};
+  Vec3 next_arc_dv_rtn_mps{Vec3::Zero()};
+  double time_to_next_burn_s{0.0};  // scheduled start of the next arc minus t_ns [s], >= 0
 };
 
 // The corrector's answer.

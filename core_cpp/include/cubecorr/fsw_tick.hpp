@@ -223,6 +223,15 @@ class FlightSoftware {
   double fit_st_{0.0}, fit_stt_{0.0}, fit_sy_{0.0}, fit_sty_{0.0}, fit_span_s_{0.0};
   std::int64_t next_avg_ns_{0};
   FswCounters counters_{};
+  // Learning features (DecisionInput, arc_estimate.hpp): the element error at the decision
+  // before arc err_arc_index_, and the achieved-dv estimate of the last flown arc.
+  void reset_arc_estimate() noexcept;
+  void update_arc_estimate(const Vec6& err_now, bool before_arc) noexcept;
+  Vec6 err_before_arc_{Vec6::Zero()};
+  int err_arc_index_{-1};
+  bool achieved_pending_{false};   // that arc was commanded; estimate at the next decision
+  bool have_achieved_{false};
+  Vec3 last_achieved_dv_{Vec3::Zero()};
 };
 
 }  // namespace cubecorr
