@@ -67,5 +67,55 @@ if(CUBECORR_BUILD_TESTS)
   target_link_libraries(cubecorr_tests PRIVATE cubecorr_core cubecorr_sim doctest::doctest)
   # GCC 12 reports the malloc/free-based operator new replacement in main.cpp as mismatched.
   target_compile_options(cubecorr_tests PRIVATE -Wall -Wextra -Wno-mismatched-new-delete)
+  # The HIL codec tests read the shared vectors tests/data/ccsds_vectors.json (nlohmann-json,
+  # Debian nlohmann-json3-dev) that the Python tests also check.
+  find_package(nlohmann_json 3 REQUIRED)
+  target_link_libraries(cubecorr_tests PRIVATE nlohmann_json::nlohmann_json)
+  target_compile_definitions(cubecorr_tests PRIVATE
+                             CUBECORR_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
   doctest_discover_tests(cubecorr_tests)
+endif()
+
+# cubecorr-fsw: the standalone flight-software process for HIL runs (docs/hil.md). Plain C++17
+# and POSIX sockets, no Python. scikit-build-core installs it into the `flight` package
+# (flight/bin/cubecorr-fsw), and it is also left in the build tree (build/dev/cubecorr-fsw).
+add_executable(cubecorr-fsw ${CMAKE_CURRENT_SOURCE_DIR}/core_cpp/apps/cubecorr_fsw.cpp)
+target_link_libraries(cubecorr-fsw PRIVATE cubecorr_core)
+target_compile_options(cubecorr-fsw PRIVATE ${CUBECORR_FLIGHT_FLAGS})
+install(TARGETS cubecorr-fsw DESTINATION flight/bin)
+
+# libFuzzer target on the packet decoder and telecommand handler (core_cpp/fuzz/). It needs
+# clang (-fsanitize=fuzzer), while the rest may build with GCC, so it is compiled by its own
+# clang++ command from the flight sources. On by default with the tests when clang++ exists
+# (Debian package clang, in the Makefile's APT_PACKAGES); ctest then runs a short smoke run.
+find_program(CUBECORR_CLANGXX NAMES clang++ clang++-16 clang++-15 clang++-14)
+if(CUBECORR_BUILD_TESTS AND CUBECORR_CLANGXX)
+  set(_fuzz_default ON)
+else()
+  set(_fuzz_default OFF)
+endif()
+option(CUBECORR_BUILD_FUZZ "Build the libFuzzer packet target (needs clang++)" ${_fuzz_default})
+if(CUBECORR_BUILD_FUZZ)
+  if(NOT CUBECORR_CLANGXX)
+    message(FATAL_ERROR "CUBECORR_BUILD_FUZZ needs clang++ (apt-get install clang)")
+  endif()
+  set(_fuzz_bin ${CMAKE_CURRENT_BINARY_DIR}/fuzz/fuzz_packets)
+  set(_fuzz_src ${CMAKE_CURRENT_SOURCE_DIR}/core_cpp/fuzz/fuzz_packets.cpp)
+  add_custom_command(
+    OUTPUT ${_fuzz_bin}
+    COMMAND ${CMAKE_COMMAND} -E make_directory ${CMAKE_CURRENT_BINARY_DIR}/fuzz
+    COMMAND ${CUBECORR_CLANGXX} -std=c++17 -O1 -g -fno-omit-frame-pointer -ffp-contract=off
+            -fno-exceptions -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined
+            -I${CMAKE_CURRENT_SOURCE_DIR}/core_cpp/include
+            "-I$<JOIN:$<TARGET_PROPERTY:Eigen3::Eigen,INTERFACE_INCLUDE_DIRECTORIES>,;-I>"
+            ${_fuzz_src} ${CUBECORR_CORE_SOURCES} -o ${_fuzz_bin}
+    DEPENDS ${_fuzz_src} ${CUBECORR_CORE_SOURCES}
+    COMMAND_EXPAND_LISTS
+    COMMENT "libFuzzer target fuzz_packets (clang, ASan + UBSan)")
+  add_custom_target(fuzz_packets ALL DEPENDS ${_fuzz_bin})
+  if(CUBECORR_BUILD_TESTS)
+    add_test(NAME fuzz_packets_smoke
+             COMMAND ${_fuzz_bin} -runs=30000 -seed=1 -max_len=4096
+                     ${CMAKE_CURRENT_SOURCE_DIR}/core_cpp/fuzz/corpus)
+  endif()
 endif()

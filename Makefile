@@ -8,7 +8,8 @@ VPY := $(VENV)/bin/python
 BUILD_DIR := build/dev
 # Debian packages the build and the tests need (see docs/build.md for why each).
 APT_PACKAGES := libeigen3-dev doctest-dev valgrind gcc-arm-none-eabi libnewlib-arm-none-eabi \
-  libstdc++-arm-none-eabi-newlib qemu-system-arm
+  libstdc++-arm-none-eabi-newlib qemu-system-arm \
+  clang nlohmann-json3-dev
 DEPS_STAMP := $(VENV)/.deps-stamp
 PIP := $(VPY) -m pip --disable-pip-version-check
 EDITABLE_FLAGS := --no-build-isolation -Cbuild-dir=$(BUILD_DIR) \

@@ -27,6 +27,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -198,8 +199,15 @@ def final_element_errors(r: np.ndarray, v: np.ndarray, r_slot: np.ndarray,
 
 def simulate(scenario: Scenario, controller: str, seed: int | None = None,
              alpha_deg: float | None = None, settings: SimulationSettings | None = None,
-             on_progress: Callable[[float], None] | None = None) -> SimulationResult:
-    """Fly one mission; ``on_progress`` gets the simulated fraction of the window (0..1)."""
+             on_progress: Callable[[float], None] | None = None,
+             fsw_factory: Callable[[_core.FswConfig, _core.Corrector], Any] | None = None,
+             ) -> SimulationResult:
+    """Fly one mission; ``on_progress`` gets the simulated fraction of the window (0..1).
+
+    ``fsw_factory(config, corrector)`` builds the flight software the loop drives (default
+    ``_core.FlightSoftware``). The HIL run passes one that returns a proxy with the same methods
+    talking to the ``cubecorr-fsw`` process over the packet link (ground/hil/proxy.py).
+    """
     settings = settings or SimulationSettings()
     settings.validate()
     sc = with_alpha(scenario, alpha_deg)
@@ -229,7 +237,7 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
     sig_r, sig_v = max(gn.pos_sigma_m, 1e-3), max(gn.vel_sigma_mps, 1e-6)
     p0 = np.diag([sig_r**2] * 3 + [sig_v**2] * 3 + [settings.bias_prior_sigma_rad**2] * 2
                  + [settings.drag_prior_sigma**2])
-    fsw = _core.FlightSoftware(fsw_config(sc, settings, controller), corrector)
+    fsw = (fsw_factory or _core.FlightSoftware)(fsw_config(sc, settings, controller), corrector)
     fsw.start(_core.PlanRequest(sc.initial.elements, sc.target.elements, window_s), x0, p0, 0)
     dv_planned = float(fsw.initial_plan.total_dv_mps)
     mass0 = truth.mass_kg

@@ -101,7 +101,17 @@ void bind_status(py::module_& m) {
       .value("fsw_bad_argument", Status::kFswBadArgument)
       .value("fsw_not_started", Status::kFswNotStarted)
       .value("fsw_bad_time", Status::kFswBadTime)
-      .value("fsw_gap_too_long", Status::kFswGapTooLong);
+      .value("fsw_gap_too_long", Status::kFswGapTooLong)
+      .value("pkt_truncated", Status::kPktTruncated)
+      .value("pkt_bad_header", Status::kPktBadHeader)
+      .value("pkt_bad_length", Status::kPktBadLength)
+      .value("pkt_bad_crc", Status::kPktBadCrc)
+      .value("pkt_unknown_apid", Status::kPktUnknownApid)
+      .value("pkt_bad_payload_length", Status::kPktBadPayloadLength)
+      .value("pkt_buffer_too_small", Status::kPktBufferTooSmall)
+      .value("tc_bad_value", Status::kTcBadValue)
+      .value("tc_mode_refused", Status::kTcModeRefused)
+      .value("tc_bad_segment", Status::kTcBadSegment);
   m.def("status_message", &status_message, py::arg("status"));
 }
 

@@ -41,6 +41,16 @@ const char* status_message(Status s) {
     case Status::kFswNotStarted: return "flight-software tick before a successful start() (plan and EKF reset)";
     case Status::kFswBadTime: return "flight-software tick time must be >= the filter's time (ticks in non-decreasing int64 ns)";
     case Status::kFswGapTooLong: return "flight-software tick gap too long: at most kFswMaxPredictChunks = 64 EKF predicts of kEkfMaxSubsteps * h_max_s between two ticks";
+    case Status::kPktTruncated: return "packet truncated: a CCSDS space packet needs the 6-octet primary header and the 2-octet CRC-16 (8 octets at least)";
+    case Status::kPktBadHeader: return "packet header: version must be 0, the secondary header flag 0, the type TC for packets to the FSW, and the sequence flags unsegmented (3) except for blob segments";
+    case Status::kPktBadLength: return "packet length: the data length field + 7 must equal the datagram length, at most kSpMaxPacketSize = 2048 octets";
+    case Status::kPktBadCrc: return "packet CRC-16/CCITT mismatch: the packet error control field must equal the CRC over the header and payload (corrupted packet)";
+    case Status::kPktUnknownApid: return "unknown APID: the FSW accepts 0x100-0x102 (simulator) and 0x300-0x305 (telecommands), docs/packets.md";
+    case Status::kPktBadPayloadLength: return "packet payload length differs from the APID's layout (docs/packets.md)";
+    case Status::kPktBufferTooSmall: return "packet encoder: output buffer too small (at most kSpMaxPacketSize = 2048 octets)";
+    case Status::kTcBadValue: return "telecommand value out of range: doubles must be finite (NaN never; +inf only for the NIS gate), window_s > 0, t0_ns >= 0, flags 0 or 1, corrector 0..1, mode 0..2, the shutdown key must match";
+    case Status::kTcModeRefused: return "telecommand refused in this mode: loads only in SAFE (target after a configuration), STANDBY and MANEUVER need a valid plan, MANEUVER only from STANDBY, ticks not in SAFE";
+    case Status::kTcBadSegment: return "blob segment: total_size 1..524288 octets, segments of at most 1024 octets in order (first at offset 0, each at the bytes received so far), the last completing total_size";
     case Status::kCount: break;
   }
   return "unknown status";

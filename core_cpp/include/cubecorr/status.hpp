@@ -47,6 +47,17 @@ enum class Status : std::uint8_t {
   kFswNotStarted,     // tick() before a successful start()
   kFswBadTime,        // tick time earlier than the filter's time
   kFswGapTooLong,     // more than kFswMaxPredictChunks EKF chunks between two ticks
+  // HIL link and telecommands (space_packet.hpp, hil_packets.hpp, fsw_node.hpp)
+  kPktTruncated,         // datagram shorter than the 6-octet header + 2-octet CRC
+  kPktBadHeader,         // version != 0, secondary header flag set, wrong type or sequence flags
+  kPktBadLength,         // data length field + 7 != datagram length, or above kSpMaxPacketSize
+  kPktBadCrc,            // CRC-16/CCITT packet error control mismatch
+  kPktUnknownApid,       // APID not in the HIL packet set
+  kPktBadPayloadLength,  // payload length differs from the APID's layout
+  kPktBufferTooSmall,    // encoder output buffer too small (programming error)
+  kTcBadValue,           // telecommand field non-finite or out of range
+  kTcModeRefused,        // not allowed in the current mode, or before the needed load
+  kTcBadSegment,         // blob segment out of order, too large or inconsistent
   kCount
 };
 
