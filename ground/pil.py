@@ -17,7 +17,7 @@ Method (../shared/DESIGN.md, "Processor-in-the-loop timing"; docs/pil.md):
    accumulator, CRC-32s of the final h and c) are compared with the host's, exactly.
 
 Usage: python tools/pil.py [--small-only] [--profile stm32f7|stm32h7|zynq7020] [--json]
-       [--build-dir build/pil] [--timeout 120]
+       [--build-dir build/pil] [--timeout 120] [--record]
 """
 
 from __future__ import annotations
@@ -494,6 +494,35 @@ def render_table(r: PilResult) -> str:
     return "\n".join(out)
 
 
+#: Recorded instruction counts, the regression fixture of issue 10 (tests/test_pil.py fails on
+#: a rise of more than REGRESSION_TOLERANCE); rewrite it with ``tools/pil.py --record``.
+COUNTS_FIXTURE = ROOT / "tests" / "data" / "instruction_counts.json"
+REGRESSION_TOLERANCE = 0.10
+#: Per-call functions recorded (load and the once-per-image construction are start-up costs).
+RECORDED_FUNCTIONS = ("lstm_step_fixed", "gru_step_fixed", "lstm_step_q", "quantize", "reset")
+
+
+def counts(r: PilResult) -> dict[str, dict[str, int]]:
+    """case -> function -> instructions per call, for the recorded functions."""
+    return {c.name: {k: f.instructions for k, f in c.functions.items() if k in RECORDED_FUNCTIONS}
+            for c in r.cases}
+
+
+def regressions(measured: dict[str, dict[str, int]], recorded: dict[str, dict[str, int]],
+                tolerance: float = REGRESSION_TOLERANCE) -> list[str]:
+    """Every recorded (case, function) that is missing or rose by more than ``tolerance``."""
+    bad = []
+    for case, fns in recorded.items():
+        for fn_key, n0 in fns.items():
+            n = measured.get(case, {}).get(fn_key)
+            if n is None:
+                bad.append(f"{case}/{fn_key}: not measured")
+            elif n > n0 * (1.0 + tolerance):
+                bad.append(f"{case}/{fn_key}: {n:,} instructions, {n / n0 - 1.0:+.1%} over the "
+                           f"recorded {n0:,}")
+    return bad
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--small-only", action="store_true", help="only the small test cases")
@@ -501,6 +530,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--build-dir", type=Path, default=ROOT / "build" / "pil")
     ap.add_argument("--timeout", type=float, default=300.0, help="qemu timeout [s]")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--record", action="store_true",
+                    help=f"write the counts to {COUNTS_FIXTURE.relative_to(ROOT)} (all cases)")
     a = ap.parse_args(argv)
     specs = TEST_CASES if a.small_only else ALL_CASES
     try:
@@ -508,6 +539,14 @@ def main(argv: list[str] | None = None) -> int:
     except ToolchainMissingError as e:
         print(f"pil: {e}", file=sys.stderr)
         return 2
+    if a.record:
+        if not r.bit_exact:
+            print("pil: not bit-exact, counts not recorded", file=sys.stderr)
+            return 1
+        COUNTS_FIXTURE.parent.mkdir(parents=True, exist_ok=True)
+        COUNTS_FIXTURE.write_text(json.dumps({"_about": "Cortex-M7 PIL instructions per call "
+                                              "(tools/pil.py --record; docs/pil.md)",
+                                              "pil": counts(r)}, indent=1) + "\n")
     if a.json:
         print(json.dumps(to_json(r), indent=2))
     else:

@@ -135,3 +135,34 @@ def test_cli_pil_json_has_the_issue_keys(toolchain, tmp_path, capsys):
     assert doc["bit_exact"] is True
     assert doc["functions"]["lstm_step_fixed"]["instructions"] > 0
     assert not any(k.startswith("_") for k in doc)
+
+
+@pytest.fixture(scope="module")
+def all_cases(toolchain, tmp_path_factory) -> pil.PilResult:
+    # The paper-sized networks too (about 3 s more): the budgets and the fixture are about them.
+    return pil.run_pil(pil.ALL_CASES, tmp_path_factory.mktemp("pil_all"), timeout_s=120.0)
+
+
+def test_instruction_counts_within_10_percent_of_the_fixture(all_cases):
+    import json
+
+    recorded = json.loads(pil.COUNTS_FIXTURE.read_text())["pil"]
+    assert {c.name for c in pil.ALL_CASES} <= set(recorded)
+    assert all_cases.bit_exact
+    assert pil.regressions(pil.counts(all_cases), recorded) == []
+
+
+def test_regression_check_fails_on_a_rise_over_10_percent():
+    rec = {"c": {"lstm_step_fixed": 100_000}}
+    assert pil.regressions({"c": {"lstm_step_fixed": 110_000}}, rec) == []
+    assert len(pil.regressions({"c": {"lstm_step_fixed": 110_001}}, rec)) == 1
+    assert "not measured" in pil.regressions({"c": {}}, rec)[0]
+
+
+def test_paper_lstm_step_meets_the_stm32f7_budget(all_cases):
+    # Issue 10: the 3 x 128 LSTM step <= 540,000 instructions (2.5 ms at 216 MHz, CPI 1).
+    d = pil.to_json(all_cases)
+    assert d["functions"]["lstm_step_fixed"]["case"] == pil.PAPER.name
+    assert d["functions"]["lstm_step_fixed"]["instructions"] <= 540_000
+    assert d["verdicts"]["lstm_step_fixed"] == "pass"
+    assert d["functions"]["gru_step_fixed"]["case"] == pil.PAPER_GRU.name
