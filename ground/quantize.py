@@ -43,10 +43,23 @@ class QuantConfig:
 
     input_margin: float = 1.25
     cell_margin: float = 1.25
+    #: Bias correction (Nagel et al. 2019, "Data-Free Quantization Through Weight Equalization
+    #: and Bias Correction", section 4.2, here with the calibration data): each bias absorbs
+    #: -(W_q - W) E[input], the mean output shift that rounding the weights causes.
+    bias_correction: bool = True
 
 
 def _sigmoid(v: np.ndarray) -> np.ndarray:
     return 1.0 / (1.0 + np.exp(-v))
+
+
+@dataclass(frozen=True)
+class ForwardStats:
+    """What a float64 calibration run records: the largest |c| per layer (zeros for a GRU)
+    and the mean of every layer's input and of the last h, (x, h_0, ..., h_{n-1})."""
+
+    c_max: np.ndarray
+    input_means: tuple[np.ndarray, ...]
 
 
 def float_forward(weights: RnnWeights, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -55,6 +68,12 @@ def float_forward(weights: RnnWeights, xs: np.ndarray) -> tuple[np.ndarray, np.n
     Returns the head outputs (same leading shape, output) and the largest |c| per layer
     (zeros for a GRU). Equations as ``core_cpp/include/cubecorr/rnn_float.hpp``.
     """
+    ys, stats = float_forward_stats(weights, xs)
+    return ys, stats.c_max
+
+
+def float_forward_stats(weights: RnnWeights, xs: np.ndarray) -> tuple[np.ndarray, ForwardStats]:
+    """:func:`float_forward` with the calibration statistics of :class:`ForwardStats`."""
     x = np.asarray(xs, np.float64)
     squeeze = x.ndim == 2
     if squeeze:
@@ -64,9 +83,11 @@ def float_forward(weights: RnnWeights, xs: np.ndarray) -> tuple[np.ndarray, np.n
     h = np.zeros((n, s, hid))
     c = np.zeros((n, s, hid))
     c_max = np.zeros(n)
+    sums = [np.zeros(weights.input_size)] + [np.zeros(hid) for _ in range(n)]
     ys = np.zeros((s, t_len, weights.output_size))
     for t in range(t_len):
         inp = x[:, t]
+        sums[0] += inp.sum(axis=0)
         for li in range(n):
             gx = inp @ weights.w[li].T + weights.b_x[li]
             gh = h[li] @ weights.r[li].T + weights.b_h[li]
@@ -87,9 +108,17 @@ def float_forward(weights: RnnWeights, xs: np.ndarray) -> tuple[np.ndarray, np.n
                     nn_ = np.tanh(gx[:, 2 * hid:] + (r * h[li]) @ rn.T + weights.b_h[li][2 * hid:])
                 h[li] = (1.0 - z) * nn_ + z * h[li]
             inp = h[li]
+            sums[li + 1] += inp.sum(axis=0)
         y = inp @ weights.head_w.T + weights.head_b
         ys[:, t] = np.maximum(y, 0.0) if weights.head_relu else y
-    return (ys[0] if squeeze else ys), c_max
+    stats = ForwardStats(c_max=c_max, input_means=tuple(v / (s * t_len) for v in sums))
+    return (ys[0] if squeeze else ys), stats
+
+
+def _dequantized(q: np.ndarray, mat: np.ndarray) -> np.ndarray:
+    """The real matrix the int8 rows of _quantize_rows(mat) stand for."""
+    amax = np.max(np.abs(mat), axis=1)
+    return q.astype(np.float64) * np.where(amax > 0.0, amax / INT8_MAX, 1.0)[:, None]
 
 
 def quantize_multiplier(real: float) -> tuple[int, int]:
@@ -156,11 +185,15 @@ def quantize(weights: RnnWeights, calib_xs: np.ndarray,
     cfg = config or QuantConfig()
     weights.validate()
     offset, scale = calibrate_inputs(calib_xs, cfg.input_margin)
-    _, c_max = float_forward(weights, calib_xs)
+    _, stats = float_forward_stats(weights, calib_xs)
+    c_max = stats.c_max
+    means = stats.input_means if cfg.bias_correction else None
+    hid = weights.hidden_size
     layers = []
     for li in range(weights.layers):
         w = weights.w[li]
         bx = weights.b_x[li].astype(np.float64)
+        bh = weights.b_h[li].astype(np.float64)
         if li == 0:
             bx = bx + w @ offset.astype(np.float64)
             w = w * scale.astype(np.float64)[None, :]
@@ -169,8 +202,18 @@ def quantize(weights: RnnWeights, calib_xs: np.ndarray,
             unit_x = 2.0**-Q15  # previous layer's h in Q0.15
         wq, mx, sx = _quantize_rows(w, unit_x)
         rq, mh, sh = _quantize_rows(weights.r[li], 2.0**-Q15)
+        if means is not None:
+            # W acts on the layer input (layer 0: in int16 steps, x_q = (x - offset) / scale).
+            x_mean = ((means[0] - offset.astype(np.float64)) / scale.astype(np.float64)
+                      if li == 0 else means[li])
+            bx = bx - (_dequantized(wq, w) - w) @ x_mean
+            # R acts on h, except the GRU's n rows (there on r .* h or inside r .* (R h + b)),
+            # which are left uncorrected.
+            r_rows = 4 * hid if weights.cell == "lstm" else 2 * hid
+            dr = (_dequantized(rq, weights.r[li]) - weights.r[li]) @ means[li + 1]
+            bh[:r_rows] = bh[:r_rows] - dr[:r_rows]
         layers.append(FixedLayer(w=wq, r=rq, mult_x=mx, shift_x=sx, mult_h=mh, shift_h=sh,
-                                 bias_x=_bias_q(bx), bias_h=_bias_q(weights.b_h[li])))
+                                 bias_x=_bias_q(bx), bias_h=_bias_q(bh)))
     # Head: y = (sum_k Wq h_q + bq) * s_o, with s_o = s_row 2^-15; the row scale grows when the
     # bias would not fit |bq| <= 2^30.
     hw, hb = weights.head_w, weights.head_b
@@ -180,6 +223,8 @@ def quantize(weights: RnnWeights, calib_xs: np.ndarray,
     head_scale = (s_row * 2.0**-Q15).astype(np.float32)
     s32 = head_scale.astype(np.float64) * 2.0**Q15
     head_w = np.clip(np.rint(hw / s32[:, None]), -INT8_MAX, INT8_MAX).astype(np.int8)
+    if means is not None:
+        hb = hb - (head_w.astype(np.float64) * s32[:, None] - hw) @ means[-1]
     head_b = np.clip(np.rint(hb / head_scale.astype(np.float64)), -HEAD_BIAS_MAX,
                      HEAD_BIAS_MAX).astype(np.int32)
     cell_frac = tuple(cell_fraction(float(cm), cfg.cell_margin) for cm in c_max)

@@ -9,6 +9,8 @@ during the evaluation, asserted), so the comparison measures quantisation error 
 and max are printed (pytest -s) and recorded in docs/inference.md.
 """
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -20,19 +22,23 @@ from ground.quantize import quantize
 STEPS = 2000
 
 
-# Issue 8's 1 % target is not met for the untrained random 3 x 128 LSTM (measured max 1.99 % of
-# an output range of only 0.011-0.027: the random net barely responds to its inputs, and two
-# thirds of the error is int8 weight rounding). The assertion stays at 1 %; strict xfail makes
-# the suite fail loudly the day it passes (e.g. on the trained network of issue 7), so that the
-# marker is then removed. The issue stays open on this figure.
+# Issue 8's 1 % target is not met for the untrained random 3 x 128 LSTM: measured max 1.35 %
+# of an output range of only 0.011-0.027 (the random net barely responds to its inputs), mean
+# 0.34 %, with bias correction (ground/quantize.py; before it: max 1.99 %, mean 1.01 %). Of
+# the rest, int8 weights account for 0.71 % (float model with the same int8 weights and
+# corrected biases), exact activations instead of the tables would give 1.15 %, and the
+# remainder is Q3.12 / Q0.15 rounding (docs/inference.md). The assertion stays at 1 %; strict
+# xfail makes the suite fail loudly the day it passes (e.g. on the trained network of issue
+# 7), so that the marker is then removed. The issue stays open on this figure.
 LSTM_MISS = pytest.mark.xfail(strict=True, raises=AssertionError,
-                              reason="issue 8 open: LSTM fixed-vs-float max 1.99 % of range > 1 % "
+                              reason="issue 8 open: LSTM fixed-vs-float max 1.35 % of range > 1 % "
                               "on the untrained random network")
-#: What the LSTM reaches today (measured 1.99 %), held by a test that is not xfail, so that a
-#: regression of the quantiser cannot hide behind the marker above.
-MEASURED_WORST = {"lstm": 0.021, "gru": 0.01}
+#: What the quantiser reaches today (measured LSTM 1.35 %, GRU 0.74 %), held by a test that is
+#: not xfail, so that a regression of the quantiser cannot hide behind the marker above.
+MEASURED_WORST = {"lstm": 0.0145, "gru": 0.0080}
 
 
+@functools.cache
 def worst_relative_error(cell: str) -> tuple[np.ndarray, int]:
     """Max |y_fixed - y_float| / range per output over the evaluation sequences, and the
     number of clamped inputs."""
