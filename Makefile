@@ -16,11 +16,10 @@ EDITABLE_FLAGS := --no-build-isolation -Cbuild-dir=$(BUILD_DIR) \
 
 .PHONY: demo test build sysdeps ctest pytest ruff lint bench clean
 
-# Until the end-to-end demo (issue 11) exists: the J2 plan of the default scenario against the
-# direct baseline, and one day of the default orbit in the full truth model.
+# The main job end to end on the shipped default scenario (docs/demo.md): plan, 30-day closed
+# loop per controller, a small alpha sweep, flight-function timing; writes out/demo/report.md.
 demo: build
-	$(VENV)/bin/cubecorr plan ground/data/default_scenario.toml
-	$(VENV)/bin/cubecorr propagate --duration-s 86400 --drag harris-priester --srp --third-body
+	$(VENV)/bin/cubecorr demo
 
 test: build
 	$(MAKE) --no-print-directory ctest pytest ruff

@@ -16,8 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from matplotlib.image import imread
-from PIL import Image
+from figure_checks import assert_valid_png
 
 import ground.cli as cli
 from ground import figures
@@ -26,19 +25,6 @@ from ground.scenario import scenario_from_dict
 from ground.simulation import simulate
 
 from scenarios import SHORT_J2J6_MISSION
-
-PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-
-
-def assert_valid_png(path: Path) -> None:
-    data = path.read_bytes()
-    assert data[:8] == PNG_MAGIC, path
-    with Image.open(path) as im:
-        im.verify()
-    with Image.open(path) as im:
-        assert im.format == "PNG" and im.width >= 400 and im.height >= 200
-    pixels = imread(path)  # decodes the whole image
-    assert pixels.ndim == 3 and float(pixels[..., :3].std()) > 0.01, f"{path} looks blank"
 
 
 def read_csv(path: Path) -> list[dict[str, str]]:
