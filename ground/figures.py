@@ -226,8 +226,8 @@ def miss_vs_alpha(points: Sequence[CampaignPoint], out_dir: Path,
     ax.set(title="miss distance to the slot at the window end (band: 5-95 %)",
            ylabel="[km]")
     ax_orbit.set(title="paper's figure: min distance to the target orbit", ylabel="[km]")
-    ax.legend(fontsize="small")
-    ax_orbit.legend(fontsize="small")
+    ax.legend(fontsize="small", loc="upper left")
+    ax_orbit.legend(fontsize="small", loc="lower right")
     fig.tight_layout()
     _save(fig, png)
     _points_csv(csv_path, points)

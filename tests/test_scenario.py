@@ -1,6 +1,7 @@
 """Scenario files: defaults, SI conversion, and bad files that must name the key."""
 
 import math
+import re
 import tomllib
 from pathlib import Path
 
@@ -132,3 +133,26 @@ def test_hostile_files_are_clear_errors(tmp_path):
         far.write_text(f'[initial]\nepoch = "{text}"\n')
         with pytest.raises(ScenarioError, match=r"initial\.epoch"):
             load_scenario(far)
+
+
+def _doc_default(key) -> str:
+    d = key.default
+    if d is None:
+        return "—"
+    if isinstance(d, bool):
+        return "true" if d else "false"
+    return repr(d) if isinstance(d, str) else f"{d:g}"
+
+
+def test_docs_give_every_key_its_unit_default_and_range():
+    """Each key's row in its own section of docs/scenario.md is the schema's: unit, default,
+    allowed range and meaning (so the page cannot drift from the validation)."""
+    text = DOCS.read_text()
+    sections = dict(zip(re.findall(r"^## \[(\w+)\]$", text, re.MULTILINE),
+                        re.split(r"^## \[\w+\]$", text, flags=re.MULTILINE)[1:], strict=True))
+    assert set(sections) == set(SCHEMA)
+    for section, keys in SCHEMA.items():
+        for name, key in keys.items():
+            row = (f"| `{name}` | {key.unit or '–'} | {_doc_default(key)} | "
+                   f"{key.range_text()} | {key.doc} |")
+            assert row in sections[section], f"{section}.{name}: expected {row}"
