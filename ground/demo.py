@@ -35,9 +35,8 @@ from ground.simulation import CONTROLLERS, SimulationResult, simulate
 DAY_S = 86400.0
 #: The demo's controllers in report order; each runs only where ground.simulation flies it.
 DEMO_CONTROLLERS: tuple[str, ...] = ("open-loop", "feedback", "lstm", "gru", "oracle")
-#: Learned correctors need their shipped model (issue 7) under this directory.
+#: Learned correctors fly only with their shipped model (issue 7, ground/data/models/).
 LEARNED: tuple[str, ...] = ("lstm", "gru")
-MODELS_DIR = Path(__file__).parent / "data" / "models"
 #: The paper's Monte Carlo (section 4): initial altitude uniform in 700-800 km. The same
 #: setting as ``cubecorr montecarlo`` (ground/cli/montecarlo_cmd.py ALT_RANGE_KM).
 SWEEP_ALT_RANGE_KM = (700.0, 800.0)
@@ -87,6 +86,20 @@ def _bar(total: float, desc: str, unit: str):
 # Controllers
 
 
+def shipped_model_missing(name: str) -> str:
+    """"" when the learned corrector's shipped flight blob is there, else why not (the lookup
+    is ground.learned's, the Learning issue's, where this checkout has it)."""
+    try:
+        from ground.learned import model_path
+    except ImportError:
+        return "no ground.learned in this checkout"
+    try:
+        model_path(name)
+    except InputError:
+        return f"no shipped model under ground/data/models/{name}/"
+    return ""
+
+
 def controller_availability() -> dict[str, str]:
     """Controller -> "" when the demo can fly it, else why not (from ground.simulation's list
     and, for the learned ones, the shipped model files)."""
@@ -94,8 +107,8 @@ def controller_availability() -> dict[str, str]:
     for name in DEMO_CONTROLLERS:
         if name not in CONTROLLERS:
             out[name] = "not built in ground.simulation yet"
-        elif name in LEARNED and not any(MODELS_DIR.glob(f"{name}*")):
-            out[name] = f"no shipped model under {MODELS_DIR.name}/"
+        elif name in LEARNED:
+            out[name] = shipped_model_missing(name)
         else:
             out[name] = ""
     return out

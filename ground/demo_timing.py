@@ -46,12 +46,17 @@ ISSUE_10_STM32F7 = CpuBudget(
 
 
 def load_budget(profile: str = "stm32f7") -> CpuBudget:
-    """The profile from ground/data/cpu_profiles.toml when present, else issue 10's stm32f7."""
+    """The profile from ground/data/cpu_profiles.toml (``ground.cpu_profiles``, Timing issue)
+    when this checkout has it, else issue 10's stm32f7 targets."""
     try:
-        from ground import cpu_profiles  # noqa: F401  (added by the Timing issue)
+        from ground import cpu_profiles
     except ImportError:
         return ISSUE_10_STM32F7
-    return ISSUE_10_STM32F7
+    p = cpu_profiles.load(profile)
+    return CpuBudget(profile=p.name, core=p.core, clock_hz=p.clock_hz, cpi=p.cpi,
+                     budgets_us=dict(p.budgets_us),
+                     source=f"`ground/data/cpu_profiles.toml` [{p.name}] (docs/cpu-budgets.md; "
+                     f"control period {p.control_period_s:g} s). CPI: {p.cpi_source}")
 
 
 #: Tiny sample counts for ``--quick`` (no peers, no callgrind): the figures are noisy.
@@ -89,7 +94,8 @@ def pil_facts(build_dir: Path, timeout_s: float = 180.0) -> tuple[PilFacts | Non
     if not pil.TARGET_DIR.is_dir():
         return None, f"not a source checkout ({pil.TARGET_DIR} missing)"
     try:
-        res = pil.to_json(pil.run_pil([pil.PAPER], build_dir, "stm32f7", timeout_s))
+        specs = [c for c in (pil.PAPER, getattr(pil, "PAPER_GRU", None)) if c is not None]
+        res = pil.to_json(pil.run_pil(specs, build_dir, "stm32f7", timeout_s))
     except pil.ToolchainMissingError as err:
         return None, str(err)
     return PilFacts({k: int(v["instructions"]) for k, v in res["functions"].items()},
