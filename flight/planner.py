@@ -4,7 +4,9 @@ The paper's high-level control layer (section 3.2, eqs. 4-8 corrected as in
 ``shared/paper/ERRATA.md``): a transfer orbit ``(a_t, i_t)`` whose differential J2 drift closes
 the RAAN and argument-of-latitude gaps to the target slot within the window, flown as four
 manoeuvres (M1 ``a0 -> a_t``, M2 ``i0 -> i_t`` at the nodes, coast, M3 ``a_t -> a_f``,
-M4 ``i_t -> i_f``), each as finite thrust arcs (or impulses). Method and figures:
+M4 ``i_t -> i_f``), each as finite thrust arcs (or impulses). Where it is cheaper (short windows,
+and by a few % longer ones), the hybrid sequence centres M2 and M4 off the nodes so that they
+also close part of the RAAN gap (``PlannerConfig.plane_change``). Method and figures:
 ``docs/planner.md``.
 
 Waypoint and transfer semi-major axes are the planner's *drift-consistent* mean ``a``: the mean
@@ -32,6 +34,9 @@ PLAN_CLOSURE_TOL: float = _core.PLAN_CLOSURE_TOL
 MANEUVER_NAMES: tuple[str, ...] = ("a0->a_t", "i0->i_t", "a_t->a_f", "i_t->i_f")
 
 _MODES = {"finite": _core.ThrustMode.finite, "impulsive": _core.ThrustMode.impulsive}
+#: ``cheapest``: the paper's node sequence or the hybrid (M2/M4 off the nodes, taking a share
+#: of the RAAN gap), whichever the closed form finds cheaper; ``nodes``: the paper's only.
+_PLANE_CHANGES = {"cheapest": _core.PlaneChange.cheapest, "nodes": _core.PlaneChange.nodes}
 _AXES = {_core.ArcAxis.transverse: "transverse", _core.ArcAxis.normal: "normal"}
 
 
@@ -49,11 +54,15 @@ class PlannerConfig:
     end_margin_s: float = 60.0
     min_arc_gap_s: float = 30.0
     energy_degree: int = 6
+    plane_change: str = "cheapest"
 
     def __post_init__(self) -> None:
         if self.mode not in _MODES:
             raise InputError(f"thruster mode must be one of {', '.join(_MODES)} "
                              f"(got {self.mode!r})")
+        if self.plane_change not in _PLANE_CHANGES:
+            raise InputError(f"plane_change must be one of {', '.join(_PLANE_CHANGES)} "
+                             f"(got {self.plane_change!r})")
 
     def to_core(self) -> _core.PlannerConfig:
         cfg = _core.PlannerConfig()
@@ -67,6 +76,7 @@ class PlannerConfig:
         cfg.end_margin_s = self.end_margin_s
         cfg.min_arc_gap_s = self.min_arc_gap_s
         cfg.energy_degree = self.energy_degree
+        cfg.plane_change = _PLANE_CHANGES[self.plane_change]
         return cfg
 
 
@@ -89,6 +99,10 @@ class BurnArc:
 
 @dataclass(frozen=True)
 class ManeuverSummary:
+    """One manoeuvre. ``phase_rad``: mean u of its arc centres modulo pi (pi/2 for tangential
+    pairs; 0, the nodes, or +-psi in the hybrid sequence for M2/M4). ``raan_jump_rad``: the RAAN
+    its arcs change directly in the plan's model."""
+
     name: str
     first_arc: int
     n_arcs: int
@@ -97,10 +111,16 @@ class ManeuverSummary:
     burn_time_s: float
     dv_mps: float
     waypoint: MeanElements
+    phase_rad: float
+    raan_jump_rad: float
 
 
 @dataclass(frozen=True)
 class TransferOrbit:
+    """The coast orbit. ``hybrid``: M2/M4 fly off the nodes and take ``split_raan_rad`` of the
+    RAAN gap directly (closed-form value); ``pure_estimate_mps`` / ``hybrid_estimate_mps``: the
+    closed-form eq. 8 dv of the best candidate of each sequence (NaN where none is feasible)."""
+
     a_m: float
     i_rad: float
     k: int
@@ -108,6 +128,10 @@ class TransferOrbit:
     u_rate_radps: float
     guess_a_m: float
     guess_i_rad: float
+    hybrid: bool
+    split_raan_rad: float
+    pure_estimate_mps: float
+    hybrid_estimate_mps: float
 
 
 @dataclass(frozen=True)
@@ -166,7 +190,7 @@ def _from_core(p: _core.Plan) -> Plan:
     )
     maneuvers = tuple(
         ManeuverSummary(MANEUVER_NAMES[k], m.first_arc, m.n_arcs, m.t_start_s, m.t_end_s,
-                        m.burn_time_s, m.dv_mps, m.waypoint)
+                        m.burn_time_s, m.dv_mps, m.waypoint, m.phase_rad, m.raan_jump_rad)
         for k, m in enumerate(p.maneuvers)
     )
     t, r = p.transfer, p.residuals
@@ -174,7 +198,8 @@ def _from_core(p: _core.Plan) -> Plan:
         mode="impulsive" if p.mode == _core.ThrustMode.impulsive else "finite",
         window_s=p.window_s,
         transfer=TransferOrbit(t.a_m, t.i_rad, t.k, t.raan_rate_radps, t.u_rate_radps,
-                               t.guess_a_m, t.guess_i_rad),
+                               t.guess_a_m, t.guess_i_rad, t.hybrid, t.split_raan_rad,
+                               t.pure_estimate_mps, t.hybrid_estimate_mps),
         arcs=arcs,
         maneuvers=maneuvers,
         total_dv_mps=p.total_dv_mps,

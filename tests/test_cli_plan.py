@@ -37,13 +37,36 @@ def test_text_output(capsys):
     code, out, _ = run_cli(capsys, "plan", str(DEFAULT_SCENARIO))
     assert code == 0
     assert "direct baseline" in out and "a_t->a_f" in out
+    assert "sequence hybrid" in out
+
+
+def test_plane_change_choice_shows_both_sequences(capsys):
+    """Default: the cheaper sequence (the hybrid for the default scenario), with both
+    closed-form estimates; --plane-change nodes flies the paper's node sequence."""
+    _, out, _ = run_cli(capsys, "plan", str(DEFAULT_SCENARIO), "--json")
+    hybrid = json.loads(out)
+    _, out, _ = run_cli(capsys, "plan", str(DEFAULT_SCENARIO), "--json", "--plane-change",
+                        "nodes")
+    nodes = json.loads(out)
+    assert hybrid["sequence"] == "hybrid" and hybrid["transfer"]["hybrid"]
+    assert nodes["sequence"] == "nodes" and not nodes["transfer"]["hybrid"]
+    est = hybrid["estimates"]
+    assert est["hybrid_dv_mps"] < est["nodes_dv_mps"]
+    assert nodes["estimates"]["hybrid_dv_mps"] is None
+    assert hybrid["total_dv_mps"] < nodes["total_dv_mps"] < nodes["baseline_dv_mps"]
+    assert hybrid["baseline_dv_mps"] == nodes["baseline_dv_mps"]
+    m2, m4 = hybrid["maneuvers"][1], hybrid["maneuvers"][3]
+    assert m2["phase_rad"] == pytest.approx(-m4["phase_rad"]) and m2["phase_rad"] > 0.0
+    assert m2["raan_jump_rad"] + m4["raan_jump_rad"] == pytest.approx(
+        hybrid["transfer"]["split_raan_rad"], rel=0.05)
+    assert nodes["maneuvers"][1]["phase_rad"] == 0.0
 
 
 @pytest.mark.parametrize(
     ("toml", "fragment"),
     [
         ("[window]\ndays = 1.0\n[target]\nraan_deg = 50.0\n", "cos i_t"),
-        ("[window]\ndays = 10.0\n[target]\nraan_deg = 32.0\n", "shortest feasible window"),
+        ("[window]\ndays = 5.0\n[target]\nraan_deg = 32.0\n", "shortest feasible window"),
         ("[thruster]\nthrust_mN = 0.0\n", "thrust_mN"),
         ("[window]\ndays = -3.0\n", "window.days"),
         ("[initial]\nbogus = 1\n", "unknown key"),

@@ -43,22 +43,42 @@ def test_the_plans_own_secular_model_reaches_the_target_raan_and_u(mode):
     assert abs(_core.wrap_pi(mid.raan - tgt_mid.raan)) > 1e-3
 
 
-def test_dv_table_falls_with_the_window_and_beats_the_baseline_from_30_days():
+def dv_table(plane_change):
+    cfg = planner.PlannerConfig(12.0, 0.05, 220.0, plane_change=plane_change)
     rows = {}
     for days in (7, 15, 30, 60):
-        p = planner.plan(INITIAL, TARGET, days * DAY, CONFIG)
-        rows[days] = (p.total_dv_mps, p.baseline.total_dv_mps)
-        print(f"{days:3d} d: J2 {p.total_dv_mps:8.3f} m/s, baseline "
-              f"{p.baseline.total_dv_mps:8.3f} m/s")
+        p = planner.plan(INITIAL, TARGET, days * DAY, cfg)
+        rows[days] = (p.total_dv_mps, p.baseline.total_dv_mps, p.transfer.hybrid)
+        print(f"{plane_change}: {days:3d} d: J2 {p.total_dv_mps:8.3f} m/s, baseline "
+              f"{p.baseline.total_dv_mps:8.3f} m/s, hybrid {p.transfer.hybrid}")
+    return rows
+
+
+def test_dv_table_falls_with_the_window_and_is_below_the_baseline():
+    """The issue's table (default scenario, finite burns). Measured 66.25 / 51.46 / 34.87 /
+    19.06 m/s against the baseline's 71.89 / 67.50 / 66.78 / 66.78 m/s, all hybrid."""
+    rows = dv_table("cheapest")
     j2 = [rows[d][0] for d in (7, 15, 30, 60)]
     assert all(b < a for a, b in itertools.pairwise(j2))
-    assert rows[30][0] < rows[30][1]
-    assert rows[60][0] < rows[60][1]
-    # Measured 194.99 / 77.02 / 37.88 / 19.37 m/s against 71.89 / 67.50 / 66.78 / 66.78 m/s:
-    # the drift-only sequence loses to a direct plane change below ~17 days (docs/planner.md).
-    assert rows[7][0] > rows[7][1]
-    assert rows[15][0] > rows[15][1]
-    assert rows[30][0] == pytest.approx(37.88, abs=0.1)
+    for days in (7, 15, 30, 60):  # RAAN must change by 0.5 deg in every row
+        assert rows[days][0] < rows[days][1]
+    assert rows[30][0] == pytest.approx(34.87, abs=0.1)
+    assert rows[7][0] == pytest.approx(66.25, abs=0.1)
+
+
+def test_the_papers_node_sequence_alone_loses_to_the_baseline_below_17_days():
+    """Why the hybrid exists: with RAAN moved by drift alone the four-burn sequence costs more
+    than a direct plane change for short windows (measured 194.99 / 77.02 / 37.88 / 19.37 m/s;
+    docs/planner.md), and the hybrid is cheaper than it in every row."""
+    nodes = dv_table("nodes")
+    hybrid = dv_table("cheapest")
+    assert not any(row[2] for row in nodes.values())
+    assert nodes[7][0] > nodes[7][1]
+    assert nodes[15][0] > nodes[15][1]
+    assert nodes[30][0] < nodes[30][1]
+    assert nodes[30][0] == pytest.approx(37.88, abs=0.1)
+    for days in (7, 15, 30, 60):
+        assert hybrid[days][0] < nodes[days][0]
 
 
 def test_without_a_raan_gap_the_j2_plan_still_phases_and_costs_little():
@@ -84,16 +104,18 @@ def test_structure_mirrors_the_core_and_waypoints_are_at_arc_ends():
     assert p.final_mass_kg < 12.0
 
 
-def test_thruster_mode_is_validated():
+def test_thruster_mode_and_plane_change_are_validated():
     with pytest.raises(InputError, match="mode"):
         planner.PlannerConfig(12.0, 0.05, 220.0, mode="warp")
+    with pytest.raises(InputError, match="plane_change must be one of cheapest, nodes"):
+        planner.PlannerConfig(12.0, 0.05, 220.0, plane_change="apsides")
 
 
 @pytest.mark.parametrize(
     ("target", "days", "fragment", "window"),
     [
         (mean(750.0, 98.40, 50.0, 60.0), 2.0, "cos i_t", True),
-        (mean(750.0, 98.40, 32.0, 60.0), 10.0, "arcs", True),
+        (mean(750.0, 98.40, 32.0, 60.0), 5.0, "arcs", True),
         (None, 1.0, "perigee", True),
         (TARGET, 0.0, "window must be finite and > 0", False),
         (mean(750.0, 98.40, 30.5, math.nan), 30.0, "finite", False),

@@ -6,10 +6,13 @@ T/m at the arc's mass); impulsive burns add dv in the instantaneous RTN frame. T
 a reference spacecraft started from the target's mean elements converted to osculating at the
 epoch, in the same gravity. Miss = |r_sc - r_slot| at the window end.
 
-Measured when the test was written (x86-64): impulsive 200 m (RTN -15, 176, -94 m), finite
-341 m (RTN -55, 320, -102 m). The remainder is what the first-order J2 secular model cannot
-see: J4 and J2^2 secular rates differ between the 726 km transfer and the 750 km slot
-(RAAN -1.4e-5 rad over 30 days), and J3 keeps the eccentricity frozen where Kozai turns it.
+Measured (x86-64). The planner's default (cheapest) plan is the hybrid sequence, transfer at
+737 km: impulsive 149 m (RTN -24, 116, -90 m), finite 144 m (RTN -20, 117, -81 m). The paper's
+node sequence (plane_change="nodes", transfer at 726 km): impulsive 200 m (RTN -15, 176, -94 m),
+finite 341 m (RTN -55, 320, -102 m). The remainder is what the first-order J2 secular model
+cannot see: J4 and J2^2 secular rates differ between the transfer orbit and the 750 km slot
+(RAAN -1.4e-5 rad over 30 days at 726 km; less at 737 km), and J3 keeps the eccentricity frozen
+where Kozai turns it.
 """
 
 import math
@@ -67,19 +70,24 @@ def slot_at_end(sc):
 
 # The issue's bound (1 km) and the measured miss, pinned to +-20 m so that a regression that
 # stays under 1 km still fails.
-@pytest.mark.parametrize(("mode", "bound_m", "measured_m"),
-                         [("impulsive", 1000.0, 200.0), ("finite", 1000.0, 341.0)])
-def test_default_scenario_ends_within_1_km_of_the_target_slot(scenario, mode, bound_m,
-                                                               measured_m):
+@pytest.mark.parametrize(("plane_change", "mode", "bound_m", "measured_m"),
+                         [("cheapest", "impulsive", 1000.0, 149.0),
+                          ("cheapest", "finite", 1000.0, 144.0),
+                          ("nodes", "impulsive", 1000.0, 200.0),
+                          ("nodes", "finite", 1000.0, 341.0)])
+def test_default_scenario_ends_within_1_km_of_the_target_slot(scenario, plane_change, mode,
+                                                               bound_m, measured_m):
     sc = scenario
     cfg = planner.PlannerConfig(sc.spacecraft.mass_kg, sc.thruster.thrust_n, sc.thruster.isp_s,
-                                mode=mode)
+                                mode=mode, plane_change=plane_change)
     plan = planner.plan(sc.initial.elements, sc.target.elements, sc.window_s, cfg)
+    assert plan.transfer.hybrid == (plane_change == "cheapest")
     r, _v = fly(plan, sc.initial.elements)
     rs, vs = slot_at_end(sc)
     miss = float(np.linalg.norm(r - rs))
     rtn = rtn_matrix(rs, vs).T @ (r - rs)
-    print(f"{mode}: miss {miss:.1f} m, RTN {rtn.round(1)}, dv {plan.total_dv_mps:.3f} m/s")
+    print(f"{plane_change} {mode}: miss {miss:.1f} m, RTN {rtn.round(1)}, "
+          f"dv {plan.total_dv_mps:.3f} m/s")
     assert miss < bound_m
     assert abs(miss - measured_m) < 20.0
     # Without the plan the spacecraft is thousands of km away: the test can fail.

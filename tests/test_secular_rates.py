@@ -52,7 +52,10 @@ def fitted(m):
 @pytest.fixture(scope="module")
 def fits():
     sc = load_scenario(None)
-    cfg = planner.PlannerConfig(sc.spacecraft.mass_kg, sc.thruster.thrust_n, sc.thruster.isp_s)
+    # The paper's node sequence: its 726 km transfer is the one the figures below were measured
+    # on (the default, cheaper hybrid plan coasts at 737 km, closer to the slot).
+    cfg = planner.PlannerConfig(sc.spacecraft.mass_kg, sc.thruster.thrust_n, sc.thruster.isp_s,
+                                plane_change="nodes")
     plan = planner.plan(sc.initial.elements, sc.target.elements, sc.window_s, cfg)
     target = sc.target.elements
     transfer = with_drift_a(target, plan.transfer.a_m, plan.transfer.i_rad)
@@ -116,12 +119,14 @@ def _propagate(r, v, t0, t1, accel_rtn=(0.0, 0.0, 0.0)):
 
 
 def test_differential_end_error_proxy_with_perfect_knowledge():
-    """The default plan flown open-loop with exact burns in the J2-J6 truth ends 341 m from the
-    slot (test_planner_truth.py). Read from the true state every day, the Kozai proxy of
-    feedback (predicted_end_error_m) says up to 27 km; the differential one, which carries the
-    estimate and the target with the same second-order rates, says 0.22-0.40 km (measured)."""
+    """The default scenario's node-sequence plan (plane_change="nodes") flown open-loop with
+    exact burns in the J2-J6 truth ends 341 m from the slot (test_planner_truth.py). Read from
+    the true state every day, the Kozai proxy of feedback (predicted_end_error_m) says up to
+    27 km; the differential one, which carries the estimate and the target with the same
+    second-order rates, says 0.22-0.40 km (measured)."""
     sc = load_scenario(None)
-    cfg = planner.PlannerConfig(sc.spacecraft.mass_kg, sc.thruster.thrust_n, sc.thruster.isp_s)
+    cfg = planner.PlannerConfig(sc.spacecraft.mass_kg, sc.thruster.thrust_n, sc.thruster.isp_s,
+                                plane_change="nodes")
     plan = planner.plan(sc.initial.elements, sc.target.elements, sc.window_s, cfg)
     samples = [d * DAY for d in range(0, 30)]
     events = sorted([(a.t_start_s, a) for a in plan.arcs] + [(s, None) for s in samples],

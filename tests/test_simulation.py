@@ -1,9 +1,10 @@
 """The closed loop (ground/simulation.py, C++ fsw_tick.hpp): truth model <-> flight software.
 
 Measured when the tests were written (x86-64, 2-core machine; docs/closed-loop.md):
-- zero-error, J2-J6 gravity only, open-loop: 340.2 m miss (RTN -55, 320, -102 m), the planner
-  test's 341 m (tests/test_planner_truth.py flies constant accelerations, this loop constant
-  thrust with mass depletion and Tsiolkovsky durations); dv used = planned = 37.883 m/s.
+- zero-error, J2-J6 gravity only, open-loop: 142.9 m miss (RTN -20, 117, -80 m), the planner
+  test's 144 m (tests/test_planner_truth.py flies constant accelerations, this loop constant
+  thrust with mass depletion and Tsiolkovsky durations); dv used = planned = 34.867 m/s (the
+  planner's hybrid sequence; with the paper's node sequence it was 340.2 m and 37.883 m/s).
 - alpha = 10 deg, J2-J6 only, seeds 1-3: open-loop misses by thousands of km, feedback by km.
 """
 
@@ -41,9 +42,9 @@ def test_zero_error_open_loop_reproduces_the_planner_truth_result(zero_error_ope
     print(f"open-loop zero error: miss {r.miss_distance_m:.1f} m, RTN "
           f"{np.round(r.miss_rtn_m, 1)}, dv {r.dv_used_mps:.4f}/{r.dv_planned_mps:.4f} m/s, "
           f"{r.wall_s:.2f} s")
-    assert r.miss_distance_m < 1000.0  # measured 340.2 m (planner test: 341 m)
+    assert r.miss_distance_m < 1000.0  # measured 142.9 m (planner test: 144 m)
     # Same figure as the planner's own truth test to within 20 m: the same physics.
-    assert abs(r.miss_distance_m - 341.0) < 20.0
+    assert abs(r.miss_distance_m - 144.0) < 20.0
     # The tick commanded exactly the plan, and the truth achieved it (rocket equation).
     assert r.dv_commanded_mps == pytest.approx(r.dv_planned_mps, rel=1e-12)
     assert r.dv_used_mps == pytest.approx(r.dv_planned_mps, rel=1e-9)

@@ -55,6 +55,10 @@ void bind_planner(py::module_& m) {
   py::enum_<ArcAxis>(m, "ArcAxis", "Thrust axis of an arc in the RTN frame")
       .value("transverse", ArcAxis::kTransverse)
       .value("normal", ArcAxis::kNormal);
+  py::enum_<PlaneChange>(m, "PlaneChange",
+                         "Where M2/M4 may go: cheapest of pure and hybrid, or the nodes only")
+      .value("cheapest", PlaneChange::kCheapest)
+      .value("nodes", PlaneChange::kNodes);
 
   py::class_<PlannerConfig>(m, "PlannerConfig", "Planner configuration (SI)")
       .def(py::init<>())
@@ -67,7 +71,8 @@ void bind_planner(py::module_& m) {
       .def_readwrite("start_delay_s", &PlannerConfig::start_delay_s)
       .def_readwrite("end_margin_s", &PlannerConfig::end_margin_s)
       .def_readwrite("min_arc_gap_s", &PlannerConfig::min_arc_gap_s)
-      .def_readwrite("energy_degree", &PlannerConfig::energy_degree);
+      .def_readwrite("energy_degree", &PlannerConfig::energy_degree)
+      .def_readwrite("plane_change", &PlannerConfig::plane_change);
 
   py::class_<PlanRequest>(m, "PlanRequest", "Initial and target mean elements, window [s]")
       .def(py::init([](const MeanElements& initial, const MeanElements& target, double window_s) {
@@ -97,7 +102,9 @@ void bind_planner(py::module_& m) {
       .def_readonly("t_end_s", &ManeuverSummary::t_end_s)
       .def_readonly("burn_time_s", &ManeuverSummary::burn_time_s)
       .def_readonly("dv_mps", &ManeuverSummary::dv_mps)
-      .def_readonly("waypoint", &ManeuverSummary::waypoint);
+      .def_readonly("waypoint", &ManeuverSummary::waypoint)
+      .def_readonly("phase_rad", &ManeuverSummary::phase_rad)
+      .def_readonly("raan_jump_rad", &ManeuverSummary::raan_jump_rad);
 
   py::class_<TransferOrbit>(m, "TransferOrbit", "The coast orbit of the J2 plan")
       .def_readonly("a_m", &TransferOrbit::a_m)
@@ -106,7 +113,11 @@ void bind_planner(py::module_& m) {
       .def_readonly("raan_rate_radps", &TransferOrbit::raan_rate_radps)
       .def_readonly("u_rate_radps", &TransferOrbit::u_rate_radps)
       .def_readonly("guess_a_m", &TransferOrbit::guess_a_m)
-      .def_readonly("guess_i_rad", &TransferOrbit::guess_i_rad);
+      .def_readonly("guess_i_rad", &TransferOrbit::guess_i_rad)
+      .def_readonly("hybrid", &TransferOrbit::hybrid)
+      .def_readonly("split_raan_rad", &TransferOrbit::split_raan_rad)
+      .def_readonly("pure_estimate_mps", &TransferOrbit::pure_estimate_mps)
+      .def_readonly("hybrid_estimate_mps", &TransferOrbit::hybrid_estimate_mps);
 
   py::class_<PlanResiduals>(m, "PlanResiduals", "Model residuals at tau (spacecraft - target)")
       .def_readonly("raan_rad", &PlanResiduals::raan_rad)

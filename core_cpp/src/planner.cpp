@@ -4,10 +4,11 @@
 //  1. Drift-consistent initial and target states (exact zonal energy -> mean a).
 //  2. For each revolution candidate j (the phase to gain is du_j = u_f - u_0 + 2 pi j): the
 //     closed-form transfer orbit of the paper's eqs. 5-7 (corrected), its feasibility and an
-//     eq. 8 dv estimate; keep the cheapest feasible j.
+//     eq. 8 dv estimate, for the node sequence and for the hybrid one (the RAAN split of a
+//     linearised, convex dv model; planner.hpp); keep the cheapest feasible candidate.
 //  3. Anchor the thrust arcs in (unwrapped) mean argument of latitude: M1 pairs at u = pi/2 +
-//     m pi right after the start, M2 at the nodes after M1, M4 at the last nodes before tau,
-//     M3 pairs before M4.
+//     m pi right after the start, M2 at the nodes (hybrid: +-psi) after M1, M4 at the last
+//     nodes (hybrid: -+psi) before tau, M3 pairs before M4.
 //  4. Newton on (a_t, i_t) for the RAAN and u residuals at tau in an inner model whose arc jumps
 //     are linear in dv with frozen per-arc coefficients, corrected by the defect of the full
 //     model (GL quadrature of the GVE over each arc); refresh the coefficients and repeat until
@@ -210,6 +211,9 @@ struct Candidate {
   double dv_estimate{0.0};
   double u_end{0.0};
   int k{0};
+  double split{0.0};     // RAAN given to M2/M4 directly (0: the pure sequence) [rad]
+  double phase2{0.0};    // mean u of the M2 arc centres modulo pi [rad] (0: the nodes)
+  double phase4{0.0};    // and of M4
 };
 
 }  // namespace
@@ -438,7 +442,8 @@ Status Planner::init(const PlannerConfig& cfg) {
       !(cfg.max_arc_half_angle_rad > 0.0) || !(cfg.max_arc_half_angle_rad < kHalfPi) ||
       cfg.min_perigee_altitude_m < 0.0 || cfg.start_delay_s < 0.0 || cfg.end_margin_s < 0.0 ||
       cfg.min_arc_gap_s < 0.0 || cfg.energy_degree < 2 || cfg.energy_degree > kMaxZonalDegree ||
-      (cfg.mode != ThrustMode::kFinite && cfg.mode != ThrustMode::kImpulsive)) {
+      (cfg.mode != ThrustMode::kFinite && cfg.mode != ThrustMode::kImpulsive) ||
+      (cfg.plane_change != PlaneChange::kCheapest && cfg.plane_change != PlaneChange::kNodes)) {
     return Status::kPlanBadConfig;
   }
   cfg_ = cfg;
@@ -457,6 +462,13 @@ struct Context {
   double d_raan{0.0}; // RAAN gap wrap_pi(raan_f - raan_0)
   J2Rates rates_f{};
   bool impulsive{false};
+  // First-order partials of the Kozai rates at the target (j2_secular.hpp's rates: n (R/p)^2
+  // ~ a^-7/2, Keplerian n ~ a^-3/2): RAAN and mean-u rates per m of a and per rad of i.
+  double raan_da{0.0};
+  double raan_di{0.0};
+  double u_da{0.0};
+  double u_da_j2{0.0};  // the J2 part of u_da (eq. 7; the Keplerian -3/2 n / a is eq. 6)
+  double u_di{0.0};
 };
 
 double accel_of(const Context& cx, const double mass) { return cx.cfg->thrust_n / mass; }
@@ -466,33 +478,51 @@ double max_arc_s(const Context& cx, const double rate) {
   return 2.0 * cx.cfg->max_arc_half_angle_rad / rate;
 }
 
+// Arc phases of the inclination burns for a direct RAAN share `split`: both burns get the same
+// |psi|, with tan psi = sin i |split| / (|di2| + |di4|), so that their plane rotations
+// (di, sin i dRAAN) are parallel and each takes the share |di_m| / (|di2| + |di4|) of split.
+// A burn at u = psi + m pi turns the plane about the radius there: di ~ cos psi, dRAAN ~ sin psi
+// / sin i per unit rotation (Vallado 4th ed. §6.5, the combined plane change). psi is clamped
+// at kPlanMaxSplitPhase; the drift (Newton) then closes what the clamp removes.
+void split_phases(const double split, const double sin_i, const double di2, const double di4,
+                  double* phase2, double* phase4, double* psi_out) {
+  const double sum = std::fabs(di2) + std::fabs(di4);
+  double psi = 0.0;
+  if (split != 0.0) {
+    psi = sum > 0.0 ? std::atan(sin_i * std::fabs(split) / sum) : kPlanMaxSplitPhase;
+    psi = std::fmin(psi, kPlanMaxSplitPhase) * sign_of(split);
+  }
+  *phase2 = (di2 == 0.0 || psi == 0.0) ? 0.0 : sign_of(di2) * psi;
+  *phase4 = (di4 == 0.0 || psi == 0.0) ? 0.0 : sign_of(di4) * psi;
+  *psi_out = psi;
+}
+
 // The closed-form transfer orbit of one revolution candidate: eq. 5 (corrected) for i_t with
 // the exact Kozai node rate, eq. 6-7 (corrected) for a_t, swept kPlanGuessIter times because
-// they are coupled (n_t, p_t in eq. 5; i_t in eq. 7).
-Candidate closed_form(const Context& cx, const int j) {
+// they are coupled (n_t, p_t in eq. 5; i_t in eq. 7). `split`: the RAAN the inclination burns
+// change directly (hybrid sequence; 0 for the paper's), so drift must close d_raan - split,
+// and the phase gap grows by cos(i) split (u is counted from the node: du = -cos i dRAAN, the
+// u row of gve.hpp).
+Candidate closed_form(const Context& cx, const int j, const double split) {
   Candidate c;
   c.j = j;
+  c.split = split;
   const State& f = cx.f0;
   const double e0 = ecc(cx.s0);
-  const double e_f = ecc(f);
   const double tau = cx.tau;
   // Phase the spacecraft must gain on the target slot over tau.
   const double du = (f.u - cx.s0.u) + kTwoPi * j;
   c.u_end = cx.s0.u + du + cx.rates_f.u_dot * tau;
   c.k = static_cast<int>(std::floor((du + cx.rates_f.u_dot * tau) / kTwoPi));
-  // Eq. 4: the transfer node rate equals the target's plus the gap over tau.
-  const double raan_rate_t = cx.rates_f.raan_dot + cx.d_raan / tau;
+  const double sf = std::sin(f.i), cf = std::cos(f.i);
+  const double du_drift = du + cf * split;
+  // Eq. 4: the transfer node rate equals the target's plus the drift's share of the gap over
+  // tau.
+  const double raan_rate_t = cx.rates_f.raan_dot + (cx.d_raan - split) / tau;
   const double n_f = std::sqrt(kMuEarth / (f.a * f.a * f.a));
   const double revs_f = n_f * tau / kTwoPi;  // the paper's k: target revolutions in tau
-  // First-order J2 part of the u rate, u_dot - n (Kozai), and its partials at the target
-  // (derived from j2_secular.hpp's rates: d/da of n (R/p)^2 ~ a^-7/2).
-  const double p_f = f.a * (1.0 - e_f * e_f);
-  const double eta_f = std::sqrt(1.0 - e_f * e_f);
-  const double kf = kJ2 * (kREarth / p_f) * (kREarth / p_f);
-  const double sf = std::sin(f.i), cf = std::cos(f.i);
-  const double udot_j2 = cx.rates_f.u_dot - n_f;
-  const double dudot_da = -3.5 * udot_j2 / f.a;
-  const double dudot_di = 0.75 * n_f * kf * (-6.0 * eta_f - 10.0) * sf * cf;
+  const double dudot_da = cx.u_da_j2;
+  const double dudot_di = cx.u_di;
   double a_t = f.a, i_t = f.i;
   for (int it = 0; it < kPlanGuessIter; ++it) {
     J2Rates rt{};
@@ -513,7 +543,7 @@ Candidate closed_form(const Context& cx, const int j) {
     // Eq. 7 corrected: the J2 phase the transfer gains on the target, to first order.
     const double du_j2 = (dudot_da * (a_t - f.a) + dudot_di * (i_t - f.i)) * tau;
     // Eq. 6 corrected: (a_t / a_f)^(-3/2) = 1 + (du - du_J2) / (2 pi k).
-    const double ratio = 1.0 + (du - du_j2) / (kTwoPi * revs_f);
+    const double ratio = 1.0 + (du_drift - du_j2) / (kTwoPi * revs_f);
     if (!(ratio > 0.0)) {
       c.status = Status::kPlanPerigeeTooLow;
       return c;
@@ -530,12 +560,65 @@ Candidate closed_form(const Context& cx, const int j) {
     c.status = Status::kPlanPerigeeTooLow;
     return c;
   }
-  // Eq. 8 estimate: tangential dv ~ |dE| / v, normal dv ~ v |di|.
+  const double di2 = i_t - cx.s0.i, di4 = f.i - i_t;
+  double psi = 0.0;
+  split_phases(split, sf, di2, di4, &c.phase2, &c.phase4, &psi);
+  // Eq. 8 estimate: tangential dv ~ |dE| / v, normal dv ~ v |di| / cos(psi).
   const double e_t = energy_from_drift_a(a_t, e0, i_t);
   const double v0 = std::sqrt(kMuEarth / cx.s0.a), vt = std::sqrt(kMuEarth / a_t);
   c.dv_estimate = std::fabs(e_t - cx.s0.energy) / v0 + std::fabs(f.energy - e_t) / vt +
-                  vt * (std::fabs(i_t - cx.s0.i) + std::fabs(f.i - i_t));
+                  vt * (std::fabs(di2) + std::fabs(di4)) / std::cos(psi);
   return c;
+}
+
+// Eq. 8 dv [m/s] of the linearised problem for the phase gap du and the direct RAAN share
+// `split`: (a_t, i_t) from the Kozai partials at the target,
+//   [raan_da raan_di; u_da u_di] tau (a_t - a_f, i_t - i_f) = (d_raan - split, du + cos i split),
+// and dv / v = (|a_t - a0| + |a_f - a_t|) / (2 a) + hypot(|i_t - i0| + |i_f - i_t|, sin i split)
+// (tangential dv = v da / (2a), vis-viva; parallel plane rotations, split_phases). Convex in
+// split: a sum of |affine| terms and the norm of an affine-convex pair.
+double linear_cost(const Context& cx, const double du, const double split) {
+  const State& f = cx.f0;
+  const double tau = cx.tau;
+  const double r0 = (cx.d_raan - split) / tau;
+  const double r1 = (du + std::cos(f.i) * split) / tau;
+  const double det = cx.raan_da * cx.u_di - cx.raan_di * cx.u_da;
+  const double da = (cx.u_di * r0 - cx.raan_di * r1) / det;
+  const double di = (cx.raan_da * r1 - cx.u_da * r0) / det;
+  const double a_t = f.a + da, i_t = f.i + di;
+  const double v = std::sqrt(kMuEarth / f.a);
+  return v * ((std::fabs(a_t - cx.s0.a) + std::fabs(da)) / (2.0 * f.a) +
+              std::hypot(std::fabs(i_t - cx.s0.i) + std::fabs(di), std::sin(f.i) * split));
+}
+
+// The direct RAAN share that minimises linear_cost for phase gap du: golden section
+// (kPlanSplitIter steps, bracket shrinks to 0.618^30 = 5e-7) on [-B, B], B = 2 |d_raan| + the
+// RAAN the phasing altitude alone drifts (the optimum lies between 0 and about d_raan; the
+// bracket is wider so that it is never active).
+double best_split(const Context& cx, const double du) {
+  const double da_phase = du / (cx.u_da * cx.tau);
+  const double bound = 2.0 * std::fabs(cx.d_raan) + std::fabs(cx.raan_da * da_phase * cx.tau);
+  if (!(bound > 0.0)) return 0.0;
+  constexpr double kG = 0.61803398874989484820;  // (sqrt(5) - 1) / 2
+  double lo = -bound, hi = bound;
+  double x1 = hi - kG * (hi - lo), x2 = lo + kG * (hi - lo);
+  double f1 = linear_cost(cx, du, x1), f2 = linear_cost(cx, du, x2);
+  for (int it = 0; it < kPlanSplitIter; ++it) {
+    if (f1 < f2) {
+      hi = x2;
+      x2 = x1;
+      f2 = f1;
+      x1 = hi - kG * (hi - lo);
+      f1 = linear_cost(cx, du, x1);
+    } else {
+      lo = x1;
+      x1 = x2;
+      f1 = f2;
+      x2 = lo + kG * (hi - lo);
+      f2 = linear_cost(cx, du, x2);
+    }
+  }
+  return 0.5 * (lo + hi);
 }
 
 // Estimated dv [m/s] and arc counts of the four manoeuvres of a transfer (a_t, i_t).
@@ -545,14 +628,15 @@ struct Layout {
   double arc_s[kPlanManeuvers]{};  // estimated duration of one arc [s]
 };
 
-Status layout_for(const Context& cx, const double a_t, const double i_t, Layout* lay) {
+Status layout_for(const Context& cx, const Candidate& cand, Layout* lay) {
+  const double a_t = cand.a_t, i_t = cand.i_t;
   const double e0 = ecc(cx.s0);
   const double e_t = energy_from_drift_a(a_t, e0, i_t);
   const double v0 = std::sqrt(kMuEarth / cx.s0.a), vt = std::sqrt(kMuEarth / a_t);
   lay->dv[0] = std::fabs(e_t - cx.s0.energy) / v0;
-  lay->dv[1] = vt * std::fabs(i_t - cx.s0.i);
+  lay->dv[1] = vt * std::fabs(i_t - cx.s0.i) / std::cos(cand.phase2);
   lay->dv[2] = std::fabs(cx.f0.energy - e_t) / vt;
-  lay->dv[3] = vt * std::fabs(cx.f0.i - i_t);
+  lay->dv[3] = vt * std::fabs(cx.f0.i - i_t) / std::cos(cand.phase4);
   J2Rates rt{};
   const Status st = j2_secular_rates(a_t, e0, i_t, &rt);
   if (!ok(st)) return st;
@@ -561,6 +645,8 @@ Status layout_for(const Context& cx, const double a_t, const double i_t, Layout*
   for (int m = 0; m < kPlanManeuvers; ++m) {
     const bool tangential = (m % 2) == 0;
     if (cx.impulsive) {
+      // One exact plane rotation by delta, sin(delta) = dv / v_t (size_arc): it must exist.
+      if (!tangential && !(lay->dv[m] < vt)) return Status::kPlanTooManyArcs;
       lay->n_arcs[m] = tangential ? 2 : 1;
       lay->arc_s[m] = 0.0;
       continue;
@@ -590,7 +676,7 @@ Status layout_for(const Context& cx, const double a_t, const double i_t, Layout*
 // and u_anchor_rad of plan->arcs[0 .. n) and the manoeuvre index ranges.
 Status build_schedule(const Context& cx, const Candidate& cand, Plan* plan) {
   Layout lay;
-  Status st = layout_for(cx, cand.a_t, cand.i_t, &lay);
+  Status st = layout_for(cx, cand, &lay);
   if (!ok(st)) return st;
   J2Rates r0{}, rt{};
   st = rates_of(cx.s0, &r0);
@@ -608,19 +694,19 @@ Status build_schedule(const Context& cx, const Candidate& cand, Plan* plan) {
     const double first = next_anchor(u_min, kHalfPi);
     for (int k = 0; k < lay.n_arcs[0]; ++k) anchors[0][k] = first + kPi * k;
   }
-  // M2: normal arcs at the nodes after M1.
+  // M2: normal arcs at the nodes (hybrid: at u = phase2 mod pi) after M1.
   {
     const double last1 = anchors[0][lay.n_arcs[0] - 1];
     const double u_min =
         last1 + (0.5 * (lay.arc_s[0] + lay.arc_s[1]) * inflate + gap_s) * udt;
-    const double first = next_anchor(u_min, 0.0);
+    const double first = next_anchor(u_min, cand.phase2);
     for (int k = 0; k < lay.n_arcs[1]; ++k) anchors[1][k] = first + kPi * k;
   }
-  // M4: the last nodes whose arcs end end_margin_s before tau.
+  // M4: the last nodes (hybrid: u = phase4 mod pi) whose arcs end end_margin_s before tau.
   {
     const double u_max =
         cand.u_end - (0.5 * lay.arc_s[3] * inflate + cx.cfg->end_margin_s) * udf;
-    const double last = prev_anchor(u_max, 0.0);
+    const double last = prev_anchor(u_max, cand.phase4);
     for (int k = 0; k < lay.n_arcs[3]; ++k) {
       anchors[3][k] = last - kPi * (lay.n_arcs[3] - 1 - k);
     }
@@ -639,9 +725,11 @@ Status build_schedule(const Context& cx, const Candidate& cand, Plan* plan) {
   const double start3 = anchors[2][0] - (0.5 * lay.arc_s[2] * inflate + gap_s) * udt;
   if (!(start3 > end2)) return Status::kPlanWindowTooShort;
   int n = 0;
+  const double phases[kPlanManeuvers] = {kHalfPi, cand.phase2, kHalfPi, cand.phase4};
   for (int m = 0; m < kPlanManeuvers; ++m) {
     plan->maneuvers[static_cast<std::size_t>(m)].first_arc = n;
     plan->maneuvers[static_cast<std::size_t>(m)].n_arcs = lay.n_arcs[m];
+    plan->maneuvers[static_cast<std::size_t>(m)].phase_rad = phases[m];
     for (int k = 0; k < lay.n_arcs[m]; ++k) {
       BurnArc& arc = plan->arcs[static_cast<std::size_t>(n)];
       arc = BurnArc{};
@@ -668,9 +756,9 @@ void init_coeffs(const Context& cx, const Plan& plan, Planner::ArcCoeffs* co) {
     if (arc.axis == ArcAxis::kTransverse) {
       c.primary = v;
     } else {
-      // di/dv = r cos u / h = cos u / v: +1/v at the ascending node, -1/v at the descending.
-      const double node = std::round(arc.u_anchor_rad / kPi);
-      c.primary = (std::fmod(std::fabs(node), 2.0) < 0.5 ? 1.0 : -1.0) / v;
+      // di/dv = r cos u / h = cos u / v, dRAAN/dv = r sin u / (h sin i) (gve.hpp).
+      c.primary = std::cos(arc.u_anchor_rad) / v;
+      c.draan = std::sin(arc.u_anchor_rad) / (v * std::sin(cx.f0.i));
     }
     co[k] = c;
   }
@@ -789,6 +877,9 @@ Status simulate(const Context& cx, const double a_t, const double i_t, const Goa
   double pair_energy = 0.0;  // energy the current pair must reach [J/kg]
   const double ve = cx.cfg->isp_s * kG0;  // effective exhaust speed [m/s]
   Status st = Status::kOk;
+  if (full) {
+    for (ManeuverSummary& man : plan->maneuvers) man.raan_jump_rad = 0.0;
+  }
   for (int k = 0; k < plan->n_arcs; ++k) {
     BurnArc& arc = plan->arcs[static_cast<std::size_t>(k)];
     Planner::ArcCoeffs& c = co[k];
@@ -851,6 +942,7 @@ Status simulate(const Context& cx, const double a_t, const double i_t, const Goa
       arc.dv_rtn_mps = dv;
       arc.accel_mps2 = cx.impulsive ? 0.0 : f;
       arc.mass_kg = s.mass;
+      plan->maneuvers[static_cast<std::size_t>(arc.maneuver)].raan_jump_rad += dx(4);
     }
     st = apply_jump(&s, dx, de);
     if (!ok(st)) return st;
@@ -927,30 +1019,64 @@ Status newton(const Context& cx, const Goal& goal, Plan* plan, Planner::ArcCoeff
   return Status::kPlanNoConvergence;
 }
 
-// Closed-form stage: pick the cheapest feasible revolution candidate. On failure returns the
-// status of the candidate nearest the smallest phase gap.
-Status best_candidate(const Context& cx, Candidate* best) {
+// The closed-form stage's result: the cheapest feasible candidate of each sequence over the
+// revolution choices j.
+struct Choice {
+  Candidate pure{};
+  Candidate hybrid{};
+  bool has_pure{false};
+  bool has_hybrid{false};
+  Status pure_status{Status::kOk};  // why no pure candidate is feasible (when !has_pure)
+  // The hybrid is flown only when its eq. 8 estimate is strictly lower.
+  bool hybrid_first() const {
+    return has_hybrid && (!has_pure || hybrid.dv_estimate < pure.dv_estimate);
+  }
+};
+
+// Closed-form stage over the revolution choices j: the pure sequence (split 0) and, with
+// PlaneChange::kCheapest, the hybrid with best_split's share for the same j. A candidate is
+// feasible when its closed form and layout are. pure_status is the status of the pure
+// candidate nearest the smallest phase gap: the paper's sequence names the cause of an
+// infeasible request.
+Status best_candidates(const Context& cx, Choice* ch) {
+  *ch = Choice{};
   // j0: the candidate whose phase gap u_f - u_0 + 2 pi j lies in (-pi, pi].
   const double gap = cx.f0.u - cx.s0.u;
   const int j0 = -static_cast<int>(std::round(gap / kTwoPi));
-  bool found = false;
+  const bool try_hybrid = cx.cfg->plane_change == PlaneChange::kCheapest;
   Status first_fail = Status::kOk;
   for (int dj = -kPlanRevSearch; dj <= kPlanRevSearch; ++dj) {
-    Candidate c = closed_form(cx, j0 + dj);
-    if (ok(c.status)) {
-      Layout lay;
-      c.status = layout_for(cx, c.a_t, c.i_t, &lay);
-    }
+    const int j = j0 + dj;
+    Candidate c = closed_form(cx, j, 0.0);
+    Layout lay;
+    if (ok(c.status)) c.status = layout_for(cx, c, &lay);
     if (!ok(c.status)) {
       if (dj == 0 || ok(first_fail)) first_fail = c.status;
-      continue;
+    } else if (!ch->has_pure || c.dv_estimate < ch->pure.dv_estimate) {
+      ch->pure = c;
+      ch->has_pure = true;
     }
-    if (!found || c.dv_estimate < best->dv_estimate) {
-      *best = c;
-      found = true;
+    if (!try_hybrid) continue;
+    const double split = best_split(cx, gap + kTwoPi * j);
+    if (split == 0.0) continue;
+    Candidate h = closed_form(cx, j, split);
+    if (ok(h.status)) h.status = layout_for(cx, h, &lay);
+    if (ok(h.status) && (!ch->has_hybrid || h.dv_estimate < ch->hybrid.dv_estimate)) {
+      ch->hybrid = h;
+      ch->has_hybrid = true;
     }
   }
-  return found ? Status::kOk : first_fail;
+  ch->pure_status = ch->has_pure ? Status::kOk : first_fail;
+  return ch->has_pure || ch->has_hybrid ? Status::kOk : first_fail;
+}
+
+// The candidate the closed-form stage would fly.
+Status best_candidate(const Context& cx, Candidate* best) {
+  Choice ch;
+  const Status st = best_candidates(cx, &ch);
+  if (!ok(st)) return st;
+  *best = ch.hybrid_first() ? ch.hybrid : ch.pure;
+  return Status::kOk;
 }
 
 // Is a window feasible in the closed-form stage (candidate + schedule)?
@@ -1000,7 +1126,24 @@ Status prepare(const PlanRequest& req, const PlannerConfig& cfg, Context* cx, Pr
   cx->tau = req.window_s;
   cx->d_raan = wrap_pi(pp->df.raan - pp->d0.raan);
   cx->impulsive = cfg.mode == ThrustMode::kImpulsive;
-  return rates_of(cx->f0, &cx->rates_f);
+  st = rates_of(cx->f0, &cx->rates_f);
+  if (!ok(st)) return st;
+  // Kozai partials at the target (derived from j2_secular.hpp's rates; the i-dependence of
+  // nbar is O(J2^2) and left out): d/da of n (R/p)^2 is -7/2 of it per a, of n is -3/2;
+  // d(raan_dot)/di = 3/2 nbar J2 (R/p)^2 sin i; the u-rate's i-partial is eq. 7's coefficient.
+  const State& f = cx->f0;
+  const double e_f = ecc(f);
+  const double n_f = std::sqrt(kMuEarth / (f.a * f.a * f.a));
+  const double p_f = f.a * (1.0 - e_f * e_f);
+  const double eta_f = std::sqrt(1.0 - e_f * e_f);
+  const double kf = kJ2 * (kREarth / p_f) * (kREarth / p_f);
+  const double sf = std::sin(f.i), cf = std::cos(f.i);
+  cx->u_da_j2 = -3.5 * (cx->rates_f.u_dot - n_f) / f.a;
+  cx->u_da = cx->u_da_j2 - 1.5 * n_f / f.a;
+  cx->u_di = 0.75 * n_f * kf * (-6.0 * eta_f - 10.0) * sf * cf;
+  cx->raan_da = -3.5 * cx->rates_f.raan_dot / f.a;
+  cx->raan_di = 1.5 * cx->rates_f.mean_motion * kf * sf;
+  return Status::kOk;
 }
 
 // Direct baseline on a prepared context.
@@ -1125,14 +1268,13 @@ Status plan_direct_baseline(const PlanRequest& req, const PlannerConfig& cfg,
 
 namespace {
 
-// The J2 solve on a prepared context: closed-form candidate, schedule, Newton passes, and the
-// plan summary. On failure out->n_arcs is 0 and out's other fields are scratch.
-Status solve(const Context& cx, Planner::ArcCoeffs* coeffs, Plan* out) {
+// The J2 solve of one closed-form candidate: schedule, Newton passes, and the plan summary.
+// On failure out->n_arcs is 0 and out's other fields are scratch.
+Status solve_candidate(const Context& cx, const Candidate& cand, Planner::ArcCoeffs* coeffs,
+                       Plan* out) {
   out->n_arcs = 0;
   out->residuals = PlanResiduals{};
-  Candidate cand;
-  Status st = best_candidate(cx, &cand);
-  if (ok(st)) st = build_schedule(cx, cand, out);
+  Status st = build_schedule(cx, cand, out);
   if (!ok(st)) {
     out->n_arcs = 0;
     return st;
@@ -1145,6 +1287,8 @@ Status solve(const Context& cx, Planner::ArcCoeffs* coeffs, Plan* out) {
   out->transfer.guess_a_m = cand.a_t;
   out->transfer.guess_i_rad = cand.i_t;
   out->transfer.k = cand.k;
+  out->transfer.hybrid = cand.split != 0.0;
+  out->transfer.split_raan_rad = cand.split;
 
   double a_t = cand.a_t, i_t = cand.i_t;
   int iterations = 0, passes = 0;
@@ -1218,6 +1362,29 @@ Status solve(const Context& cx, Planner::ArcCoeffs* coeffs, Plan* out) {
   out->transfer.u_rate_radps = rt.u_dot;
   finish(cx, goal, fin, out);
   return Status::kOk;
+}
+
+// The J2 solve on a prepared context: the closed-form stage, then the cheaper sequence; if its
+// solve fails, the other one. When both fail the pure sequence's status is returned.
+Status solve(const Context& cx, Planner::ArcCoeffs* coeffs, Plan* out) {
+  out->n_arcs = 0;
+  out->residuals = PlanResiduals{};
+  Choice ch;
+  Status st = best_candidates(cx, &ch);
+  if (!ok(st)) return st;
+  const bool hybrid_first = ch.hybrid_first();
+  st = solve_candidate(cx, hybrid_first ? ch.hybrid : ch.pure, coeffs, out);
+  if (!ok(st) && hybrid_first && ch.has_pure) {
+    st = solve_candidate(cx, ch.pure, coeffs, out);
+  } else if (!ok(st) && !hybrid_first && ch.has_hybrid) {
+    const Status sh = solve_candidate(cx, ch.hybrid, coeffs, out);
+    if (ok(sh)) st = sh;
+  } else if (!ok(st) && !ch.has_pure) {
+    st = ch.pure_status;  // the paper's sequence names the cause
+  }
+  out->transfer.pure_estimate_mps = ch.has_pure ? ch.pure.dv_estimate : kNaN;
+  out->transfer.hybrid_estimate_mps = ch.has_hybrid ? ch.hybrid.dv_estimate : kNaN;
+  return st;
 }
 
 // Is a window feasible? The closed-form stage first (cheap), then the full solve.

@@ -100,13 +100,16 @@ TEST_CASE("planner: Newton refines the closed-form guess (eqs. 5-7 corrected)") 
   CHECK(std::fabs(t.guess_a_m - t.a_m) < 1.0e3);
   CHECK(std::fabs(t.guess_i_rad - t.i_rad) < 1.0e-4);
   CHECK(std::fabs(t.guess_a_m - t.a_m) > 1.0);
-  // The transfer's node rate closes the RAAN gap: raan_dot_t ~ raan_dot_f + dRAAN / tau
-  // (eq. 4) to the share of the burns' time.
+  // The transfer's node rate closes the drift's share of the RAAN gap: raan_dot_t -
+  // raan_dot_f ~ (dRAAN - split) / tau (eq. 4), to the burns' share of the window (measured
+  // +1.1 % hybrid, +1.4 % nodes: the coast is shorter than tau).
   J2Rates rf{};
   REQUIRE(j2_secular_rates(g_plan.target_drift.a, 0.001, g_plan.target_drift.i, &rf) ==
           Status::kOk);
-  const double needed = rf.raan_dot + 0.5 * kDeg / req.window_s;
-  CHECK(t.raan_rate_radps == doctest::Approx(needed).epsilon(0.02));
+  REQUIRE(t.hybrid);
+  const double needed = (0.5 * kDeg - t.split_raan_rad) / req.window_s;
+  CHECK(t.raan_rate_radps - rf.raan_dot == doctest::Approx(needed).epsilon(0.02));
+  CHECK(t.raan_rate_radps - rf.raan_dot > needed);
   // k: whole revolutions of mean u in the window (~14.5 per day at 750 km, plus the chosen
   // phase gain).
   CHECK(t.k >= static_cast<int>(std::floor(rf.u_dot * req.window_s / kTwoPi)));
@@ -135,12 +138,13 @@ TEST_CASE("planner: four burns, anchored arcs, no overlap, eq. 8 total") {
       CHECK(arc.accel_mps2 == doctest::Approx(cfg.thrust_n / arc.mass_kg));
       // At most 2 x 15 deg of argument of latitude per arc.
       CHECK(arc.duration_s * 1.06e-3 < 2.0 * cfg.max_arc_half_angle_rad * 1.05);
-      // Anchor modulo pi, as the distance to the nearest multiple of pi / 2.
+      // Anchor modulo pi.
       const double anchor = std::fmod(arc.u_anchor_rad, kPi);
-      const double to_node = std::fmin(std::fabs(anchor), std::fabs(kPi - anchor));
       if (arc.axis == ArcAxis::kNormal) {
         CHECK((m == 1 || m == 3));
-        CHECK(to_node < 1e-9);  // centred on a node: RAAN untouched
+        // Centred on the manoeuvre's phase (hybrid: +-psi off the nodes).
+        const double off = std::remainder(arc.u_anchor_rad - man.phase_rad, kPi);
+        CHECK(std::fabs(off) < 1e-9);
         CHECK(arc.dv_rtn_mps(1) == 0.0);
         CHECK(arc.dv_rtn_mps(0) == 0.0);
       } else {
@@ -168,40 +172,121 @@ TEST_CASE("planner: four burns, anchored arcs, no overlap, eq. 8 total") {
   CHECK(g_plan.maneuvers[1].waypoint.i == doctest::Approx(g_plan.transfer.i_rad).epsilon(1e-12));
   CHECK(g_plan.maneuvers[3].waypoint.i ==
         doctest::Approx(g_plan.target_drift.i).epsilon(1e-12));
-  // M2 (at the nodes) leaves RAAN to the drift: across it RAAN moves only at the Kozai rate.
-  MeanElements before, after;
-  const ManeuverSummary& m2 = g_plan.maneuvers[1];
-  REQUIRE(propagate_plan(g_plan, m2.t_start_s, &before) == Status::kOk);
-  REQUIRE(propagate_plan(g_plan, m2.t_end_s, &after) == Status::kOk);
-  J2Rates r{};
-  REQUIRE(j2_secular_rates(after.a, 0.001, 0.5 * (before.i + after.i), &r) == Status::kOk);
-  const double drift = r.raan_dot * (m2.t_end_s - m2.t_start_s);
-  MESSAGE("M2: di " << after.i - before.i << " rad, dRAAN - drift "
-                    << wrap_pi(after.raan - before.raan) - drift << " rad");
-  CHECK(std::fabs(after.i - before.i) > 1e-4);
-  CHECK(std::fabs(wrap_pi(after.raan - before.raan) - drift) < 2e-6);
   // Mass: rocket equation over the total dv.
   CHECK(g_plan.final_mass_kg ==
         doctest::Approx(cfg.mass_kg * std::exp(-total / (cfg.isp_s * kG0))).epsilon(1e-9));
 }
 
-TEST_CASE("planner: dv falls with the window; below the direct baseline from 30 days") {
+namespace {
+
+// RAAN change across a manoeuvre beyond the Kozai drift, in the plan's own model.
+double raan_beyond_drift(const ManeuverSummary& man, double* di) {
+  MeanElements before, after;
+  REQUIRE(propagate_plan(g_plan, man.t_start_s, &before) == Status::kOk);
+  REQUIRE(propagate_plan(g_plan, man.t_end_s, &after) == Status::kOk);
+  J2Rates r{};
+  REQUIRE(j2_secular_rates(after.a, 0.001, 0.5 * (before.i + after.i), &r) == Status::kOk);
+  *di = after.i - before.i;
+  return wrap_pi(after.raan - before.raan) - r.raan_dot * (man.t_end_s - man.t_start_s);
+}
+
+}  // namespace
+
+TEST_CASE("planner: the paper's sequence burns at the nodes and leaves RAAN to the drift") {
+  PlannerConfig cfg = config(ThrustMode::kFinite);
+  cfg.plane_change = PlaneChange::kNodes;
+  REQUIRE(run(default_request(30.0), cfg) == Status::kOk);
+  CHECK_FALSE(g_plan.transfer.hybrid);
+  CHECK(g_plan.transfer.split_raan_rad == 0.0);
+  CHECK(std::isnan(g_plan.transfer.hybrid_estimate_mps));
+  for (int m = 1; m < kPlanManeuvers; m += 2) {
+    const ManeuverSummary& man = g_plan.maneuvers[static_cast<std::size_t>(m)];
+    CHECK(man.phase_rad == 0.0);
+    for (int k = man.first_arc; k < man.first_arc + man.n_arcs; ++k) {
+      const double anchor = g_plan.arcs[static_cast<std::size_t>(k)].u_anchor_rad;
+      CHECK(std::fabs(std::remainder(anchor, kPi)) < 1e-9);  // centred on a node
+    }
+    // Across the burn RAAN moves only at the Kozai rate.
+    double di = 0.0;
+    const double beyond = raan_beyond_drift(man, &di);
+    MESSAGE("M" << m + 1 << " (nodes): di " << di << " rad, dRAAN - drift " << beyond);
+    CHECK(std::fabs(di) > 1e-4);
+    CHECK(std::fabs(beyond) < 2e-6);
+    CHECK(std::fabs(man.raan_jump_rad) < 2e-6);
+  }
+  CHECK(g_plan.total_dv_mps == doctest::Approx(37.88).epsilon(0.003));  // measured 37.883
+}
+
+TEST_CASE("planner: the hybrid sequence shares the RAAN gap between M2, M4 and the drift") {
+  // 15 days: the node sequence costs 77.0 m/s, more than the direct baseline's 67.5.
+  REQUIRE(run(default_request(15.0), config(ThrustMode::kFinite)) == Status::kOk);
+  const TransferOrbit& t = g_plan.transfer;
+  REQUIRE(t.hybrid);
+  MESSAGE("15 d hybrid: split " << t.split_raan_rad << " rad of " << 0.5 * kDeg << ", estimates "
+                                << t.pure_estimate_mps << " (nodes) / " << t.hybrid_estimate_mps
+                                << " (hybrid) m/s, dv " << g_plan.total_dv_mps);
+  CHECK(t.hybrid_estimate_mps < t.pure_estimate_mps);
+  CHECK(t.split_raan_rad > 0.2 * 0.5 * kDeg);
+  CHECK(t.split_raan_rad < 0.5 * kDeg);
+  const ManeuverSummary& m2 = g_plan.maneuvers[1];
+  const ManeuverSummary& m4 = g_plan.maneuvers[3];
+  // Parallel plane rotations: the same |psi| (opposite signs: di2 > 0 > di4 here).
+  CHECK(m2.phase_rad > 0.1);
+  CHECK(m2.phase_rad < kPlanMaxSplitPhase);
+  CHECK(m4.phase_rad == doctest::Approx(-m2.phase_rad).epsilon(1e-12));
+  double di2 = 0.0, di4 = 0.0;
+  const double beyond2 = raan_beyond_drift(m2, &di2);
+  const double beyond4 = raan_beyond_drift(m4, &di4);
+  MESSAGE("M2: di " << di2 << " dRAAN - drift " << beyond2 << "; M4: di " << di4
+                    << " dRAAN - drift " << beyond4);
+  // What each burn turns the node by beyond the drift is its reported jump...
+  CHECK(beyond2 == doctest::Approx(m2.raan_jump_rad).epsilon(0.01));
+  CHECK(beyond4 == doctest::Approx(m4.raan_jump_rad).epsilon(0.01));
+  // ... in proportion to its inclination change (the rotations are parallel), the two
+  // together close about the planned split (Newton moves i_t a little).
+  CHECK(m2.raan_jump_rad / m4.raan_jump_rad == doctest::Approx(std::fabs(di2 / di4)).epsilon(0.01));
+  CHECK(m2.raan_jump_rad + m4.raan_jump_rad == doctest::Approx(t.split_raan_rad).epsilon(0.05));
+  // tan psi = sin i dRAAN / di for each burn (a plane change at u = psi, Vallado §6.5).
+  CHECK(std::tan(m2.phase_rad) ==
+        doctest::Approx(std::sin(g_plan.target_drift.i) * m2.raan_jump_rad / di2).epsilon(0.02));
+  // Waypoints keep their meaning: M2 ends at the transfer i, M4 at the target's.
+  CHECK(m2.waypoint.i == doctest::Approx(t.i_rad).epsilon(1e-12));
+  CHECK(m4.waypoint.i == doctest::Approx(g_plan.target_drift.i).epsilon(1e-12));
+  // And the plan closes in its own model.
+  MeanElements sc, tgt;
+  REQUIRE(propagate_plan(g_plan, g_plan.window_s, &sc) == Status::kOk);
+  REQUIRE(j2_secular_propagate(g_plan.target_drift, g_plan.window_s, &tgt) == Status::kOk);
+  CHECK(std::fabs(wrap_pi(sc.raan - tgt.raan)) < 1e-6);
+  CHECK(std::fabs(wrap_pi(sc.u - tgt.u)) < 1e-6);
+}
+
+TEST_CASE("planner: dv falls with the window and is below the direct baseline") {
+  // The table: the default scenario (0.5 deg of RAAN to close) over 7..60 days.
   const double days[4] = {7.0, 15.0, 30.0, 60.0};
-  double j2[4], base[4];
+  double j2[4], base[4], nodes[4];
+  PlannerConfig pure = config(ThrustMode::kFinite);
+  pure.plane_change = PlaneChange::kNodes;
   for (int k = 0; k < 4; ++k) {
     REQUIRE(run(default_request(days[k]), config(ThrustMode::kFinite)) == Status::kOk);
     j2[k] = g_plan.total_dv_mps;
     base[k] = g_plan.baseline.total_dv_mps;
-    MESSAGE(days[k] << " d: J2 " << j2[k] << " m/s, baseline " << base[k] << " m/s");
+    const bool hybrid = g_plan.transfer.hybrid;
+    REQUIRE(run(default_request(days[k]), pure) == Status::kOk);
+    nodes[k] = g_plan.total_dv_mps;
+    MESSAGE(days[k] << " d: J2 " << j2[k] << " m/s (hybrid " << hybrid << "), baseline "
+                    << base[k] << " m/s, nodes only " << nodes[k] << " m/s");
   }
   for (int k = 1; k < 4; ++k) CHECK(j2[k] < j2[k - 1]);
-  CHECK(j2[2] < base[2]);
-  CHECK(j2[3] < base[3]);
+  for (int k = 0; k < 4; ++k) {
+    CHECK(j2[k] < base[k]);
+    CHECK(j2[k] < nodes[k]);
+  }
   CHECK(j2[3] < 0.5 * base[3]);
-  // Measured and documented (docs/planner.md): with RAAN moved only by drift, the J2 sequence
-  // costs more than a direct plane change below ~17 days (0.5 deg of RAAN).
-  CHECK(j2[0] > base[0]);
-  CHECK(j2[1] > base[1]);
+  // The paper's node sequence alone loses to a direct plane change below ~17 days
+  // (docs/planner.md): the reason for the hybrid.
+  CHECK(nodes[0] > base[0]);
+  CHECK(nodes[1] > base[1]);
+  CHECK(nodes[2] < base[2]);
 }
 
 TEST_CASE("planner: infeasible requests name the cause and the shortest window") {
@@ -226,13 +311,13 @@ TEST_CASE("planner: infeasible requests name the cause and the shortest window")
   }
   SUBCASE("window shorter than the burns") {
     PlanRequest r = default_request(20.0);
-    r.target.raan = 32.0 * kDeg;  // 2 deg of RAAN: ~110 m/s per inclination burn
-    r.window_s = 10.0 * kDay;
+    r.target.raan = 32.0 * kDeg;  // 2 deg of RAAN: > 48 arcs per inclination burn in 5 days
+    r.window_s = 5.0 * kDay;
     const Status s = run(r, cfg);
     CHECK((s == Status::kPlanWindowTooShort || s == Status::kPlanTooManyArcs));
     REQUIRE(std::isfinite(g_plan.shortest_window_s));
     CHECK(g_plan.shortest_window_s > r.window_s);
-    CHECK(g_plan.shortest_window_s < 20.0 * kDay);
+    CHECK(g_plan.shortest_window_s < 20.0 * kDay);  // measured 8.16 days (nodes only: 16.96)
   }
   SUBCASE("transfer perigee below the minimum altitude") {
     PlanRequest r;
@@ -274,6 +359,9 @@ TEST_CASE("planner: infeasible requests name the cause and the shortest window")
     CHECK(p.init(bad) == Status::kPlanBadConfig);
     bad = cfg;
     bad.energy_degree = 7;
+    CHECK(p.init(bad) == Status::kPlanBadConfig);
+    bad = cfg;
+    bad.plane_change = static_cast<PlaneChange>(2);
     CHECK(p.init(bad) == Status::kPlanBadConfig);
   }
 }

@@ -23,16 +23,27 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "scenario window, and compare its dv with the direct (no-J2) baseline.",
     )
     p.add_argument("scenario", help="scenario TOML file (docs/scenario.md)")
+    p.add_argument("--plane-change", choices=("cheapest", "nodes"), default="cheapest",
+                   help="cheapest: the paper's node sequence or the hybrid (M2/M4 off the nodes, "
+                   "taking part of the RAAN gap), whichever is cheaper (default); nodes: the "
+                   "paper's sequence only")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def _finite_or_none(x: float) -> float | None:
+    """JSON has no NaN: None where the planner reports none."""
+    return x if math.isfinite(x) else None
 
 
 def run(args: argparse.Namespace) -> dict:
     sc = load_scenario(args.scenario)
-    p = plan_scenario(sc)
+    p = plan_scenario(sc, getattr(args, "plane_change", "cheapest"))
     r = p.residuals
+    t = p.transfer
     return {
         "scenario": sc.source,
         "mode": p.mode,
+        "sequence": "hybrid" if t.hybrid else "nodes",
         "window_s": p.window_s,
         "burns": [
             {
@@ -53,15 +64,27 @@ def run(args: argparse.Namespace) -> dict:
                 "t_end_s": m.t_end_s,
                 "burn_time_s": m.burn_time_s,
                 "dv_mps": m.dv_mps,
+                "phase_rad": m.phase_rad,
+                "raan_jump_rad": m.raan_jump_rad,
                 "waypoint": qns_dict(m.waypoint),
             }
             for m in p.maneuvers
         ],
         "total_dv_mps": p.total_dv_mps,
-        # None when no phasing orbit stays above the minimum perigee (JSON has no NaN).
-        "baseline_dv_mps": (p.baseline.total_dv_mps
-                            if math.isfinite(p.baseline.total_dv_mps) else None),
-        "transfer": {"a_m": p.transfer.a_m, "i_rad": p.transfer.i_rad, "k": p.transfer.k},
+        # None when no phasing orbit stays above the minimum perigee.
+        "baseline_dv_mps": _finite_or_none(p.baseline.total_dv_mps),
+        "transfer": {
+            "a_m": t.a_m,
+            "i_rad": t.i_rad,
+            "k": t.k,
+            "hybrid": t.hybrid,
+            "split_raan_rad": t.split_raan_rad,
+        },
+        # Closed-form eq. 8 estimates that chose the sequence (None: no feasible candidate).
+        "estimates": {
+            "nodes_dv_mps": _finite_or_none(t.pure_estimate_mps),
+            "hybrid_dv_mps": _finite_or_none(t.hybrid_estimate_mps),
+        },
         "residuals": {
             "raan_rad": r.raan_rad,
             "u_rad": r.u_rad,
@@ -73,20 +96,32 @@ def run(args: argparse.Namespace) -> dict:
     }
 
 
+def _mps(x: float | None) -> str:
+    return f"{x:.3f} m/s" if x is not None else "n/a"
+
+
 def render(out: dict) -> str:
     tr = out["transfer"]
     base = out["baseline_dv_mps"]
-    base_text = f"{base:.3f} m/s" if base is not None else "n/a"
+    est = out["estimates"]
+    if tr["hybrid"]:
+        sequence = (f"hybrid: M2/M4 off the nodes take {rad_to_deg(tr['split_raan_rad']):.4f} deg "
+                    "of the RAAN gap, drift the rest")
+    else:
+        sequence = "the paper's: M2/M4 at the nodes, RAAN by drift alone"
     lines = [
         f"J2 plan ({out['mode']} burns, window {out['window_s'] / DAY_S:.2f} days): "
-        f"total dv {out['total_dv_mps']:.3f} m/s; direct baseline {base_text}",
+        f"total dv {out['total_dv_mps']:.3f} m/s; direct baseline {_mps(base)}",
+        f"  sequence {sequence} (closed-form estimates: nodes {_mps(est['nodes_dv_mps'])}, "
+        f"hybrid {_mps(est['hybrid_dv_mps'])})",
         f"  transfer orbit: mean altitude {(tr['a_m'] - constants.R_EARTH) / KM:.3f} km, "
         f"i {rad_to_deg(tr['i_rad']):.5f} deg, k = {tr['k']} revolutions",
-        "  manoeuvre   arcs   start [d]    end [d]   burn [s]   dv [m/s]",
+        "  manoeuvre   arcs   start [d]    end [d]   burn [s]   dv [m/s]  u mod 180 [deg]",
     ]
     for m in out["maneuvers"]:
         lines.append(f"  {m['name']:<10} {m['n_arcs']:5d} {m['t_start_s'] / DAY_S:10.4f} "
-                     f"{m['t_end_s'] / DAY_S:10.4f} {m['burn_time_s']:10.1f} {m['dv_mps']:10.4f}")
+                     f"{m['t_end_s'] / DAY_S:10.4f} {m['burn_time_s']:10.1f} {m['dv_mps']:10.4f}"
+                     f" {rad_to_deg(m['phase_rad']):8.2f}")
     res = out["residuals"]
     lines.append(f"  model residuals at the window end: RAAN {res['raan_rad']:.2e} rad, "
                  f"u {res['u_rad']:.2e} rad, a {res['a_m']:.2e} m "

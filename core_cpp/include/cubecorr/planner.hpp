@@ -11,6 +11,16 @@
 //   M4  i_t -> i_f  normal, at the nodes, the last arc ending before tau
 // the spacecraft's mean RAAN and mean argument of latitude equal the target's at tau.
 //
+// Hybrid sequence (a departure from the paper, docs/planner.md "Hybrid plane change"). Drift
+// costs ~2 v / (tau dRAAN_dot/di) per rad of RAAN, a direct plane change v sin i: below ~17 days
+// (default orbit) drift alone is dearer than the direct baseline. The hybrid keeps the four
+// burns and their targets (M2 still ends at i_t, M4 at i_f) but centres the M2 and M4 arcs on
+// u = +-psi (mod pi) instead of the nodes, so that each also turns the node by a share of the
+// RAAN gap; drift closes the rest. The split minimises the eq. 8 dv of a linearised model
+// (convex in the direct share; both normal burns get the same psi, which is optimal because a
+// sum of plane rotations is cheapest when they are parallel). The planner flies whichever of
+// the pure (psi = 0) and the hybrid sequence has the lower closed-form dv.
+//
 // Model ("the plan's own secular model"): first-order Kozai secular rates (j2_secular.hpp)
 // between burn arcs; each arc acts at its centre as a jump of the mean elements obtained by
 // integrating the Gauss variational equations (gve.hpp) over the arc on the osculating orbit
@@ -55,6 +65,10 @@ inline constexpr int kPlanGuessIter = 6;             // fixed-point sweeps of eq
 inline constexpr int kPlanEnergyIter = 8;            // Newton on a(E); quadratic, 3 suffice
 inline constexpr int kPlanWindowDoublings = 12;      // shortest-window search: up to 4096 tau
 inline constexpr int kPlanWindowBisections = 40;     // then bisection to < 1e-9 relative
+inline constexpr int kPlanSplitIter = 30;            // golden section on the RAAN split
+// [rad] Largest hybrid arc phase psi: an inclination burn at psi costs 1/cos(psi) of its di
+// (5.8 at 80 deg), and the optimum is below 80 deg for windows above ~1.3 days (docs).
+inline constexpr double kPlanMaxSplitPhase = 80.0 * kPi / 180.0;
 // [rad] RAAN and u residual of the inner model (or 8 ulp of the unwrapped goal angle when that is
 // larger: ~1.5e-11 rad for u after 90 days).
 inline constexpr double kPlanNewtonTol = 1e-12;
@@ -70,6 +84,12 @@ enum class ThrustMode : std::uint8_t {
 };
 
 enum class ArcAxis : std::uint8_t { kTransverse = 0, kNormal = 1 };
+
+// Where the inclination burns M2 and M4 may go.
+enum class PlaneChange : std::uint8_t {
+  kCheapest = 0,   // the pure sequence or the hybrid, whichever the closed form finds cheaper
+  kNodes = 1,      // the paper's pure sequence: M2 and M4 at the nodes, RAAN by drift alone
+};
 
 struct PlannerConfig {
   double mass_kg{12.0};     // spacecraft wet mass at the epoch [kg]
@@ -89,6 +109,7 @@ struct PlannerConfig {
   // Zonal degree (2..6) of the potential in the energy that defines the drift-consistent a.
   // 6 matches the J2-J6 truth model (EGM2008, constants.hpp).
   int energy_degree{6};
+  PlaneChange plane_change{PlaneChange::kCheapest};
 };
 
 struct PlanRequest {
@@ -123,6 +144,12 @@ struct ManeuverSummary {
   double burn_time_s{0.0};     // sum of the arc durations [s]
   double dv_mps{0.0};          // sum of |dv| over the arcs [m/s] (its eq. 8 term)
   MeanElements waypoint{};     // after the last arc, at t_end_s
+  // Mean u of the arc centres modulo pi [rad]: pi/2 for tangential pairs; for M2 and M4 0 (the
+  // nodes) in the pure sequence, +-psi in the hybrid one.
+  double phase_rad{0.0};
+  // RAAN the manoeuvre's arcs change directly in the plan's model (sum of their jumps) [rad];
+  // ~0 for node burns, the manoeuvre's share of the RAAN gap in the hybrid sequence.
+  double raan_jump_rad{0.0};
 };
 
 struct TransferOrbit {
@@ -133,6 +160,10 @@ struct TransferOrbit {
   double u_rate_radps{0.0};    // Kozai mean-u rate on the coast [rad/s]
   double guess_a_m{0.0};       // the closed-form initial guess (eqs. 5-7 corrected) [m]
   double guess_i_rad{0.0};     // [rad]
+  bool hybrid{false};          // M2/M4 off the nodes, taking a share of the RAAN gap
+  double split_raan_rad{0.0};  // that share as the closed form planned it [rad] (0 if pure)
+  double pure_estimate_mps{0.0};    // closed-form eq. 8 dv of the best pure candidate [m/s]
+  double hybrid_estimate_mps{0.0};  // and of the best hybrid one (NaN where none is feasible)
 };
 
 // Final-state errors of the plan's own model at tau (spacecraft minus target slot).
