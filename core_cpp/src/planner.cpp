@@ -316,18 +316,17 @@ namespace {
 //  - Normal finite arc: every row is (r/h) x {sin u, cos u} x slowly varying factors, whose mean
 //    over the arc is the centre value times sinc(u_dot D / 2): one node at the centre.
 //  - Impulse: the centre value.
-Status eval_coeffs(const State& c, const BurnArc& arc, const bool impulsive,
+// r: the Kozai rates of c (of its a, e, i, which the coast to the arc centre does not change;
+// the caller evaluated them once after the previous arc).
+Status eval_coeffs(const State& c, const J2Rates& r, const BurnArc& arc, const bool impulsive,
                    Planner::ArcCoeffs* co) {
-  J2Rates r{};
-  Status st = rates_of(c, &r);
-  if (!ok(st)) return st;
+  Status st = Status::kOk;
   NodeTerms nt[2];
   int n_nodes = 1;
   if (!impulsive && arc.axis == ArcAxis::kTransverse && arc.quad_half_s > 0.0) {
     for (int k = 0; k < 2; ++k) {
       State x = c;
-      st = coast(&x, c.t + (k == 0 ? -1.0 : 1.0) * kGl2 * arc.quad_half_s);
-      if (!ok(st)) return st;
+      coast_with(&x, c.t + (k == 0 ? -1.0 : 1.0) * kGl2 * arc.quad_half_s, r);
       st = node_terms(x, &nt[k]);
       if (!ok(st)) return st;
     }
@@ -408,23 +407,26 @@ Status propagate_plan(const Plan& plan, const double t_s, MeanElements* const ou
   s.u = plan.initial_drift.u;
   s.energy = plan.initial_energy_jpkg;
   const bool impulsive = plan.mode == ThrustMode::kImpulsive;
-  Status st = Status::kOk;
+  // The rates are evaluated once per jump, as in the planner's simulate().
+  J2Rates r{};
+  Status st = rates_of(s, &r);
+  if (!ok(st)) return st;
   for (int k = 0; k < plan.n_arcs; ++k) {
     const BurnArc& arc = plan.arcs[static_cast<std::size_t>(k)];
     if (arc.t_center_s > t_s) break;
-    st = coast(&s, arc.t_center_s);
-    if (!ok(st)) return st;
+    coast_with(&s, arc.t_center_s, r);
     Planner::ArcCoeffs co;
-    st = eval_coeffs(s, arc, impulsive, &co);
+    st = eval_coeffs(s, r, arc, impulsive, &co);
     if (!ok(st)) return st;
     Vec6 dx;
     double de = 0.0;
     jump_of(co, arc.axis, impulsive, arc.dv_rtn_mps, arc.duration_s, &dx, &de);
     st = apply_jump(&s, dx, de);
     if (!ok(st)) return st;
+    st = rates_of(s, &r);
+    if (!ok(st)) return st;
   }
-  st = coast(&s, t_s);
-  if (!ok(st)) return st;
+  coast_with(&s, t_s, r);
   *out = to_mean(s);
   return Status::kOk;
 }
@@ -469,6 +471,12 @@ struct Context {
   double u_da{0.0};
   double u_da_j2{0.0};  // the J2 part of u_da (eq. 7; the Keplerian -3/2 n / a is eq. 6)
   double u_di{0.0};
+  // Constants of linear_cost: sin and cos of i_f, the circular speed v_f [m/s], and the
+  // determinant of the partials' matrix [rad^2 / (s^2 m)] (tau-independent).
+  double sin_f{0.0};
+  double cos_f{0.0};
+  double v_f{0.0};
+  double lin_det{0.0};
 };
 
 double accel_of(const Context& cx, const double mass) { return cx.cfg->thrust_n / mass; }
@@ -498,8 +506,8 @@ void split_phases(const double split, const double sin_i, const double di2, cons
 }
 
 // The closed-form transfer orbit of one revolution candidate: eq. 5 (corrected) for i_t with
-// the exact Kozai node rate, eq. 6-7 (corrected) for a_t, swept kPlanGuessIter times because
-// they are coupled (n_t, p_t in eq. 5; i_t in eq. 7). `split`: the RAAN the inclination burns
+// the exact Kozai node rate, eq. 6-7 (corrected) for a_t, swept up to kPlanGuessIter times
+// (until a_t moves by less than kPlanGuessTolA) because they are coupled (n_t, p_t in eq. 5; i_t in eq. 7). `split`: the RAAN the inclination burns
 // change directly (hybrid sequence; 0 for the paper's), so drift must close d_raan - split,
 // and the phase gap grows by cos(i) split (u is counted from the node: du = -cos i dRAAN, the
 // u row of gve.hpp).
@@ -548,7 +556,10 @@ Candidate closed_form(const Context& cx, const int j, const double split) {
       c.status = Status::kPlanPerigeeTooLow;
       return c;
     }
+    const double a_prev = a_t;
     a_t = f.a * std::pow(ratio, -2.0 / 3.0);
+    // The sweeps contract ~1e-3-fold (i_t's pull on eq. 7 is O(J2) of a's): 3 or 4 reach it.
+    if (std::fabs(a_t - a_prev) < kPlanGuessTolA) break;
   }
   c.a_t = a_t;
   c.i_t = i_t;
@@ -579,16 +590,17 @@ Candidate closed_form(const Context& cx, const int j, const double split) {
 // split: a sum of |affine| terms and the norm of an affine-convex pair.
 double linear_cost(const Context& cx, const double du, const double split) {
   const State& f = cx.f0;
-  const double tau = cx.tau;
-  const double r0 = (cx.d_raan - split) / tau;
-  const double r1 = (du + std::cos(f.i) * split) / tau;
-  const double det = cx.raan_da * cx.u_di - cx.raan_di * cx.u_da;
-  const double da = (cx.u_di * r0 - cx.raan_di * r1) / det;
-  const double di = (cx.raan_da * r1 - cx.u_da * r0) / det;
+  const double r0 = cx.d_raan - split;
+  const double r1 = du + cx.cos_f * split;
+  const double det_tau = cx.lin_det * cx.tau;  // cx.tau changes in the shortest-window search
+  const double da = (cx.u_di * r0 - cx.raan_di * r1) / det_tau;
+  const double di = (cx.raan_da * r1 - cx.u_da * r0) / det_tau;
   const double a_t = f.a + da, i_t = f.i + di;
-  const double v = std::sqrt(kMuEarth / f.a);
-  return v * ((std::fabs(a_t - cx.s0.a) + std::fabs(da)) / (2.0 * f.a) +
-              std::hypot(std::fabs(i_t - cx.s0.i) + std::fabs(di), std::sin(f.i) * split));
+  // Plane rotations of ~1e-2 rad: the plain root neither overflows nor underflows.
+  const double rot_i = std::fabs(i_t - cx.s0.i) + std::fabs(di);
+  const double rot_raan = cx.sin_f * split;
+  return cx.v_f * ((std::fabs(a_t - cx.s0.a) + std::fabs(da)) / (2.0 * f.a) +
+                   std::sqrt(rot_i * rot_i + rot_raan * rot_raan));
 }
 
 // The direct RAAN share that minimises linear_cost for phase gap du: golden section
@@ -876,19 +888,20 @@ Status simulate(const Context& cx, const double a_t, const double i_t, const Goa
   double prev_end = cx.cfg->start_delay_s - gap_s;
   double pair_energy = 0.0;  // energy the current pair must reach [J/kg]
   const double ve = cx.cfg->isp_s * kG0;  // effective exhaust speed [m/s]
-  Status st = Status::kOk;
   if (full) {
     for (ManeuverSummary& man : plan->maneuvers) man.raan_jump_rad = 0.0;
   }
+  // Kozai rates of the current a, e, i: evaluated once after each jump, and used for the coast
+  // to the next arc, its quadrature nodes and the waypoint.
+  J2Rates r{};
+  Status st = rates_of(s, &r);
+  if (!ok(st)) return st;
   for (int k = 0; k < plan->n_arcs; ++k) {
     BurnArc& arc = plan->arcs[static_cast<std::size_t>(k)];
     Planner::ArcCoeffs& c = co[k];
     const ManeuverSummary& man = plan->maneuvers[static_cast<std::size_t>(arc.maneuver)];
     const int remaining = man.first_arc + man.n_arcs - k;
     // Time of the arc centre: where the secular motion reaches the anchor.
-    J2Rates r{};
-    st = rates_of(s, &r);
-    if (!ok(st)) return st;
     if (!(arc.u_anchor_rad > s.u)) return Status::kPlanWindowTooShort;
     coast_with(&s, s.t + (arc.u_anchor_rad - s.u) / r.u_dot, r);
     const double f = accel_of(cx, s.mass);
@@ -901,7 +914,7 @@ Status simulate(const Context& cx, const double a_t, const double i_t, const Goa
         : ((arc.maneuver == 1 ? tg.i_t : tg.i_f) - s.i) / remaining;
     Planner::ArcCoeffs cc;
     if (full) {
-      st = eval_coeffs(s, arc, cx.impulsive, &c);
+      st = eval_coeffs(s, r, arc, cx.impulsive, &c);
       if (!ok(st)) return st;
       cc = c;
     } else {
@@ -946,17 +959,17 @@ Status simulate(const Context& cx, const double a_t, const double i_t, const Goa
     }
     st = apply_jump(&s, dx, de);
     if (!ok(st)) return st;
+    st = rates_of(s, &r);
+    if (!ok(st)) return st;
     s.mass *= std::exp(-dv.norm() / ve);  // rocket equation (Tsiolkovsky)
     if (full) {
       State w = s;
-      st = coast(&w, t_start + duration);
-      if (!ok(st)) return st;
+      coast_with(&w, t_start + duration, r);
       arc.waypoint = to_mean(w);
     }
   }
   if (check && prev_end > cx.tau - cx.cfg->end_margin_s) return Status::kPlanWindowTooShort;
-  st = coast(&s, cx.tau);
-  if (!ok(st)) return st;
+  coast_with(&s, cx.tau, r);
   res[0] = s.raan - goal.raan_end;
   res[1] = s.u - goal.u_end;
   if (final_state != nullptr) *final_state = s;
@@ -1033,41 +1046,66 @@ struct Choice {
   }
 };
 
+constexpr int kRevCandidates = 2 * kPlanRevSearch + 1;
+
+// The cheapest feasible closed-form candidate of one sequence (the splits: 0 for the pure one).
+// The candidates are evaluated in increasing linear_cost `lin` (NaN: skip), and the screening
+// stops at the first one whose linear cost exceeds the best closed-form estimate found by
+// kPlanScreenMargin: the linear model is within 5 % of the closed form (measured on the default
+// scenario, 7-60 days, all j), so no skipped candidate could have been cheaper. Without a
+// feasible candidate all are evaluated; status[] holds each evaluated one's status.
+void screen(const Context& cx, const int j0, const double lin[kRevCandidates],
+            const double split[kRevCandidates], Candidate* best, bool* found,
+            Status status[kRevCandidates]) {
+  bool done[kRevCandidates] = {};
+  for (int n = 0; n < kRevCandidates; ++n) {
+    int pick = -1;
+    for (int k = 0; k < kRevCandidates; ++k) {
+      if (!done[k] && std::isfinite(lin[k]) && (pick < 0 || lin[k] < lin[pick])) pick = k;
+    }
+    if (pick < 0) break;
+    if (*found && lin[pick] > best->dv_estimate * (1.0 + kPlanScreenMargin)) break;
+    done[pick] = true;
+    Candidate c = closed_form(cx, j0 + pick - kPlanRevSearch, split[pick]);
+    Layout lay;
+    if (ok(c.status)) c.status = layout_for(cx, c, &lay);
+    status[pick] = c.status;
+    if (ok(c.status) && (!*found || c.dv_estimate < best->dv_estimate)) {
+      *best = c;
+      *found = true;
+    }
+  }
+}
+
 // Closed-form stage over the revolution choices j: the pure sequence (split 0) and, with
 // PlaneChange::kCheapest, the hybrid with best_split's share for the same j. A candidate is
 // feasible when its closed form and layout are. pure_status is the status of the pure
-// candidate nearest the smallest phase gap: the paper's sequence names the cause of an
-// infeasible request.
+// candidate of the smallest phase gap (j0) when no pure candidate is feasible: the paper's
+// sequence names the cause of an infeasible request.
 Status best_candidates(const Context& cx, Choice* ch) {
   *ch = Choice{};
   // j0: the candidate whose phase gap u_f - u_0 + 2 pi j lies in (-pi, pi].
   const double gap = cx.f0.u - cx.s0.u;
   const int j0 = -static_cast<int>(std::round(gap / kTwoPi));
   const bool try_hybrid = cx.cfg->plane_change == PlaneChange::kCheapest;
-  Status first_fail = Status::kOk;
-  for (int dj = -kPlanRevSearch; dj <= kPlanRevSearch; ++dj) {
-    const int j = j0 + dj;
-    Candidate c = closed_form(cx, j, 0.0);
-    Layout lay;
-    if (ok(c.status)) c.status = layout_for(cx, c, &lay);
-    if (!ok(c.status)) {
-      if (dj == 0 || ok(first_fail)) first_fail = c.status;
-    } else if (!ch->has_pure || c.dv_estimate < ch->pure.dv_estimate) {
-      ch->pure = c;
-      ch->has_pure = true;
-    }
-    if (!try_hybrid) continue;
-    const double split = best_split(cx, gap + kTwoPi * j);
-    if (split == 0.0) continue;
-    Candidate h = closed_form(cx, j, split);
-    if (ok(h.status)) h.status = layout_for(cx, h, &lay);
-    if (ok(h.status) && (!ch->has_hybrid || h.dv_estimate < ch->hybrid.dv_estimate)) {
-      ch->hybrid = h;
-      ch->has_hybrid = true;
-    }
+  double lin_pure[kRevCandidates], lin_hybrid[kRevCandidates];
+  double zero[kRevCandidates], split[kRevCandidates];
+  for (int k = 0; k < kRevCandidates; ++k) {
+    const double du = gap + kTwoPi * (j0 + k - kPlanRevSearch);
+    zero[k] = 0.0;
+    lin_pure[k] = linear_cost(cx, du, 0.0);
+    split[k] = try_hybrid ? best_split(cx, du) : 0.0;
+    lin_hybrid[k] = split[k] != 0.0 ? linear_cost(cx, du, split[k]) : kNaN;
   }
-  ch->pure_status = ch->has_pure ? Status::kOk : first_fail;
-  return ch->has_pure || ch->has_hybrid ? Status::kOk : first_fail;
+  Status status[kRevCandidates];
+  for (Status& st : status) st = Status::kOk;
+  screen(cx, j0, lin_pure, zero, &ch->pure, &ch->has_pure, status);
+  ch->pure_status = ch->has_pure ? Status::kOk : status[kPlanRevSearch];
+  if (try_hybrid) {
+    Status hybrid_status[kRevCandidates];
+    screen(cx, j0, lin_hybrid, split, &ch->hybrid, &ch->has_hybrid, hybrid_status);
+  }
+  return ch->has_pure || ch->has_hybrid ? Status::kOk : ch->pure_status;
 }
 
 // The candidate the closed-form stage would fly.
@@ -1143,6 +1181,10 @@ Status prepare(const PlanRequest& req, const PlannerConfig& cfg, Context* cx, Pr
   cx->u_di = 0.75 * n_f * kf * (-6.0 * eta_f - 10.0) * sf * cf;
   cx->raan_da = -3.5 * cx->rates_f.raan_dot / f.a;
   cx->raan_di = 1.5 * cx->rates_f.mean_motion * kf * sf;
+  cx->sin_f = sf;
+  cx->cos_f = cf;
+  cx->v_f = std::sqrt(kMuEarth / f.a);
+  cx->lin_det = cx->raan_da * cx->u_di - cx->raan_di * cx->u_da;
   return Status::kOk;
 }
 
@@ -1200,10 +1242,12 @@ Status baseline(const Context& cx, BaselinePlan* out) {
         good = false;
         break;
       }
-      // d(u_dot)/da ~ -3/2 u_dot / a (Keplerian part dominates).
+      // d(u_dot)/da ~ -3/2 u_dot / a (Keplerian part dominates; the J2 part's 7/2 makes the
+      // iteration contract ~1e-3-fold, so 3-4 steps reach the micrometre).
       const double step = (r.u_dot - udot_req) / (-1.5 * r.u_dot / a);
       a -= step;
       if (!(a > kREarth)) good = false;
+      if (std::fabs(step) < kPlanGuessTolA * 1e-3) break;
     }
     if (!good || a * (1.0 - e0) - kREarth < cx.cfg->min_perigee_altitude_m) continue;
     const double e_ph = energy_from_drift_a(a, e0, f.i);

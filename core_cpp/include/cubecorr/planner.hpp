@@ -61,11 +61,15 @@ inline constexpr int kPlanMaxNewtonIter = 20;        // Newton on (a_t, i_t); 3-
 inline constexpr int kPlanMaxPasses = 4;             // arc-coefficient refresh passes; 2 typical
 inline constexpr int kPlanMaxScheduleTries = 3;      // re-anchoring of the arcs after a solve
 inline constexpr int kPlanRevSearch = 4;             // revolution candidates j0 - 4 .. j0 + 4
-inline constexpr int kPlanGuessIter = 6;             // fixed-point sweeps of eqs. 5-7
+inline constexpr int kPlanGuessIter = 6;             // fixed-point sweeps of eqs. 5-7 (at most)
+inline constexpr double kPlanGuessTolA = 1e-3;       // [m] they stop when a_t moves less
 inline constexpr int kPlanEnergyIter = 8;            // Newton on a(E); quadratic, 3 suffice
 inline constexpr int kPlanWindowDoublings = 12;      // shortest-window search: up to 4096 tau
 inline constexpr int kPlanWindowBisections = 40;     // then bisection to < 1e-9 relative
 inline constexpr int kPlanSplitIter = 30;            // golden section on the RAAN split
+// Closed-form candidates are screened in the order of a linearised dv; one whose linear dv
+// exceeds the best closed-form dv by this fraction is not evaluated (docs/planner.md).
+inline constexpr double kPlanScreenMargin = 0.10;
 // [rad] Largest hybrid arc phase psi: an inclination burn at psi costs 1/cos(psi) of its di
 // (5.8 at 80 deg), and the optimum is below 80 deg for windows above ~1.3 days (docs).
 inline constexpr double kPlanMaxSplitPhase = 80.0 * kPi / 180.0;
