@@ -347,6 +347,7 @@ Status eval_coeffs(const State& c, const J2Rates& r, const BurnArc& arc, const b
   co->vt = vt;
   co->vt_e = vt_e;
   co->a_ref = c.a;
+  co->i_ref = c.i;
   co->dex = col(1);
   co->dey = col(2);
   co->du = col(5);
@@ -848,21 +849,40 @@ Status size_pair(const Planner::ArcCoeffs& c1, const double want, const double a
 
 // Inner model: carry the coefficients to the mean a the trajectory now has at the arc (Newton
 // moves a by metres to kilometres): speeds scale as a^-1/2, the per-dv rates (r/h ~ 1/v) as
-// a^1/2, the mean motion as a^-3/2 (vis-viva, Kepler's third law).
-Planner::ArcCoeffs scaled(const Planner::ArcCoeffs& c, const double a) {
+// a^1/2, the mean motion as a^-3/2 (vis-viva, Kepler's third law). Normal arcs also to its
+// inclination i: the RAAN row of the N column is r sin u / (h sin i), the e-vector and u rows
+// are proportional to r sin u cot i / h (gve.cpp). Off the nodes (hybrid) the u jump is
+// -cos i dRAAN, and without this scaling a 1e-5 rad change of i_t left a 1e-7 rad defect
+// between the inner and the full model (a second pass) for 1 deg of RAAN in 30 days.
+Planner::ArcCoeffs scaled(const Planner::ArcCoeffs& c, const double a, const double i,
+                          const ArcAxis axis) {
   if (!(c.a_ref > 0.0)) return c;
   const double q = std::sqrt(a / c.a_ref);
   Planner::ArcCoeffs o = c;
+  if (axis == ArcAxis::kNormal && c.i_ref > 0.0 && i != c.i_ref) {
+    const double s_ref = std::sin(c.i_ref), s_now = std::sin(i);
+    const double c_ref = std::cos(c.i_ref);
+    o.draan = c.draan * (s_ref / s_now);
+    // At i = 90 deg exactly the cot i rows vanish and carry no ratio; the full model's next
+    // pass then absorbs their (tiny) change.
+    if (std::fabs(c_ref) > 1e-9) {
+      const double q_cot = (std::cos(i) * s_ref) / (s_now * c_ref);
+      o.dex = c.dex * q_cot;
+      o.dey = c.dey * q_cot;
+      o.du = c.du * q_cot;
+    }
+  }
+  o.dex *= q;
+  o.dey *= q;
+  o.du *= q;
+  o.draan *= q;
+  o.i_ref = i;
   o.vt = c.vt / q;
   o.vt_e = c.vt_e / q;
   o.rate = c.rate / (q * q * q);
-  o.dex = c.dex * q;
-  o.dey = c.dey * q;
-  o.du = c.du * q;
   o.t_dex = c.t_dex * q;
   o.t_dey = c.t_dey * q;
   o.t_du = c.t_du * q;
-  o.draan = c.draan * q;
   o.primary = c.primary * q;
   o.a_ref = a;
   return o;
@@ -918,7 +938,7 @@ Status simulate(const Context& cx, const double a_t, const double i_t, const Goa
       if (!ok(st)) return st;
       cc = c;
     } else {
-      cc = scaled(c, s.a);
+      cc = scaled(c, s.a, s.i, arc.axis);
       if (tangential) cc.primary = cc.vt;  // a speed for T arcs, not a per-dv rate
     }
     Vec3 dv = Vec3::Zero();

@@ -272,6 +272,7 @@ class Planner {
     double t_dey{0.0};     //   (cos delta - 1) v_t component
     double t_du{0.0};
     double a_ref{0.0};     // mean a at which the coefficients were evaluated [m]
+    double i_ref{0.0};     // and mean i [rad]
   };
 
  private:
