@@ -508,10 +508,10 @@ void split_phases(const double split, const double sin_i, const double di2, cons
 
 // The closed-form transfer orbit of one revolution candidate: eq. 5 (corrected) for i_t with
 // the exact Kozai node rate, eq. 6-7 (corrected) for a_t, swept up to kPlanGuessIter times
-// (until a_t moves by less than kPlanGuessTolA) because they are coupled (n_t, p_t in eq. 5; i_t in eq. 7). `split`: the RAAN the inclination burns
-// change directly (hybrid sequence; 0 for the paper's), so drift must close d_raan - split,
-// and the phase gap grows by cos(i) split (u is counted from the node: du = -cos i dRAAN, the
-// u row of gve.hpp).
+// (until a_t moves by less than kPlanGuessTolA) because they are coupled (n_t, p_t in eq. 5;
+// i_t in eq. 7). `split`: the RAAN the inclination burns change directly (hybrid sequence; 0
+// for the paper's), so drift must close d_raan - split, and the phase gap grows by
+// cos(i) split (u is counted from the node: du = -cos i dRAAN, the u row of gve.hpp).
 Candidate closed_form(const Context& cx, const int j, const double split) {
   Candidate c;
   c.j = j;
@@ -755,26 +755,6 @@ Status build_schedule(const Context& cx, const Candidate& cand, Plan* plan) {
   }
   plan->n_arcs = n;
   return Status::kOk;
-}
-
-// Initial (analytic, circular-orbit) coefficients of every arc, before any quadrature.
-void init_coeffs(const Context& cx, const Plan& plan, Planner::ArcCoeffs* co) {
-  const double v = std::sqrt(kMuEarth / cx.f0.a);
-  for (int k = 0; k < plan.n_arcs; ++k) {
-    const BurnArc& arc = plan.arcs[static_cast<std::size_t>(k)];
-    Planner::ArcCoeffs c;
-    c.vt = v;
-    c.rate = cx.rates_f.u_dot;
-    c.a_ref = cx.f0.a;
-    if (arc.axis == ArcAxis::kTransverse) {
-      c.primary = v;
-    } else {
-      // di/dv = r cos u / h = cos u / v, dRAAN/dv = r sin u / (h sin i) (gve.hpp).
-      c.primary = std::cos(arc.u_anchor_rad) / v;
-      c.draan = std::sin(arc.u_anchor_rad) / (v * std::sin(cx.f0.i));
-    }
-    co[k] = c;
-  }
 }
 
 // dv and duration of one arc for the change `want` (energy [J/kg] for a tangential arc,
@@ -1360,8 +1340,7 @@ Status solve_candidate(const Context& cx, const Candidate& cand, Planner::ArcCoe
   bool converged = false;
   for (int attempt = 0; attempt < kPlanMaxScheduleTries && !converged; ++attempt) {
     // Seed the inner model's coefficients with one full evaluation at the current transfer
-    // orbit (its residual is not used); circular-orbit values only size that evaluation.
-    init_coeffs(cx, *out, coeffs);
+    // orbit (its residual is not used; it evaluates every arc's coefficients before use).
     double r_seed[2];
     st = simulate(cx, a_t, i_t, goal, true, out, coeffs, r_seed, nullptr);
     if (!ok(st)) break;
