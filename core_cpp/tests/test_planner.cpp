@@ -421,6 +421,30 @@ TEST_CASE("planner: iterations stay within their compile-time bounds over a swee
   CHECK(max_newton <= 12);
 }
 
+TEST_CASE("planner: other inclinations plan and close (hybrid, exactly polar included)") {
+  // 600 -> 603 km, 0.3 deg of RAAN, 45 deg of phase in 20 days. At i = 90 deg the cot i rows
+  // of the normal arcs vanish (the inner model's inclination scaling is skipped there).
+  REQUIRE(g_planner.init(config(ThrustMode::kFinite)) == Status::kOk);
+  for (const double i_deg : {28.5, 51.6, 90.0, 120.0}) {
+    PlanRequest r;
+    r.initial = mean(600.0, i_deg, 10.0, 0.0);
+    r.target = mean(603.0, i_deg + 0.01, 10.3, 45.0);
+    r.window_s = 20.0 * kDay;
+    REQUIRE(g_planner.plan(r, &g_plan) == Status::kOk);
+    MeanElements sc, tgt;
+    REQUIRE(propagate_plan(g_plan, r.window_s, &sc) == Status::kOk);
+    REQUIRE(j2_secular_propagate(g_plan.target_drift, r.window_s, &tgt) == Status::kOk);
+    MESSAGE("i " << i_deg << " deg: dv " << g_plan.total_dv_mps << " m/s (baseline "
+                 << g_plan.baseline.total_dv_mps << "), hybrid " << g_plan.transfer.hybrid
+                 << ", passes " << g_plan.residuals.passes);
+    CHECK(g_plan.transfer.hybrid);
+    CHECK(std::isfinite(g_plan.total_dv_mps));
+    CHECK(std::fabs(wrap_pi(sc.raan - tgt.raan)) < 1e-6);
+    CHECK(std::fabs(wrap_pi(sc.u - tgt.u)) < 1e-6);
+    CHECK(std::fabs(sc.i - tgt.i) < 1e-9);
+  }
+}
+
 TEST_CASE("planner: drift-consistent semi-major axis") {
   const MeanElements m = mean(750.0, 98.4, 30.0, 60.0);
   MeanElements d;
