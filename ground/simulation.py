@@ -75,6 +75,8 @@ class SimulationSettings:
     trim_end_margin_s: float = 600.0
     #: feedback: the latest trim opportunity its least-squares horizon uses [s]
     trim_horizon_s: float = 21600.0
+    #: feedback: > 0 replaces the hard horizon by exp(tau / trim_weight_time_s) trim costs [s]
+    trim_weight_time_s: float = 0.0
     #: The run ends with status "reentry" when the truth's altitude above the equatorial
     #: radius falls below this [m] (100 km: the Karman line, where a CubeSat re-enters).
     altitude_floor_m: float = 100e3
@@ -87,7 +89,7 @@ class SimulationSettings:
                 raise InputError(f"simulation.{name} must be finite and > 0 (got {value!r})")
         for name in ("bias_prior_sigma_rad", "drag_prior_sigma", "decision_lead_s",
                      "min_replan_window_s", "min_replan_interval_s", "trim_reserve_s",
-                     "trim_end_margin_s", "altitude_floor_m"):
+                     "trim_end_margin_s", "altitude_floor_m", "trim_weight_time_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise InputError(f"simulation.{name} must be finite and >= 0 (got {value!r})")
@@ -169,6 +171,7 @@ def make_corrector(name: str, settings: SimulationSettings) -> _core.Corrector:
         cfg = _core.FeedbackConfig()
         cfg.replan_threshold_m = settings.replan_threshold_m
         cfg.trim_horizon_s = settings.trim_horizon_s
+        cfg.trim_weight_time_s = settings.trim_weight_time_s
         return _core.FeedbackCorrector(cfg)
     if name in LATER_CONTROLLERS:
         raise InputError(f"controller {name!r} is not built yet (this increment flies "

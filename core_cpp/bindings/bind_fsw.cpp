@@ -35,7 +35,8 @@ void bind_fsw(py::module_& m) {
       .def_readwrite("deadband_m", &FeedbackConfig::deadband_m)
       .def_readwrite("trim_damping", &FeedbackConfig::trim_damping)
       .def_readwrite("trim_max_dv_mps", &FeedbackConfig::trim_max_dv_mps)
-      .def_readwrite("trim_horizon_s", &FeedbackConfig::trim_horizon_s);
+      .def_readwrite("trim_horizon_s", &FeedbackConfig::trim_horizon_s)
+      .def_readwrite("trim_weight_time_s", &FeedbackConfig::trim_weight_time_s);
 
   py::class_<Corrector>(m, "Corrector", "Low-level corrector interface (decide at each epoch)")
       .def_property_readonly("name", &Corrector::name);

@@ -79,7 +79,8 @@ Status FeedbackCorrector::init(const FeedbackConfig& cfg) noexcept {
                     std::isfinite(cfg.deadband_m) && cfg.deadband_m >= 0.0 &&
                     std::isfinite(cfg.trim_damping) && cfg.trim_damping >= 0.0 &&
                     std::isfinite(cfg.trim_max_dv_mps) && cfg.trim_max_dv_mps > 0.0 &&
-                    !std::isnan(cfg.trim_horizon_s) && cfg.trim_horizon_s > 0.0;
+                    !std::isnan(cfg.trim_horizon_s) && cfg.trim_horizon_s > 0.0 &&
+                    std::isfinite(cfg.trim_weight_time_s) && cfg.trim_weight_time_s >= 0.0;
   if (!good) return Status::kFswBadConfig;
   cfg_ = cfg;
   return Status::kOk;
@@ -200,8 +201,10 @@ Status FeedbackCorrector::decide_trim(const DecisionInput& in, Adjustment* out) 
   if (!ok(s)) return s;
   out->predicted_miss_m = x.norm();
   Vec3 dv{};
+  const bool weighted = cfg_.trim_weight_time_s > 0.0;
   s = trim_first_dv(in.estimate, in.target, in.time_to_window_end_s, in.trim_interval_s,
-                    in.trim_last_start_s, cfg_.trim_horizon_s, cfg_.trim_damping, &dv);
+                    in.trim_last_start_s, weighted ? in.time_to_window_end_s : cfg_.trim_horizon_s,
+                    cfg_.trim_damping, &dv, cfg_.trim_weight_time_s);
   if (!ok(s)) return s;
   const double size = dv.norm();
   if (size > cfg_.trim_max_dv_mps) dv *= cfg_.trim_max_dv_mps / size;

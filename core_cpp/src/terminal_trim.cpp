@@ -107,14 +107,15 @@ Status trim_first_dv(const MeanElements& estimate, const MeanElements& target,
                      const double time_to_end_s, const double interval_s,
                      const double last_start_s, const double horizon_s,
                      const double damping,
-                     Vec3* const dv_rtn_mps) noexcept {
+                     Vec3* const dv_rtn_mps, const double weight_time_s) noexcept {
   if (dv_rtn_mps == nullptr) return Status::kFswBadArgument;
   *dv_rtn_mps = Vec3::Zero();
   if (!std::isfinite(time_to_end_s) || !std::isfinite(interval_s) ||
       !std::isfinite(last_start_s) || !std::isfinite(damping) || std::isnan(horizon_s)) {
     return Status::kNonFinite;
   }
-  if (!(interval_s > 0.0) || damping < 0.0 || !(horizon_s > 0.0)) {
+  if (!(interval_s > 0.0) || damping < 0.0 || !(horizon_s > 0.0) ||
+      !(weight_time_s >= 0.0) || !std::isfinite(weight_time_s)) {
     return Status::kFswBadArgument;
   }
   if (last_start_s < 0.0 || time_to_end_s < last_start_s) return Status::kOk;  // none left
@@ -136,7 +137,9 @@ Status trim_first_dv(const MeanElements& estimate, const MeanElements& target,
     const Mat63 gk = dyn.phi(time_to_end_s - tau) *
                      trim_control(dyn.a, v, estimate.u + dyn.u_dot * tau);
     if (k == 0) g0 = gk;
-    ggt += gk * gk.transpose();
+    // Weighted least norm: min sum w_k |dv_k|^2 -> dv_k = -(1/w_k) G_k^T (sum G G^T / w)^-1 y.
+    const double inv_w = weight_time_s > 0.0 ? std::exp(-tau / weight_time_s) : 1.0;
+    ggt += inv_w * (gk * gk.transpose());
     ++n;
   }
   if (n == 0) return Status::kOk;

@@ -91,5 +91,9 @@ def render(out: dict) -> str:
         f"  final mean-element errors   a {err['a_m']:.2f} m, i {err['i_rad']:.3e} rad, "
         f"RAAN {err['raan_rad']:.3e} rad, u {err['u_rad']:.3e} rad",
         f"  dv used / planned           {out['dv_used_mps']:.3f} / {out['dv_planned_mps']:.3f} m/s",
-        f"  propellant                  {out['propellant_kg'] * 1e3:.1f} g",
-    ])
+        f"  propellant                  {out['propellant_kg'] * 1e3:.1f} g"
+        + (" (tank ran dry)" if out.get("propellant_exhausted") else ""),
+        f"  terminal trims              {out['fsw_counters'].get('trims', 0)} "
+        f"({out['fsw_counters'].get('dv_trims_mps', 0.0):.3f} m/s)",
+    ] + ([f"  ended by re-entry            at {out['end_t_s'] / 86400.0:.3f} d"]
+         if out.get("status") == "reentry" else []))

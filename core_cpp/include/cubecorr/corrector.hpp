@@ -99,6 +99,9 @@ struct FeedbackConfig {
   double trim_max_dv_mps{2.0};
   // Latest trim opportunity the horizon uses [s] (terminal_trim.hpp: front-loads the trims).
   double trim_horizon_s{21600.0};
+  // When > 0: the horizon reaches the last opportunity and opportunity k costs
+  // exp(tau_k / trim_weight_time_s) |dv_k|^2 instead of the hard trim_horizon_s cut-off [s].
+  double trim_weight_time_s{0.0};
 };
 
 // `feedback`: linearised-GVE re-targeting of the next waypoint from the EKF's mean elements,

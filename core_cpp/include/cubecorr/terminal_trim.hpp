@@ -42,9 +42,12 @@ Status trim_relative_state(const MeanElements& chaser, const MeanElements& targe
 // to the window end; interval_s: spacing of the opportunities; last_start_s: the latest
 // opportunity (from now) that may still fire; horizon_s: the latest opportunity used (> 0);
 // damping: lambda as a fraction of the mean diagonal of G G^T (>= 0, regularises a horizon
-// with few opportunities).
+// with few opportunities); weight_time_s: when > 0, opportunity k costs
+// exp(tau_k / weight_time_s) |dv_k|^2 (later trims dearer, but still available to stop a
+// phasing drift); 0: all equal.
 Status trim_first_dv(const MeanElements& estimate, const MeanElements& target,
                      double time_to_end_s, double interval_s, double last_start_s,
-                     double horizon_s, double damping, Vec3* dv_rtn_mps) noexcept;
+                     double horizon_s, double damping, Vec3* dv_rtn_mps,
+                     double weight_time_s = 0.0) noexcept;
 
 }  // namespace cubecorr
