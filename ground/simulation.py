@@ -76,7 +76,11 @@ class SimulationSettings:
     #: feedback: the latest trim opportunity its least-squares horizon uses [s]
     trim_horizon_s: float = 21600.0
     #: feedback: > 0 replaces the hard horizon by exp(tau / trim_weight_time_s) trim costs [s]
-    trim_weight_time_s: float = 0.0
+    trim_weight_time_s: float = 21600.0
+    #: feedback and re-plans against the second-order target (fsw_tick.hpp
+    #: FswConfig::second_order_reference). With the trim reserve it halves the trims at
+    #: alpha = 0 and saves ~2 m/s at alpha = 10 deg (docs/closed-loop.md "Terminal trim").
+    second_order_reference: bool = True
     #: The run ends with status "reentry" when the truth's altitude above the equatorial
     #: radius falls below this [m] (100 km: the Karman line, where a CubeSat re-enters).
     altitude_floor_m: float = 100e3
@@ -207,6 +211,7 @@ def fsw_config(scenario: Scenario, settings: SimulationSettings,
         cfg.trim_reserve_s = settings.trim_reserve_s
         cfg.trim_interval_s = settings.trim_interval_s
         cfg.trim_end_margin_s = settings.trim_end_margin_s
+        cfg.second_order_reference = settings.second_order_reference
         # The target's e-vector model: the ground's fit of the slot's libration centre.
         cfg.have_target_e_center = True
         cfg.target_e_center_ex, cfg.target_e_center_ey = frozen_e_center(scenario)

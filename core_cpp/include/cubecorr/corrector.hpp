@@ -101,7 +101,7 @@ struct FeedbackConfig {
   double trim_horizon_s{21600.0};
   // When > 0: the horizon reaches the last opportunity and opportunity k costs
   // exp(tau_k / trim_weight_time_s) |dv_k|^2 instead of the hard trim_horizon_s cut-off [s].
-  double trim_weight_time_s{0.0};
+  double trim_weight_time_s{21600.0};
 };
 
 // `feedback`: linearised-GVE re-targeting of the next waypoint from the EKF's mean elements,

@@ -18,10 +18,10 @@
 //   dv = -G^T (G G^T + lambda I)^-1 Phi(T) x,   G_k = Phi(T - tau_k) B(u_k),
 // and only dv_0 is flown now: the next decision solves again from the new estimate, so each
 // trim's execution error (about sin(alpha) of its size) is taken out by the following ones.
-// The horizon (shorter than the reserve) front-loads the correction: with every opportunity to
-// the end, the least-squares spread closes the error linearly in time and leaves the largest
-// trims, and so the largest execution errors, for the last orbits (measured:
-// docs/closed-loop.md).
+// A short horizon, or weights exp(tau_k / T_w) on the later opportunities' cost, front-load
+// the correction: with every opportunity equal, the least-squares spread closes the error
+// linearly in time and leaves the largest trims, and so the largest execution errors, for the
+// last orbits (measured: docs/closed-loop.md).
 //
 // Flight discipline: no heap, no exceptions, no recursion, loops bounded by kTrimMaxSlots.
 #pragma once
