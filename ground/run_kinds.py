@@ -14,6 +14,7 @@ import numpy as np
 
 from flight import _core, constants
 from flight.elements import ClassicalElements, classical_to_cartesian
+from ground.dataset import episode_run
 from ground.force_model import build_force_model
 from ground.propagation import DEFAULT_EPOCH
 from ground.scenario import OrbitSpec, Scenario, scenario_from_dict
@@ -86,3 +87,4 @@ def mission_run(params: dict) -> dict:
 #: Registered run kinds (name -> function).
 RUN_KINDS: dict[str, Callable[[dict], dict]] = {"dispersion": dispersion_run,
                                                 "mission": mission_run}
+RUN_KINDS["oracle_episode"] = episode_run  # ground/dataset.py (cubecorr dataset)

@@ -4,6 +4,9 @@
 #include <cmath>
 
 namespace cubecorr {
+namespace {
+constexpr double kSecondsPerKs = 1000.0;  // the network's timing output is in ks
+}  // namespace
 
 Status NnCorrector::init(const std::uint8_t* const blob, const std::size_t n,
                          const NnCorrectorConfig& cfg) noexcept {
@@ -46,7 +49,7 @@ Status NnCorrector::decide(const DecisionInput& in, Adjustment* const out) noexc
   const double size = dv.norm();
   if (size > cap) dv *= cap / size;
   out->dv_correction_rtn_mps = dv;
-  out->timing_shift_s = y_[3];
+  out->timing_shift_s = y_[3] * kSecondsPerKs;
   return Status::kOk;
 }
 

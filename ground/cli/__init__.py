@@ -14,11 +14,14 @@ from collections.abc import Sequence
 from flight.errors import InputError
 from ground.cli import (
     bench_cmd,
+    dataset_cmd,
+    export_cmd,
     montecarlo_cmd,
     pil_cmd,
     plan_cmd,
     propagate_cmd,
     simulate_cmd,
+    train_cmd,
 )
 
 EXIT_OK = 0
@@ -34,6 +37,9 @@ COMMANDS = {
     "montecarlo": montecarlo_cmd,
     "bench": bench_cmd,
     "pil": pil_cmd,
+    "dataset": dataset_cmd,
+    "train": train_cmd,
+    "export": export_cmd,
 }
 
 

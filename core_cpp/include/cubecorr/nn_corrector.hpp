@@ -3,8 +3,8 @@
 //
 // At every decision before an arc the corrector builds the feature vector (nn_features.hpp),
 // advances the network one step (its recurrent state carries the episode) and maps the four
-// outputs to an Adjustment: dv correction in RTN [m/s] (outputs 0-2) and timing shift [s]
-// (output 3). The exported network already produces physical units (the dataset's label and
+// outputs to an Adjustment: dv correction in RTN [m/s] (outputs 0-2) and timing shift
+// (output 3, in ks: all four outputs then have the same O(0.1) scale). The exported network already produces physical units (the dataset's label and
 // feature normalisation are folded into its weights; docs/learning.md). Coast decisions leave
 // the plan unchanged and do not step the network: the training sequences hold before-arc
 // decisions only. The correction is capped like feedback's (cap_fraction |dv_arc| +

@@ -1,0 +1,79 @@
+"""``cubecorr dataset OUT_DIR``: oracle-labelled episodes for the correction network.
+
+Episodes (ground/dataset.py) run as an ``oracle_episode`` campaign (ground/campaign.py) into the
+SQLite store, so the command is parallel (``--workers``), resumable (rerun: finished episodes
+are skipped) and can go to a Dask cluster (``--scheduler``). Then every finished episode is
+written to OUT_DIR as Parquet with normalisation statistics and a manifest (docs/learning.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from ground.campaign import CampaignSpec, run_campaign
+from ground.campaign_store import CampaignStore
+from ground.cli.montecarlo_cmd import _scenario_doc
+from ground.dataset import DatasetConfig, config_dict, episode_params, write_dataset
+from ground.scenario import load_scenario
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("dataset", help="oracle-labelled learning dataset (Parquet)",
+                       description=__doc__)
+    p.add_argument("out_dir", help="output directory (dataset.parquet, normalization.json, "
+                                   "dataset.json)")
+    p.add_argument("--scenario", default=None, help="scenario TOML (default: the shipped one)")
+    p.add_argument("--episodes", type=int, default=DatasetConfig.episodes,
+                   help="episodes (default %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
+    p.add_argument("--db", default=None,
+                   help="SQLite campaign store (default OUT_DIR/campaign.sqlite)")
+    p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    p.add_argument("--scheduler", default=None, help="Dask scheduler tcp://HOST:PORT")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def run(args: argparse.Namespace) -> dict:
+    cfg = DatasetConfig(episodes=args.episodes, seed=args.seed)
+    cfg.validate()
+    load_scenario(args.scenario)  # a bad scenario fails before any episode runs
+    doc = _scenario_doc(args.scenario)
+    runs = [episode_params(cfg, k, doc) for k in range(cfg.episodes)]
+    spec = CampaignSpec("oracle_episode", runs, {"command": "dataset", **config_dict(cfg)})
+    out = Path(args.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    db = args.db or str(out / "campaign.sqlite")
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(runs), desc="dataset", unit="episode", file=sys.stderr, leave=False,
+               disable=not sys.stderr.isatty())
+
+    def progress(done: int, todo: int) -> None:
+        bar.total = todo
+        bar.update(done - bar.n)
+
+    t0 = time.perf_counter()
+    with CampaignStore(db) as store:
+        try:
+            outcome = run_campaign(spec, store, workers=args.workers, scheduler=args.scheduler,
+                                   on_progress=progress)
+        finally:
+            bar.close()
+        rows = store.runs(outcome.campaign_id)
+    wall = time.perf_counter() - t0
+    manifest = {"campaign_id": outcome.campaign_id, "config": config_dict(cfg),
+                "scenario": doc, "command": " ".join(["cubecorr", "dataset", *sys.argv[2:]])}
+    ds = write_dataset(out, [(r.params, r.result) for r in rows], manifest)
+    return {"out_dir": str(out), "db": db, "campaign_id": outcome.campaign_id,
+            "episodes": len(ds.x), "rows": ds.n_rows, "runs_completed": outcome.runs_completed,
+            "runs_skipped": outcome.runs_skipped, "wall_s": wall,
+            "mean_oracle_miss_m": float(sum(e["miss_m"] for e in ds.episodes) / len(ds.x))}
+
+
+def render(out: dict) -> str:
+    return (f"dataset {out['out_dir']}: {out['episodes']} episodes, {out['rows']} decisions "
+            f"({out['runs_completed']} run now, {out['runs_skipped']} from the store, "
+            f"{out['wall_s']:.0f} s); oracle mean miss {out['mean_oracle_miss_m']:.1f} m")

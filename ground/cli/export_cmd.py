@@ -1,0 +1,27 @@
+"""``cubecorr export MODEL_DIR``: ONNX (checked against PyTorch with ONNX Runtime) and the
+quantised flight blob read from the ONNX initialisers (ground/export.py, docs/learning.md)."""
+
+from __future__ import annotations
+
+import argparse
+
+from ground.export import export_model
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("export", help="ONNX + quantised flight blob of a trained model",
+                       description=__doc__)
+    p.add_argument("model_dir", help="a model directory written by cubecorr train (OUT/<arch>)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def run(args: argparse.Namespace) -> dict:
+    return {"model_dir": str(args.model_dir), **export_model(args.model_dir)}
+
+
+def render(out: dict) -> str:
+    q = out["quantisation"]["max_error_over_range"]
+    worst = max(q.values())
+    return (f"{out['model_dir']}: {out['onnx_file']} (ORT vs PyTorch "
+            f"{out['onnx_vs_torch_max_abs']:.1e}), {out['blob_file']} "
+            f"{out['blob_bytes']} bytes, fixed vs float max {100 * worst:.2f} % of range")

@@ -1,0 +1,245 @@
+"""The oracle-labelled learning dataset (``cubecorr dataset``; format in docs/learning.md).
+
+Each episode is one closed-loop mission flown by the ``oracle`` corrector (ground/oracle.py)
+with its conditions drawn from the episode's seed; every decision before an arc gives one row:
+the feature vector the tick offered (nn_features.hpp, what the onboard network will see) and
+the oracle's correction as the label. Episodes run as ``oracle_episode`` members of a campaign
+(ground/campaign.py: parallel, resumable, Dask-capable) and are then written to one Parquet
+file, sequences kept per episode (``episode``, ``step`` columns), with the normalisation
+statistics and a manifest beside it.
+
+Sampling per episode (generator seeded by ``(seed, k)``): initial mean altitude U(700, 800) km
+(the target keeps its offsets); pointing sigma alpha U(0, 20) deg; the drag coefficient and the
+SRP coefficient scaled by U(0.7, 1.3) (truth and the EKF's ballistic coefficient alike: the
+planner ignores both, the EKF estimates a drag scale); a fixed thruster misalignment U(0, 0.5)
+deg and a magnitude sigma U(0, 2) %; GNSS noise sigma U(2, 10) m and U(0.02, 0.1) m/s.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from flight import _core
+from flight.errors import InputError
+
+FORMAT_VERSION = 1
+DATA_FILE = "dataset.parquet"
+NORM_FILE = "normalization.json"
+MANIFEST_FILE = "dataset.json"
+LABELS: tuple[str, ...] = ("dv_r_mps", "dv_t_mps", "dv_n_mps", "shift_s")
+FEATURES: tuple[str, ...] = tuple(_core.NN_FEATURE_NAMES)
+EPISODE_COLUMNS: tuple[str, ...] = ("alpha_deg", "alt_km", "cd", "cr", "misalignment_deg",
+                                    "magnitude_sigma", "gnss_pos_sigma_m", "gnss_vel_sigma_mps",
+                                    "miss_m", "dv_used_mps")
+
+
+@dataclass(frozen=True)
+class DatasetConfig:
+    """What ``cubecorr dataset`` samples (defaults: the issue's ranges; SI unless named)."""
+
+    episodes: int = 24
+    seed: int = 0
+    alpha_deg: tuple[float, float] = (0.0, 20.0)
+    alt_km: tuple[float, float] = (700.0, 800.0)
+    coeff_scale: tuple[float, float] = (0.7, 1.3)  #: cd and cr multipliers
+    misalignment_deg: tuple[float, float] = (0.0, 0.5)
+    magnitude_sigma: tuple[float, float] = (0.0, 0.02)
+    gnss_pos_sigma_m: tuple[float, float] = (2.0, 10.0)
+    gnss_vel_sigma_mps: tuple[float, float] = (0.02, 0.1)
+
+    def validate(self) -> None:
+        if not (isinstance(self.episodes, int) and 1 <= self.episodes <= 100_000):
+            raise InputError(f"--episodes must be an integer in [1, 100000] "
+                             f"(got {self.episodes!r})")
+        if self.seed < 0:
+            raise InputError(f"--seed must be >= 0 (got {self.seed})")
+        for name in ("alpha_deg", "alt_km", "coeff_scale", "misalignment_deg",
+                     "magnitude_sigma", "gnss_pos_sigma_m", "gnss_vel_sigma_mps"):
+            lo, hi = getattr(self, name)
+            if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo <= hi):
+                raise InputError(f"dataset.{name} must be a finite range 0 <= lo <= hi "
+                                 f"(got {lo!r}, {hi!r})")
+        if self.alpha_deg[1] > 90.0:
+            raise InputError(f"dataset.alpha_deg must lie in [0, 90] (got {self.alpha_deg})")
+
+
+def episode_params(cfg: DatasetConfig, k: int, scenario_doc: dict) -> dict:
+    """Campaign member k: every drawn condition, so that the run is a pure function of it."""
+    rng = np.random.default_rng([cfg.seed, k])
+
+    def draw(rng_: tuple[float, float]) -> float:
+        return float(rng.uniform(*rng_))
+
+    return {"scenario": scenario_doc, "seed": cfg.seed * 100_003 + k, "episode": k,
+            "alpha_deg": draw(cfg.alpha_deg), "alt_km": draw(cfg.alt_km),
+            "cd_scale": draw(cfg.coeff_scale), "cr_scale": draw(cfg.coeff_scale),
+            "misalignment_deg": draw(cfg.misalignment_deg),
+            "magnitude_sigma": draw(cfg.magnitude_sigma),
+            "gnss_pos_sigma_m": draw(cfg.gnss_pos_sigma_m),
+            "gnss_vel_sigma_mps": draw(cfg.gnss_vel_sigma_mps)}
+
+
+def episode_run(params: dict) -> dict:
+    """One oracle-flown episode (run kind ``oracle_episode``): rows of features and labels."""
+    from ground.run_kinds import _shift_altitude as shift_altitude
+    from ground.scenario import scenario_from_dict
+    from ground.simulation import simulate
+
+    sc = scenario_from_dict(params.get("scenario", {}), "<dataset scenario>")
+    sc = shift_altitude(sc, float(params["alt_km"]))
+    sp = sc.spacecraft
+    sc = replace(sc, spacecraft=replace(sp, cd=sp.cd * params["cd_scale"],
+                                        cr=sp.cr * params["cr_scale"]),
+                 errors=replace(sc.errors,
+                                misalignment_rad=math.radians(params["misalignment_deg"]),
+                                magnitude_sigma=params["magnitude_sigma"]),
+                 gnss=replace(sc.gnss, pos_sigma_m=params["gnss_pos_sigma_m"],
+                              vel_sigma_mps=params["gnss_vel_sigma_mps"]))
+    res = simulate(sc, "oracle", seed=int(params["seed"]), alpha_deg=params["alpha_deg"])
+    return {"features": [d.features.tolist() for d in res.decisions],
+            "labels": [d.label.tolist() for d in res.decisions],
+            "t_s": [d.t_s for d in res.decisions],
+            "arc_index": [d.arc_index for d in res.decisions],
+            "miss_m": res.miss_distance_m, "dv_used_mps": res.dv_used_mps,
+            "flights": int(sum(d.flights for d in res.decisions))}
+
+
+# --- the files ---------------------------------------------------------------------------------
+@dataclass
+class Dataset:
+    """Episodes as arrays: ``x[e]`` (T_e, 27) features, ``y[e]`` (T_e, 4) labels."""
+
+    x: list[np.ndarray]
+    y: list[np.ndarray]
+    episodes: list[dict]  #: per-episode conditions and outcome
+    norm: dict  #: {"feature_mean", "feature_std", "label_mean", "label_std"}
+    manifest: dict
+
+    @property
+    def n_rows(self) -> int:
+        return int(sum(len(a) for a in self.x))
+
+
+def normalization(xs: list[np.ndarray], ys: list[np.ndarray]) -> dict:
+    """Mean and std per feature and label over all rows (std floored at 1e-6 of scale 1)."""
+    x, y = np.concatenate(xs), np.concatenate(ys)
+    return {"feature_mean": x.mean(0).tolist(),
+            "feature_std": np.maximum(x.std(0), 1e-6).tolist(),
+            "label_mean": y.mean(0).tolist(), "label_std": np.maximum(y.std(0), 1e-6).tolist(),
+            "features": list(FEATURES), "labels": list(LABELS)}
+
+
+def write_dataset(out_dir: Path, members: list[tuple[dict, dict]], manifest: dict) -> Dataset:
+    """Write (params, result) pairs, sorted by episode, as Parquet + statistics + manifest."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    members = sorted(members, key=lambda m: m[0]["episode"])
+    cols: dict[str, list] = {"episode": [], "step": [], "t_s": [], "arc_index": []}
+    for name in (*FEATURES, *LABELS, *EPISODE_COLUMNS):
+        cols[name] = []
+    xs, ys, eps = [], [], []
+    for params, res in members:
+        x, y = np.asarray(res["features"], float), np.asarray(res["labels"], float)
+        if len(x) == 0:
+            continue
+        ep = {"episode": params["episode"], "alpha_deg": params["alpha_deg"],
+              "alt_km": params["alt_km"], "cd": params["cd_scale"], "cr": params["cr_scale"],
+              "misalignment_deg": params["misalignment_deg"],
+              "magnitude_sigma": params["magnitude_sigma"],
+              "gnss_pos_sigma_m": params["gnss_pos_sigma_m"],
+              "gnss_vel_sigma_mps": params["gnss_vel_sigma_mps"],
+              "miss_m": res["miss_m"], "dv_used_mps": res["dv_used_mps"]}
+        xs.append(x)
+        ys.append(y)
+        eps.append(ep)
+        n = len(x)
+        cols["episode"] += [params["episode"]] * n
+        cols["step"] += list(range(n))
+        cols["t_s"] += list(res["t_s"])
+        cols["arc_index"] += list(res["arc_index"])
+        for j, name in enumerate(FEATURES):
+            cols[name] += x[:, j].tolist()
+        for j, name in enumerate(LABELS):
+            cols[name] += y[:, j].tolist()
+        for name in EPISODE_COLUMNS:
+            cols[name] += [float(ep[name])] * n
+    if not xs:
+        raise InputError("dataset: no episode produced a decision (window too short?)")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    table = pa.table(cols)
+    pq.write_table(table, out_dir / DATA_FILE, compression="zstd")
+    norm = normalization(xs, ys)
+    (out_dir / NORM_FILE).write_text(json.dumps(norm, indent=1))
+    manifest = {**manifest, "format_version": FORMAT_VERSION, "episodes": len(xs),
+                "rows": int(sum(len(a) for a in xs)), "features": list(FEATURES),
+                "labels": list(LABELS)}
+    (out_dir / MANIFEST_FILE).write_text(json.dumps(manifest, indent=1))
+    return Dataset(xs, ys, eps, norm, manifest)
+
+
+def load_dataset(path: str | Path) -> Dataset:
+    """Read a dataset directory; a missing, truncated or inconsistent file raises InputError."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    d = Path(path)
+    for name in (DATA_FILE, NORM_FILE, MANIFEST_FILE):
+        if not (d / name).is_file():
+            raise InputError(f"dataset {str(d)!r}: {name} is missing (run cubecorr dataset)")
+    try:
+        manifest = json.loads((d / MANIFEST_FILE).read_text())
+        norm = json.loads((d / NORM_FILE).read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise InputError(f"dataset {str(d)!r}: corrupt JSON ({err})") from err
+    if manifest.get("format_version") != FORMAT_VERSION:
+        raise InputError(f"dataset {str(d)!r}: format_version must be {FORMAT_VERSION} "
+                         f"(got {manifest.get('format_version')!r})")
+    if list(manifest.get("features", [])) != list(FEATURES):
+        raise InputError(f"dataset {str(d)!r}: its feature layout differs from this build's "
+                         f"({len(manifest.get('features', []))} vs {len(FEATURES)} features)")
+    try:
+        table = pq.read_table(d / DATA_FILE)
+    except (pa.ArrowInvalid, OSError) as err:
+        raise InputError(f"dataset {str(d)!r}: {DATA_FILE} is corrupt or truncated "
+                         f"({err})") from err
+    need = ("episode", "step", *FEATURES, *LABELS)
+    missing = [c for c in need if c not in table.column_names]
+    if missing:
+        raise InputError(f"dataset {str(d)!r}: {DATA_FILE} lacks columns {missing[:3]}")
+    cols = {c: table.column(c).to_numpy() for c in table.column_names}
+    x_all = np.stack([cols[c] for c in FEATURES], 1).astype(float)
+    y_all = np.stack([cols[c] for c in LABELS], 1).astype(float)
+    if not (np.all(np.isfinite(x_all)) and np.all(np.isfinite(y_all))):
+        raise InputError(f"dataset {str(d)!r}: non-finite features or labels")
+    ep_ids = cols["episode"]
+    xs, ys, eps = [], [], []
+    for e in np.unique(ep_ids):
+        rows = np.flatnonzero(ep_ids == e)
+        rows = rows[np.argsort(cols["step"][rows])]
+        xs.append(x_all[rows])
+        ys.append(y_all[rows])
+        eps.append({c: float(cols[c][rows[0]]) for c in EPISODE_COLUMNS if c in cols}
+                   | {"episode": int(e)})
+    if len(xs) != manifest.get("episodes") or len(x_all) != manifest.get("rows"):
+        raise InputError(f"dataset {str(d)!r}: {len(xs)} episodes / {len(x_all)} rows, the "
+                         f"manifest says {manifest.get('episodes')} / {manifest.get('rows')}")
+    for key in ("feature_mean", "feature_std", "label_mean", "label_std"):
+        want = len(FEATURES) if key.startswith("feature") else len(LABELS)
+        if len(norm.get(key, [])) != want:
+            raise InputError(f"dataset {str(d)!r}: {NORM_FILE} {key} must have {want} values")
+    return Dataset(xs, ys, eps, norm, manifest)
+
+
+def config_dict(cfg: DatasetConfig) -> dict:
+    return asdict(cfg)
+
+
+__all__ = ["DATA_FILE", "FEATURES", "LABELS", "MANIFEST_FILE", "NORM_FILE", "Dataset",
+           "DatasetConfig", "episode_params", "episode_run", "load_dataset", "normalization",
+           "write_dataset"]

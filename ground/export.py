@@ -1,0 +1,229 @@
+"""Export of a trained model (``cubecorr export MODEL_DIR``; docs/learning.md).
+
+1. **ONNX**, the hand-off file of record: one step per call with explicit state inputs and
+   outputs (``x`` (1, 1, 27), ``h0``/``c0`` (layers, 1, hidden) -> ``y`` (1, 1, 4), ``h1``/``c1``).
+   The dataset's standardisation is folded into the weights first -- layer 0
+   ``W' = W diag(1/s_x)``, ``b' = b - W (m_x / s_x)``; head ``W' = diag(s_y) W``,
+   ``b' = s_y b + m_y`` -- so the exported network takes the raw feature vector of
+   nn_features.hpp and returns physical units (dv [m/s], timing shift [ks]), as the onboard
+   corrector needs. ONNX Runtime is checked against the exported PyTorch module over random
+   feature sequences with the state carried across calls: max |difference| <= 1e-5 in those
+   units; the folding's own float32 rounding against the trained module is reported beside it.
+2. **Flight blob**: the quantiser reads the ONNX initialisers (W, R, B of the LSTM/GRU nodes and
+   the head; ``ground.flight_blob.weights_from_onnx`` converts the gate order), not the
+   checkpoint, and ``ground.quantize.quantize`` calibrates on the held-out episodes
+   (``calibration.npz``, never used in training). The blob's fixed-point outputs are compared
+   with ONNX Runtime on the same held-out sequences (error / output range, reported).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from flight.errors import InputError
+from ground.dataset import FEATURES, LABELS
+from ground.train import load_calibration, load_checkpoint
+
+ONNX_FILE = "model.onnx"
+BLOB_FILE = "flight.blob"
+FLOAT_BLOB_FILE = "flight_float.blob"
+EXPORT_FILE = "export.json"
+ONNX_TOL = 1e-5  #: max |ORT - PyTorch| in the network's output units (m/s, ks)
+#: Network output units per label unit: dv in m/s, the timing shift in ks (s / 1000), so that
+#: all four outputs are O(0.01-0.3) and one absolute tolerance means the same for each.
+OUTPUT_SCALE = np.array([1.0, 1.0, 1.0, 1e-3])
+
+
+def folded_module(model):
+    """A plain one-step LSTM/GRU + head with the standardisation folded into its weights."""
+    import copy
+
+    import torch
+
+    rnn = copy.deepcopy(model.rnn).float()
+    head = copy.deepcopy(model.head).float()
+    fm, fs = model.feature_mean.double(), model.feature_std.double()
+    scale = torch.tensor(OUTPUT_SCALE, dtype=torch.float64)
+    lm, ls = model.label_mean.double() * scale, model.label_std.double() * scale
+    with torch.no_grad():
+        w = rnn.weight_ih_l0.double()
+        rnn.bias_ih_l0.copy_((rnn.bias_ih_l0.double() - w @ (fm / fs)).float())
+        rnn.weight_ih_l0.copy_((w / fs[None, :]).float())
+        head.bias.copy_((ls * head.bias.double() + lm).float())
+        head.weight.copy_((ls[:, None] * head.weight.double()).float())
+
+    class Plain(torch.nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.rnn, self.head, self.arch = rnn, head, model.arch
+
+        def forward(self, x, h, c=None):
+            if self.arch == "lstm":
+                y, (h1, c1) = self.rnn(x, (h, c))
+                return self.head(y), h1, c1
+            y, h1 = self.rnn(x, h)
+            return self.head(y), h1
+
+    return Plain().eval()
+
+
+def to_onnx(plain, layers: int, hidden: int) -> bytes:
+    import torch
+
+    lstm = plain.arch == "lstm"
+    x = torch.zeros(1, 1, len(FEATURES))
+    h = torch.zeros(layers, 1, hidden)
+    args = (x, h, torch.zeros(layers, 1, hidden)) if lstm else (x, h)
+    f = io.BytesIO()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation notice
+        torch.onnx.export(plain, args, f, dynamo=False,
+                          input_names=["x", "h0", "c0"][: len(args)],
+                          output_names=["y", "h1", "c1"][: len(args)], opset_version=17)
+    return f.getvalue()
+
+
+def ort_session(model: bytes | str | Path):
+    import onnxruntime as ort
+
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = 1
+    so.inter_op_num_threads = 1
+    src = str(model) if isinstance(model, (str, Path)) else model
+    try:
+        return ort.InferenceSession(src, so, providers=["CPUExecutionProvider"])
+    except Exception as err:  # onnxruntime raises its own (non-ValueError) types
+        raise InputError(f"ONNX model {str(model)[:80] if not isinstance(model, bytes) else ''}"
+                         f" cannot be loaded ({type(err).__name__}: {str(err)[:120]})") from err
+
+
+class OnnxStepper:
+    """One ONNX Runtime step per call with the state carried (the lstm-float path)."""
+
+    def __init__(self, sess) -> None:
+        self.sess = sess
+        ins = {i.name: i.shape for i in sess.get_inputs()}
+        self.lstm = "c0" in ins
+        self.state_shape = tuple(int(d) for d in ins["h0"])
+        self.reset()
+
+    def reset(self) -> None:
+        self.h = np.zeros(self.state_shape, np.float32)
+        self.c = np.zeros(self.state_shape, np.float32)
+
+    def step(self, x: np.ndarray) -> np.ndarray:
+        feed = {"x": np.asarray(x, np.float32).reshape(1, 1, -1), "h0": self.h}
+        if self.lstm:
+            feed["c0"] = self.c
+            y, self.h, self.c = self.sess.run(None, feed)
+        else:
+            y, self.h = self.sess.run(None, feed)
+        return y.reshape(-1).astype(np.float64)
+
+    def run(self, xs: np.ndarray) -> np.ndarray:
+        return np.stack([self.step(x) for x in xs])
+
+
+def torch_stream(model, xs: np.ndarray) -> np.ndarray:
+    """The trained (unfolded) model over one raw feature sequence, one step per call."""
+    import torch
+
+    state, out = None, []
+    with torch.no_grad():
+        for x in xs:
+            y, state = model(torch.tensor(x, dtype=torch.float32).reshape(1, 1, -1), state)
+            out.append(y.reshape(-1).double().numpy())
+    return np.stack(out)
+
+
+def plain_stream(plain, xs: np.ndarray) -> np.ndarray:
+    """The exported (folded) module over one raw feature sequence, one step per call."""
+    import torch
+
+    layers, hidden = plain.rnn.num_layers, plain.rnn.hidden_size
+    h = torch.zeros(layers, 1, hidden)
+    c = torch.zeros(layers, 1, hidden)
+    out = []
+    with torch.no_grad():
+        for x in xs:
+            xt = torch.tensor(x, dtype=torch.float32).reshape(1, 1, -1)
+            if plain.arch == "lstm":
+                y, h, c = plain(xt, h, c)
+            else:
+                y, h = plain(xt, h)
+            out.append(y.reshape(-1).double().numpy())
+    return np.stack(out)
+
+
+def random_sequences(norm: dict, n: int, steps: int, seed: int) -> list[np.ndarray]:
+    """Random raw feature sequences, each feature uniform within +-2 std of the dataset mean
+    (the features the network was trained on; a feature that is zero on most steps would
+    otherwise be drawn tens of std away)."""
+    fm, fs = np.asarray(norm["feature_mean"]), np.asarray(norm["feature_std"])
+    rng = np.random.default_rng(seed)
+    return [fm + fs * rng.uniform(-2.0, 2.0, (steps, len(FEATURES))) for _ in range(n)]
+
+
+def export_model(model_dir: str | Path) -> dict:
+    """Write model.onnx, flight.blob, flight_float.blob and export.json into model_dir."""
+    from flight.inference import load_network
+    from ground.flight_blob import weights_from_onnx, write_fixed_blob, write_float_blob
+    from ground.quantize import quantize
+
+    d = Path(model_dir)
+    model, cfg, norm = load_checkpoint(d)
+    calib = load_calibration(d)
+    plain = folded_module(model)
+    onnx_bytes = to_onnx(plain, cfg.layers, cfg.hidden)
+    sess = ort_session(onnx_bytes)
+    # 1. ONNX vs the exported PyTorch module (gated), and the folding's own float32 rounding
+    # against the trained module (reported), on random sequences with the state carried.
+    worst = fold = 0.0
+    for xs in random_sequences(norm, 4, 50, cfg.seed):
+        y_ort = OnnxStepper(sess).run(xs)
+        worst = max(worst, float(np.max(np.abs(y_ort - plain_stream(plain, xs)))))
+        fold = max(fold, float(np.max(np.abs(y_ort - OUTPUT_SCALE * torch_stream(model, xs)))))
+    if not worst <= ONNX_TOL:
+        raise RuntimeError(f"export: ONNX Runtime differs from PyTorch by {worst:.2e} "
+                           f"(> {ONNX_TOL:g} m/s or ks)")
+    (d / ONNX_FILE).write_bytes(onnx_bytes)
+    # 2. Quantise what was exported, calibrated on the held-out episodes.
+    weights = weights_from_onnx(onnx_bytes)
+    blob = write_fixed_blob(quantize(weights, _stack(calib)))
+    (d / BLOB_FILE).write_bytes(blob)
+    (d / FLOAT_BLOB_FILE).write_bytes(write_float_blob(weights))
+    fixed = load_network(blob)
+    err, rng_out, clamps = [], [], 0
+    for xs in calib:
+        fixed.reset()
+        y_q = fixed.run(xs) / OUTPUT_SCALE  # physical units (m/s, s)
+        y_f = OnnxStepper(sess).run(xs) / OUTPUT_SCALE
+        err.append(np.abs(y_q - y_f).max(0))
+        rng_out.append(np.ptp(y_f, 0))
+    clamps = fixed.counters["inputs_clamped"]
+    out_range = np.maximum(np.max(rng_out, 0), 1e-12)
+    quant = {"max_abs_error": dict(zip(LABELS, np.max(err, 0).tolist(), strict=True)),
+             "max_error_over_range": dict(zip(LABELS, (np.max(err, 0) / out_range).tolist(),
+                                              strict=True)),
+             "calibration_episodes": len(calib), "inputs_clamped": int(clamps)}
+    info = {"arch": cfg.arch, "onnx_file": ONNX_FILE, "blob_file": BLOB_FILE,
+            "output_units": ["m/s", "m/s", "m/s", "ks"],
+            "onnx_vs_torch_max_abs": worst, "onnx_tolerance": ONNX_TOL,
+            "onnx_vs_trained_unfolded_max_abs": fold,
+            "blob_bytes": len(blob), "blob_sha256": hashlib.sha256(blob).hexdigest(),
+            "onnx_sha256": hashlib.sha256(onnx_bytes).hexdigest(), "quantisation": quant}
+    (d / EXPORT_FILE).write_text(json.dumps(info, indent=1))
+    return info
+
+
+def _stack(seqs: list[np.ndarray]) -> np.ndarray:
+    """(S, T_max, 27) for the quantiser: shorter sequences padded by repeating their last row
+    (padding with zeros would widen the calibrated input ranges)."""
+    t_max = max(len(s) for s in seqs)
+    return np.stack([np.concatenate([s, np.repeat(s[-1:], t_max - len(s), 0)]) for s in seqs])
