@@ -14,12 +14,15 @@ from collections.abc import Sequence
 from flight.errors import InputError
 from ground.cli import (
     bench_cmd,
+    dataset_cmd,
     demo_cmd,
+    export_cmd,
     montecarlo_cmd,
     pil_cmd,
     plan_cmd,
     propagate_cmd,
     simulate_cmd,
+    train_cmd,
 )
 
 EXIT_OK = 0
@@ -36,6 +39,9 @@ COMMANDS = {
     "bench": bench_cmd,
     "pil": pil_cmd,
     "demo": demo_cmd,
+    "dataset": dataset_cmd,
+    "train": train_cmd,
+    "export": export_cmd,
 }
 
 
