@@ -111,6 +111,15 @@ ELEMENT_PANELS: tuple[tuple[str, float, str], ...] = (
 )
 
 
+def break_at_wraps(t: np.ndarray, angle_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A wrapped angle history with a NaN point inserted where it jumps by more than pi between
+    samples, so that a plot does not draw the wrap as a vertical line."""
+    y = np.asarray(angle_rad, dtype=float)
+    jumps = np.flatnonzero(np.abs(np.diff(y)) > math.pi) + 1
+    t_mid = 0.5 * (np.asarray(t)[jumps - 1] + np.asarray(t)[jumps])
+    return np.insert(np.asarray(t, dtype=float), jumps, t_mid), np.insert(y, jumps, np.nan)
+
+
 def element_histories(runs: Mapping[str, Mapping[str, Sequence[float]]], out_dir: Path,
                       r_earth_m: float, stem: str = "element_histories") -> FigureFiles:
     """Mean elements of the spacecraft and their errors to the slot (spacecraft - slot, first
@@ -130,7 +139,10 @@ def element_histories(runs: Mapping[str, Mapping[str, Sequence[float]]], out_dir
             y = np.asarray(s[key], dtype=float)
             if key == "mean_a_m":
                 y = y - r_earth_m
-            ax.plot(t_d, y * scale, label=name)
+            t_k = t_d
+            if key == "err_u_rad":
+                t_k, y = break_at_wraps(t_d, y)
+            ax.plot(t_k, y * scale, label=name)
             ax.set_ylabel(label)
         rows += [(name, t, *vals) for t, *vals in zip(s["t_s"], *(s[k] for k in keys),
                                                        strict=True)]

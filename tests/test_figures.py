@@ -160,3 +160,12 @@ def test_latency_figure_keeps_missing_estimates_empty(tmp_path):
     table = read_csv(f.csv)
     assert table[0]["target_us"] == "9301.0" and table[0]["budget_us"] == "2500.0"
     assert table[1]["target_us"] == "" and table[1]["budget_us"] == ""
+
+
+def test_wrapped_angles_break_instead_of_jumping():
+    t = np.arange(6.0)
+    u = np.array([3.0, 3.1, -3.1, -3.0, 3.1, 3.0])
+    t2, u2 = figures.break_at_wraps(t, u)
+    assert np.isnan(u2).sum() == 2 and len(t2) == len(u2) == 8
+    assert list(t2[~np.isnan(u2)]) == list(t) and list(u2[~np.isnan(u2)]) == list(u)
+    assert t2[np.isnan(u2)].tolist() == [1.5, 3.5]
