@@ -132,7 +132,7 @@ def timing_section(t: TimingStep, base: Path) -> str:
     ]
     if t.pil is not None:
         parts.append(f"PIL (paper-sized 3 x 128 LSTM on the emulated Cortex-M7): outputs "
-                     f"bit-exact with the host: **{t.pil.bit_exact}**; flash "
+                     f"bit-exact with the host: **{'yes' if t.pil.bit_exact else 'NO'}**; flash "
                      f"{t.pil.flash_bytes:,d} B, RAM {t.pil.ram_bytes:,d} B, stack high-water "
                      f"{t.pil.stack_bytes:,d} B.")
     else:
