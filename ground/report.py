@@ -89,7 +89,20 @@ def simulate_section(s: SimulateStep, figs: list[FigureFiles], base: Path) -> st
     return "\n\n".join(parts)
 
 
-def sweep_section(w: SweepStep, base: Path) -> str:
+def oracle_note(s: SimulateStep, w: SweepStep) -> str:
+    """Why the oracle is not in the sweep, from its measured cost (empty when it did not fly or
+    is in the sweep)."""
+    orc, ref = s.results.get("oracle"), s.results.get("feedback")
+    if orc is None or "oracle" in w.controllers:
+        return ""
+    ratio = f" ({orc.wall_s / ref.wall_s:.0f} times `feedback`'s)" if ref else ""
+    n = len(w.alphas_deg) * w.runs_per_point
+    return (f" The `oracle` is not in the sweep: its one mission above took {orc.wall_s:.1f} s"
+            f"{ratio}, so its {n} sweep missions would add about {n * orc.wall_s / w.workers:.0f}"
+            f" s on {w.workers} workers.")
+
+
+def sweep_section(w: SweepStep, base: Path, oracle: str = "") -> str:
     rows = [[p.controller, f"{p.alpha_deg:g}", str(p.runs), f"{p.mean_miss_m / KM:.3f}",
              f"{p.p5_miss_m / KM:.3f}", f"{p.p50_miss_m / KM:.3f}", f"{p.p95_miss_m / KM:.3f}",
              f"{p.mean_min_distance_to_orbit_m:.1f}", f"{p.mean_dv_mps:.3f}",
@@ -102,7 +115,7 @@ def sweep_section(w: SweepStep, base: Path) -> str:
         f"{w.runs_completed} missions on {w.workers} local worker processes in "
         f"{w.wall_s:.1f} s, campaign `{w.campaign_id}` in `{w.db}`. With "
         f"this few runs the percentiles are rough; `cubecorr montecarlo --runs 100` gives "
-        f"the campaign of the Closed-loop issue.",
+        f"the campaign of the Closed-loop issue." + oracle,
         _table(["controller", "alpha [deg]", "runs", "mean miss [km]", "p5 [km]", "p50 [km]",
                 "p95 [km]", "mean min dist. to orbit [m]", "mean dv [m/s]", "dv vs plan [%]"],
                rows),
@@ -206,7 +219,8 @@ def markdown_text(r: DemoResult) -> str:
     base = r.settings.out_dir
     return "\n\n".join([header(r), plan_section(r.plan),
                         simulate_section(r.simulate, r.mission_figures, base),
-                        sweep_section(r.sweep, base), timing_section(r.timing, base),
+                        sweep_section(r.sweep, base, oracle_note(r.simulate, r.sweep)),
+                        timing_section(r.timing, base),
                         reproduce_section(r)]) + "\n"
 
 

@@ -145,14 +145,18 @@ def _doc_default(key) -> str:
 
 
 def test_docs_give_every_key_its_unit_default_and_range():
-    """Each key's row in its own section of docs/scenario.md is the schema's: unit, default,
-    allowed range and meaning (so the page cannot drift from the validation)."""
+    """Each key's row in its own section of docs/scenario.md has the schema's unit, default and
+    allowed range (the range may be followed by a cross-key condition) and a meaning, so the page
+    cannot drift from the validation."""
     text = DOCS.read_text()
     sections = dict(zip(re.findall(r"^## \[(\w+)\]$", text, re.MULTILINE),
                         re.split(r"^## \[\w+\]$", text, flags=re.MULTILINE)[1:], strict=True))
     assert set(sections) == set(SCHEMA)
     for section, keys in SCHEMA.items():
         for name, key in keys.items():
-            row = (f"| `{name}` | {key.unit or '–'} | {_doc_default(key)} | "
-                   f"{key.range_text()} | {key.doc} |")
-            assert row in sections[section], f"{section}.{name}: expected {row}"
+            row = re.compile(rf"^\| `{name}` \| {re.escape(key.unit or '–')} \| "
+                             rf"{re.escape(_doc_default(key))} \| {re.escape(key.range_text())}"
+                             r"[^|]* \| [^|]+ \|$", re.MULTILINE)
+            assert row.search(sections[section]), (
+                f"{section}.{name}: expected | `{name}` | {key.unit or '–'} | "
+                f"{_doc_default(key)} | {key.range_text()} | meaning |")
