@@ -145,6 +145,8 @@ class PilResult:
     sections: dict[str, int]
     profile: CpuProfile
     raw_output: str = field(repr=False, default="")
+    #: The float flight core's image (EKF), when it ran: ground.pil_core.CoreResult
+    core: object | None = None
 
     @property
     def bit_exact(self) -> bool:
@@ -347,8 +349,15 @@ def compare(cases: list[GoldenCase], out: str) -> list[CaseResult]:
 
 
 def run_pil(specs: list[PilCaseSpec], build_dir: Path, profile: str = "stm32f7",
-            timeout_s: float = 120.0) -> PilResult:
+            timeout_s: float = 120.0, with_core: bool = False) -> PilResult:
+    """The inference-core image on ``specs``; with ``with_core`` also the float core's image
+    (``ground.pil_core``, in ``build_dir / "core"``)."""
     check_toolchain()
+    core = None
+    if with_core:
+        from ground import pil_core
+
+        core = pil_core.run_core_pil(build_dir / "core", timeout_s)
     cases = [golden(s) for s in specs]
     elf = build(cases, build_dir)
     out = run_qemu(elf, timeout_s)
@@ -359,7 +368,7 @@ def run_pil(specs: list[PilCaseSpec], build_dir: Path, profile: str = "stm32f7",
                      stack_bytes=_int_line(out, _STACK),
                      sizeof_fixed_rnn=_int_line(out, _SIZEOF), global_functions=glob,
                      sections=sections,
-                     profile=cpu_profiles.load(profile), raw_output=out)
+                     profile=cpu_profiles.load(profile), raw_output=out, core=core)
 
 
 def _time_us(instructions: float, p: CpuProfile) -> float:
@@ -374,6 +383,9 @@ def timed_functions(r: PilResult) -> dict[str, tuple[str, FunctionCount]]:
         for k, f in c.functions.items():
             if k != "empty":
                 out[k] = (c.name, f)
+    if r.core is not None:
+        for k, f in r.core.functions.items():
+            out[k] = ("ekf_scenario", f)
     return out
 
 
@@ -444,12 +456,23 @@ def to_json(r: PilResult) -> dict:
                      "budget_instructions": v.budget_instructions, "case": v.case,
                      "verdict": v.verdict} for v in vs],
         "not_measured": [v.function for v in vs if v.instructions is None],
+        "float_core": None if r.core is None else core_json(r.core),
         "lstm_step_budget_instructions": LSTM_STEP_BUDGET_INSTRUCTIONS,
         "cases": [{"name": c.name, "cell": c.cell, "layers": c.layers, "hidden": c.hidden,
                    "blob_bytes": c.blob_bytes, "steps": c.steps, "bit_exact": c.bit_exact,
                    "mismatches": c.mismatches,
                    "functions": {k: fn(v) for k, v in c.functions.items()}} for c in r.cases],
     }
+
+
+def core_json(c) -> dict:
+    """The float core's comparison (ground.pil_core.CoreResult) for the JSON."""
+    return {"bit_exact": c.bit_exact, "bit_exact_scalar_host": c.bit_exact_scalar_host,
+            "identical_fraction": c.identical_fraction,
+            "max_rel_diff": c.max_rel_diff, "rel_tolerance": c.rel_tolerance,
+            "within_tolerance": c.within_tolerance, "libm_differs": c.libm_differs,
+            "mismatches": c.mismatches, "flash_bytes": c.flash_bytes, "ram_bytes": c.ram_bytes,
+            "stack_bytes": c.stack_bytes}
 
 
 def render_table(r: PilResult) -> str:
@@ -479,6 +502,23 @@ def render_table(r: PilResult) -> str:
     out.append(f"\nflash {r.flash_bytes:,} B, RAM {r.ram_bytes:,} B (incl. {stack_region:,}"
           f" B stack region, {r.sections.get('.heap', 0):,} B heap reserve), stack high-water "
           f"{r.stack_bytes:,} B")
+    if r.core is not None:
+        c = r.core
+        out.append(f"\nfloat core (EKF, {len(c.functions) and c.functions['ekf_cycle'].reps} "
+                   f"cycles): {c.identical_fraction:.1%} of states/covariance bit-identical, "
+                   f"max relative difference {c.max_rel_diff:.2e} (tolerance "
+                   f"{c.rel_tolerance:.0e}: {'ok' if c.within_tolerance else 'EXCEEDED'})")
+        out.append("  why: Eigen vectorises on x86 (SSE2: another summation order). Target vs "
+                   "host build with EIGEN_DONT_VECTORIZE: "
+                   + ("bit-identical" if c.bit_exact_scalar_host else "DIFFERENT"))
+        out.append("  libm (newlib vs glibc) differs on "
+                   + ", ".join(f"{k} {v:.0%}" for k, v in c.libm_differs.items())
+                   + " of probe arguments")
+        for k, f in c.functions.items():
+            out.append(f"  {k:<18}{f.reps:>5}{f.instructions:>13,}{f.ticks_min * 40:>11,}"
+                       f"{f.ticks_max * 40:>11,}{_time_us(f.instructions, p):>11.1f}")
+        out.append(f"  image: flash {c.flash_bytes:,} B, RAM {c.ram_bytes:,} B, stack "
+                   f"high-water {c.stack_bytes:,} B")
     out.append(f"\nbudgets, profile {p.name} (ground/data/cpu_profiles.toml):")
     out.append(f"  {'function':<18}{'instr':>11}{'est. us':>11}{'budget us':>12}"
                f"{'budget instr':>14}  verdict")
@@ -503,9 +543,13 @@ RECORDED_FUNCTIONS = ("lstm_step_fixed", "gru_step_fixed", "lstm_step_q", "quant
 
 
 def counts(r: PilResult) -> dict[str, dict[str, int]]:
-    """case -> function -> instructions per call, for the recorded functions."""
-    return {c.name: {k: f.instructions for k, f in c.functions.items() if k in RECORDED_FUNCTIONS}
-            for c in r.cases}
+    """case -> function -> instructions per call, for the recorded functions (and the float
+    core's EKF scenario when it ran)."""
+    out = {c.name: {k: f.instructions for k, f in c.functions.items()
+                    if k in RECORDED_FUNCTIONS} for c in r.cases}
+    if r.core is not None:
+        out["ekf_scenario"] = {k: f.instructions for k, f in r.core.functions.items()}
+    return out
 
 
 def regressions(measured: dict[str, dict[str, int]], recorded: dict[str, dict[str, int]],
@@ -535,7 +579,7 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     specs = TEST_CASES if a.small_only else ALL_CASES
     try:
-        r = run_pil(specs, a.build_dir, a.profile, a.timeout)
+        r = run_pil(specs, a.build_dir, a.profile, a.timeout, with_core=True)
     except ToolchainMissingError as e:
         print(f"pil: {e}", file=sys.stderr)
         return 2
@@ -551,7 +595,8 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(to_json(r), indent=2))
     else:
         print(render_table(r))
-    return 0 if r.bit_exact else 1
+    core_ok = r.core is None or (r.core.within_tolerance and r.core.bit_exact_scalar_host)
+    return 0 if r.bit_exact and core_ok else 1
 
 
 if __name__ == "__main__":

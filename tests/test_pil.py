@@ -147,9 +147,11 @@ def test_instruction_counts_within_10_percent_of_the_fixture(all_cases):
     import json
 
     recorded = json.loads(pil.COUNTS_FIXTURE.read_text())["pil"]
-    assert {c.name for c in pil.ALL_CASES} <= set(recorded)
+    names = {c.name for c in pil.ALL_CASES}
+    assert names <= set(recorded)
     assert all_cases.bit_exact
-    assert pil.regressions(pil.counts(all_cases), recorded) == []
+    nn = {k: v for k, v in recorded.items() if k in names}  # the EKF's: test_float_core_...
+    assert pil.regressions(pil.counts(all_cases), nn) == []
 
 
 def test_regression_check_fails_on_a_rise_over_10_percent():
@@ -166,3 +168,33 @@ def test_paper_lstm_step_meets_the_stm32f7_budget(all_cases):
     assert d["functions"]["lstm_step_fixed"]["instructions"] <= 540_000
     assert d["verdicts"]["lstm_step_fixed"] == "pass"
     assert d["functions"]["gru_step_fixed"]["case"] == pil.PAPER_GRU.name
+
+
+@pytest.fixture(scope="module")
+def core(toolchain, tmp_path_factory):
+    from ground import pil_core
+
+    return pil_core.run_core_pil(tmp_path_factory.mktemp("pil_core"), timeout_s=120.0)
+
+
+@pytest.mark.slow  # two Eigen-heavy builds of the EKF (target and host), ~45 s of CPU
+def test_float_core_ekf_on_the_target(core):
+    from ground import pil_core
+
+    # Bit for bit against the host build of the same runner with Eigen's SIMD off: the same
+    # IEEE operations in the same order give the same bits on both machines...
+    assert core.bit_exact_scalar_host
+    # ...while the shipped host module (SSE2-vectorised Eigen) parts at round-off level.
+    assert not core.mismatches
+    assert core.max_rel_diff <= pil_core.EKF_REL_TOLERANCE and core.within_tolerance
+    assert 0.0 < core.identical_fraction <= 1.0
+    f = core.functions["ekf_cycle"]
+    assert f.reps == pil_core.EKF_CYCLES and f.instructions > 0
+    assert f.instructions == pytest.approx(core.functions["ekf_predict"].instructions
+                                           + core.functions["ekf_update"].instructions, abs=80)
+    import json
+
+    recorded = json.loads(pil.COUNTS_FIXTURE.read_text())["pil"]["ekf_scenario"]
+    measured = {k: v.instructions for k, v in core.functions.items()}
+    assert pil.regressions({"ekf_scenario": measured}, {"ekf_scenario": recorded}) == []
+    assert 0 < core.stack_bytes < 32768 and core.ram_bytes < 512 * 1024

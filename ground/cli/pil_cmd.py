@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> dict:
         raise InputError(f"--timeout must be > 0 s (got {args.timeout})")
     specs = pil.TEST_CASES if args.small_only else pil.ALL_CASES
     try:
-        result = pil.run_pil(specs, args.build_dir, args.profile, args.timeout)
+        result = pil.run_pil(specs, args.build_dir, args.profile, args.timeout, with_core=True)
     except pil.ToolchainMissingError as err:
         raise InputError(f"pil: {err}") from err
     out = pil.to_json(result)
