@@ -577,9 +577,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--record", action="store_true",
                     help=f"write the counts to {COUNTS_FIXTURE.relative_to(ROOT)} (all cases)")
     a = ap.parse_args(argv)
+    if a.record and a.small_only:
+        print("pil: --record needs every case (drop --small-only)", file=sys.stderr)
+        return 2
     specs = TEST_CASES if a.small_only else ALL_CASES
     try:
-        r = run_pil(specs, a.build_dir, a.profile, a.timeout, with_core=True)
+        r = run_pil(specs, a.build_dir, a.profile, a.timeout, with_core=not a.small_only)
     except ToolchainMissingError as e:
         print(f"pil: {e}", file=sys.stderr)
         return 2

@@ -21,7 +21,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--profile", choices=cpu_profiles.names(),
                    default=cpu_profiles.DEFAULT_PROFILE,
                    help="CPU budget profile from ground/data/cpu_profiles.toml (default stm32f7)")
-    p.add_argument("--small-only", action="store_true", help="only the small (2 x 32) test cases")
+    p.add_argument("--small-only", action="store_true",
+                   help="only the small (2 x 32) network cases, no EKF image")
     p.add_argument("--build-dir", type=Path, default=pil.ROOT / "build" / "pil",
                    help="where the generated vectors and the image go")
     p.add_argument("--timeout", type=float, default=300.0, help="qemu timeout [s]")
@@ -36,7 +37,8 @@ def run(args: argparse.Namespace) -> dict:
         raise InputError(f"--timeout must be > 0 s (got {args.timeout})")
     specs = pil.TEST_CASES if args.small_only else pil.ALL_CASES
     try:
-        result = pil.run_pil(specs, args.build_dir, args.profile, args.timeout, with_core=True)
+        result = pil.run_pil(specs, args.build_dir, args.profile, args.timeout,
+                             with_core=not args.small_only)
     except pil.ToolchainMissingError as err:
         raise InputError(f"pil: {err}") from err
     out = pil.to_json(result)
