@@ -104,7 +104,7 @@ if(CUBECORR_BUILD_FUZZ)
   add_custom_command(
     OUTPUT ${_fuzz_bin}
     COMMAND ${CMAKE_COMMAND} -E make_directory ${CMAKE_CURRENT_BINARY_DIR}/fuzz
-    COMMAND ${CUBECORR_CLANGXX} -std=c++17 -O1 -g -fno-omit-frame-pointer -ffp-contract=off
+    COMMAND ${CUBECORR_CLANGXX} -std=c++17 -O2 -g -fno-omit-frame-pointer -ffp-contract=off
             -fno-exceptions -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined
             -I${CMAKE_CURRENT_SOURCE_DIR}/core_cpp/include
             "-I$<JOIN:$<TARGET_PROPERTY:Eigen3::Eigen,INTERFACE_INCLUDE_DIRECTORIES>,;-I>"
@@ -115,7 +115,7 @@ if(CUBECORR_BUILD_FUZZ)
   add_custom_target(fuzz_packets ALL DEPENDS ${_fuzz_bin})
   if(CUBECORR_BUILD_TESTS)
     add_test(NAME fuzz_packets_smoke
-             COMMAND ${_fuzz_bin} -runs=30000 -seed=1 -max_len=4096
+             COMMAND ${_fuzz_bin} -runs=200000 -max_total_time=10 -seed=1 -max_len=4096
                      ${CMAKE_CURRENT_SOURCE_DIR}/core_cpp/fuzz/corpus)
   endif()
 endif()

@@ -111,7 +111,8 @@ void bind_status(py::module_& m) {
       .value("pkt_buffer_too_small", Status::kPktBufferTooSmall)
       .value("tc_bad_value", Status::kTcBadValue)
       .value("tc_mode_refused", Status::kTcModeRefused)
-      .value("tc_bad_segment", Status::kTcBadSegment);
+      .value("tc_bad_segment", Status::kTcBadSegment)
+      .value("plan_bad_angle", Status::kPlanBadAngle);
   m.def("status_message", &status_message, py::arg("status"));
 }
 

@@ -15,6 +15,7 @@
 #include "cubecorr/planner.hpp"
 
 #include <cmath>
+#include <initializer_list>
 #include <limits>
 
 #include "cubecorr/gravity_zonal.hpp"
@@ -989,7 +990,13 @@ struct Prepared {
 
 Status prepare(const PlanRequest& req, const PlannerConfig& cfg, Context* cx, Prepared* pp) {
   if (!std::isfinite(req.window_s)) return Status::kPlanBadWindow;
-  if (!(req.window_s > 0.0)) return Status::kPlanBadWindow;
+  if (!(req.window_s > 0.0 && req.window_s <= kPlanMaxWindowS)) return Status::kPlanBadWindow;
+  // The phasing search counts revolutions of the u gap in an int; a larger angle would overflow
+  // it (undefined behaviour, found by the HIL packet fuzzer, docs/hil.md). NaN/Inf are left to
+  // plan_drift_elements (kNonFinite).
+  for (const double angle : {req.initial.u, req.initial.raan, req.target.u, req.target.raan}) {
+    if (std::isfinite(angle) && std::fabs(angle) > kPlanMaxAngleRad) return Status::kPlanBadAngle;
+  }
   Status st = plan_drift_elements(req.initial, cfg.energy_degree, &pp->d0, &pp->e0);
   if (!ok(st)) return st;
   st = plan_drift_elements(req.target, cfg.energy_degree, &pp->df, &pp->ef);

@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from flight.errors import InputError
 from ground.cli import (
     bench_cmd,
+    hil_cmd,
     montecarlo_cmd,
     pil_cmd,
     plan_cmd,
@@ -34,6 +35,7 @@ COMMANDS = {
     "montecarlo": montecarlo_cmd,
     "bench": bench_cmd,
     "pil": pil_cmd,
+    "hil": hil_cmd,
 }
 
 

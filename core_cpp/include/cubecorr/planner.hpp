@@ -91,6 +91,13 @@ struct PlannerConfig {
   int energy_degree{6};
 };
 
+// Largest |u| and |raan| of a plan request [rad] (kPlanBadAngle beyond): 1e6 rad is 159 000
+// revolutions, far past any unwrapped angle a mission uses.
+inline constexpr double kPlanMaxAngleRad = 1.0e6;
+// Longest window [s] (kPlanBadWindow beyond): 1e9 s is 31.7 years; the revolution count of the
+// window (an int) overflows near 1e13 s.
+inline constexpr double kPlanMaxWindowS = 1.0e9;
+
 struct PlanRequest {
   MeanElements initial{};  // spacecraft, first-order mean elements at the epoch
   MeanElements target{};   // target slot, first-order mean elements at the epoch
