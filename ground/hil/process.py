@@ -64,7 +64,9 @@ class FswProcess:
     _proc: subprocess.Popen | None = field(default=None, repr=False)
 
     def start(self) -> FswProcess:
-        exe = self.binary or find_fsw_binary()
+        exe = Path(self.binary) if self.binary is not None else find_fsw_binary()
+        if not (exe.is_file() and os.access(exe, os.X_OK)):
+            raise InputError(f"cubecorr-fsw binary {exe} is not an executable file")
         cmd = [str(exe), "--bind", self.bind, "--die-with-parent",
                "--idle-timeout", str(self.idle_timeout_s)]
         if self.allow_non_loopback:

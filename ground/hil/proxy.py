@@ -285,6 +285,25 @@ class HilFlightSoftware:
     def mode(self) -> Mode:
         return Mode(int(self.housekeeping()["mode"]))
 
+    def upload_blob(self, blob: bytes) -> dict:
+        """Upload a flight blob (flight_blob.hpp) in CCSDS-segmented packets (SAFE only); the
+        last segment's housekeeping reports the FSW's validation (blob_loaded, blob_crc32)."""
+        if not blob:
+            raise InputError("upload_blob: the blob must not be empty")
+        step = packets.BLOB_SEGMENT_MAX
+        chunks = [blob[k:k + step] for k in range(0, len(blob), step)]
+        hk: dict = {}
+        for k, chunk in enumerate(chunks):
+            first, last = k == 0, k == len(chunks) - 1
+            flags = 3 if first and last else 1 if first else 2 if last else 0
+            payload = packets.encode_payload(Apid.TC_BLOB_SEGMENT, {
+                "total_size": len(blob), "offset": k * step, "n": len(chunk)}) + chunk
+            hk = self.link.exchange(Apid.TC_BLOB_SEGMENT, payload, Apid.HOUSEKEEPING,
+                                    seq_flags=flags)
+            self._hk = hk
+            _check(hk, f"blob segment {k + 1} of {len(chunks)}")
+        return hk
+
     def shutdown(self) -> dict:
         return self.telecommand(Apid.TC_SHUTDOWN, {"key": packets.SHUTDOWN_KEY}, "shutdown")
 
