@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from flight.errors import InputError
 from ground.cli import (
     bench_cmd,
+    demo_cmd,
     hil_cmd,
     montecarlo_cmd,
     pil_cmd,
@@ -36,6 +37,7 @@ COMMANDS = {
     "bench": bench_cmd,
     "pil": pil_cmd,
     "hil": hil_cmd,
+    "demo": demo_cmd,
 }
 
 
