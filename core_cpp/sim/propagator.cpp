@@ -3,25 +3,12 @@
 #include <cmath>
 
 #include "cubecorr/atmosphere_exponential.hpp"
+#include "cubecorr/rtn_frame.hpp"
 #include "ephemeris.hpp"
 #include "harris_priester.hpp"
 #include "solar_radiation.hpp"
 
 namespace cubecorr::sim {
-
-namespace {
-
-// Constant RTN acceleration rotated to ECI. RTN triad of the current osculating state (Vallado
-// Sec. 3.3, "RSW"): R along r, N along the angular momentum, T = N x R completes the
-// right-handed set (along-track for e = 0).
-Vec3 rtn_to_eci(const Vec3& r_eci, const Vec3& v_eci, const Vec3& a_rtn) noexcept {
-  const Vec3 r_hat = r_eci.normalized();
-  const Vec3 n_hat = r_eci.cross(v_eci).normalized();
-  const Vec3 t_hat = n_hat.cross(r_hat);
-  return a_rtn.x() * r_hat + a_rtn.y() * t_hat + a_rtn.z() * n_hat;
-}
-
-}  // namespace
 
 Status check_force_model(const ForceModel& f) noexcept {
   const bool finite = std::isfinite(f.mu) && std::isfinite(f.r_ref) &&
@@ -54,7 +41,9 @@ double mass_at(const ForceModel& f, const double t_s) noexcept {
 Vec3 force_acceleration(const ForceModel& f, const double t_s, const Vec3& r_eci,
                         const Vec3& v_eci) noexcept {
   Vec3 a_eci = zonal_acceleration(r_eci, zonal_degree(f.gravity), f.mu, f.r_ref);
-  if (!f.accel_rtn_mps2.isZero(0.0)) a_eci += rtn_to_eci(r_eci, v_eci, f.accel_rtn_mps2);
+  if (!f.accel_rtn_mps2.isZero(0.0)) {
+    a_eci += rtn_frame(r_eci, v_eci).to_eci(f.accel_rtn_mps2);  // osculating RTN (Vallado §3.3)
+  }
   const bool need_sun = f.srp || f.third_body || f.drag == DragModel::kHarrisPriester;
   if (!need_sun && f.drag == DragModel::kNone && !f.arc.active) return a_eci;
 
@@ -78,7 +67,7 @@ Vec3 force_acceleration(const ForceModel& f, const double t_s, const Vec3& r_eci
   }
   if (f.arc.active) {
     const Vec3 a_thrust = (f.arc.thrust_n / mass) * f.arc.dir_rtn;
-    a_eci += f.arc.inertial ? a_thrust : rtn_to_eci(r_eci, v_eci, a_thrust);
+    a_eci += f.arc.inertial ? a_thrust : rtn_frame(r_eci, v_eci).to_eci(a_thrust);
   }
   return a_eci;
 }

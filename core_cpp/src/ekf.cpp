@@ -7,6 +7,7 @@
 
 #include "cubecorr/atmosphere_exponential.hpp"
 #include "cubecorr/mean_osc.hpp"
+#include "cubecorr/rtn_frame.hpp"
 
 namespace cubecorr {
 
@@ -123,14 +124,14 @@ void ekf_dynamics(const EkfConfig& c, const EkfVec& x, const Vec3& thrust_rtn, E
   acc += k * drag_nominal;
 
   // Thrust: a = C w(u, b), C = [R T N] of the current state.
-  const Vec3 h = r.cross(v);
-  const double hn = h.norm();
-  const Vec3 R = r / rn;
-  const Vec3 N = h / hn;
-  const Vec3 T = N.cross(R);
+  const RtnFrame rtn = rtn_frame(r, v);
+  const double hn = rtn.h_norm_m2ps;
+  const Vec3& R = rtn.r_hat;
+  const Vec3& N = rtn.n_hat;
+  const Vec3& T = rtn.t_hat;
   Mat32 dw_db;
   const Vec3 w = thrust_rtn_and_partial(thrust_rtn, b, a_top != nullptr ? &dw_db : nullptr);
-  acc += w(0) * R + w(1) * T + w(2) * N;
+  acc += rtn.to_eci(w);
 
   if (xdot != nullptr) {
     xdot->segment<3>(kEkfIdxR) = v;

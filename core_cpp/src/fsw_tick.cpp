@@ -6,6 +6,7 @@
 
 #include "cubecorr/arc_estimate.hpp"
 #include "cubecorr/j2_secular.hpp"
+#include "cubecorr/rtn_frame.hpp"
 #include "cubecorr/secular_rates.hpp"
 #include "cubecorr/terminal_trim.hpp"
 
@@ -23,17 +24,6 @@ std::int64_t seconds_to_ns(const double s) {
 
 double ns_to_seconds(const std::int64_t ns) {
   return static_cast<double>(ns) / static_cast<double>(kNsPerS);
-}
-
-// Columns R, T, N of the RTN frame of (r, v) (R = r/|r|, N = r x v / |r x v|).
-Mat3 rtn_basis(const Vec3& r, const Vec3& v) {
-  const Vec3 rr = r.normalized();
-  const Vec3 nn = r.cross(v).normalized();
-  Mat3 m;
-  m.col(0) = rr;
-  m.col(1) = nn.cross(rr);
-  m.col(2) = nn;
-  return m;
 }
 
 }  // namespace
@@ -524,7 +514,7 @@ Status FlightSoftware::fire(const std::int64_t t_ns, const Vec3& dv, const Vec3&
     // variance it cannot predict (|dv|^2 var per axis).
     EkfVec x = ekf_.state();
     EkfMat p = ekf_.covariance();
-    const Mat3 rtn = rtn_basis(x.segment<3>(kEkfIdxR), x.segment<3>(kEkfIdxV));
+    const Mat3 rtn = rtn_frame(x.segment<3>(kEkfIdxR), x.segment<3>(kEkfIdxV)).eci_from_rtn();
     x.segment<3>(kEkfIdxV) += rtn * ekf_thrust_rtn(size * dir, ekf_.pointing_bias());
     p.block<3, 3>(kEkfIdxV, kEkfIdxV) +=
         (size * size * cfg_.impulse_pointing_var_rad2) * Mat3::Identity();

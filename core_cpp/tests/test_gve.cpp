@@ -6,6 +6,7 @@
 #include "alloc_counter.hpp"
 #include "cubecorr/gve.hpp"
 #include "cubecorr/j2_secular.hpp"
+#include "cubecorr/rtn_frame.hpp"
 
 using namespace cubecorr;
 
@@ -17,25 +18,14 @@ Vec6 qns_vec(const QnsElements& q) {
   return x;
 }
 
-// RTN unit vectors of a Cartesian state (R = r_hat, N = h_hat, T = N x R).
-Mat3 rtn_to_eci(const CartesianState& s) {
-  const Vec3 R = s.r_eci.normalized();
-  const Vec3 N = s.r_eci.cross(s.v_eci).normalized();
-  const Vec3 T = N.cross(R);
-  Mat3 m;
-  m.col(0) = R;
-  m.col(1) = T;
-  m.col(2) = N;
-  return m;
-}
-
 // Independent reference: d(elements)/dt = (d elements / d state) * (v, -mu r/r^3 + f) with the
 // Jacobian of cartesian_to_qns from central differences. No GVE formula is involved.
 Vec6 chain_rule_rate(const QnsElements& q, const Vec3& f_rtn) {
   CartesianState s;
   REQUIRE(qns_to_cartesian(q, kMuEarth, &s) == Status::kOk);
   const double r = s.r_eci.norm();
-  const Vec3 acc = -kMuEarth / (r * r * r) * s.r_eci + rtn_to_eci(s) * f_rtn;
+  const Vec3 acc =
+      -kMuEarth / (r * r * r) * s.r_eci + rtn_frame(s.r_eci, s.v_eci).eci_from_rtn() * f_rtn;
   // Differentiate along the flow direction (v, acc): central differences with one Richardson
   // extrapolation, truncation O(h^4) (about 1e-7 relative here).
   auto at = [&](double t) {
