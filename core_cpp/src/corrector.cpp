@@ -30,20 +30,17 @@ struct RatePartials {
 };
 
 Status rate_partials(const MeanElements& m, RatePartials* out) {
-  constexpr double kDa = 10.0;    // [m]: rates are smooth; 10 m keeps rounding below 1e-9
-  constexpr double kDi = 1e-5;    // [rad]
+  constexpr double kDi = 1e-5;  // [rad]; the a partials: j2_secular_rates_da (10 m step)
   const double e = std::hypot(m.ex, m.ey);
-  J2Rates ap{}, am{}, ip{}, im{};
-  Status s = j2_secular_rates(m.a + kDa, e, m.i, &ap);
-  if (!ok(s)) return s;
-  s = j2_secular_rates(m.a - kDa, e, m.i, &am);
+  J2Rates d_da{}, ip{}, im{};
+  Status s = j2_secular_rates_da(m.a, e, m.i, &d_da);
   if (!ok(s)) return s;
   s = j2_secular_rates(m.a, e, m.i + kDi, &ip);
   if (!ok(s)) return s;
   s = j2_secular_rates(m.a, e, m.i - kDi, &im);
   if (!ok(s)) return s;
-  out->du_da = (ap.u_dot - am.u_dot) / (2.0 * kDa);
-  out->draan_da = (ap.raan_dot - am.raan_dot) / (2.0 * kDa);
+  out->du_da = d_da.u_dot;
+  out->draan_da = d_da.raan_dot;
   out->du_di = (ip.u_dot - im.u_dot) / (2.0 * kDi);
   out->draan_di = (ip.raan_dot - im.raan_dot) / (2.0 * kDi);
   return Status::kOk;

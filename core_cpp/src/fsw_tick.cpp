@@ -199,14 +199,11 @@ bool FlightSoftware::coast_a_error(const MeanElements& planned, double* const da
   const double den = n * fit_stt_ - fit_st_ * fit_st_;
   if (!(den > 0.0)) return true;
   const double slope = (n * fit_sty_ - fit_st_ * fit_sy_) / den;  // [rad/s]
-  // d(u_dot)/da of the Kozai rates by central differences (10 m step).
+  // d(u_dot)/da of the Kozai rates.
   const double e = std::hypot(planned.ex, planned.ey);
-  J2Rates up{}, dn{};
-  if (!ok(j2_secular_rates(planned.a + 10.0, e, planned.i, &up)) ||
-      !ok(j2_secular_rates(planned.a - 10.0, e, planned.i, &dn))) {
-    return true;
-  }
-  const double du_da = (up.u_dot - dn.u_dot) / 20.0;
+  J2Rates d_da{};
+  if (!ok(j2_secular_rates_da(planned.a, e, planned.i, &d_da))) return true;
+  const double du_da = d_da.u_dot;
   if (!(std::abs(du_da) > 0.0) || !std::isfinite(slope)) return true;
   // The estimate follows the second-order secular rates, the plan's model the Kozai rates: the
   // common-mode part of the phase slope (J2^2, J4, J6; secular_rates.hpp) is not an a error.

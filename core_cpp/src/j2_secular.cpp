@@ -4,13 +4,29 @@
 
 namespace cubecorr {
 
-Status j2_secular_rates(const double a, const double e, const double i, J2Rates* const out,
-                        const double mu, const double j2, const double r_ref) {
+Status check_secular_elements(const double a, const double e, const double i) {
   ClassicalElements el;
   el.a = a;
   el.e = e;
   el.i = i;
-  const Status s = check_classical(el, 0.0);
+  return check_classical(el, 0.0);
+}
+
+MeanElements advance_secular(const MeanElements& mean, const double argp_dot,
+                             const double raan_dot, const double u_dot, const double dt_s) {
+  const double dw = argp_dot * dt_s;
+  const double c = std::cos(dw), sn = std::sin(dw);
+  MeanElements out = mean;
+  out.ex = c * mean.ex - sn * mean.ey;
+  out.ey = sn * mean.ex + c * mean.ey;
+  out.raan = wrap_two_pi(mean.raan + raan_dot * dt_s);
+  out.u = wrap_two_pi(mean.u + u_dot * dt_s);
+  return out;
+}
+
+Status j2_secular_rates(const double a, const double e, const double i, J2Rates* const out,
+                        const double mu, const double j2, const double r_ref) {
+  const Status s = check_secular_elements(a, e, i);
   if (!ok(s)) return s;
   const double p = a * (1.0 - e) * (1.0 + e);
   const double eta = std::sqrt((1.0 - e) * (1.0 + e));
@@ -42,14 +58,22 @@ Status j2_secular_propagate(const MeanElements& mean, const double dt_s, MeanEle
   const Status s =
       j2_secular_rates(mean.a, std::hypot(mean.ex, mean.ey), mean.i, &r, mu, j2, r_ref);
   if (!ok(s)) return s;
-  // Under constant rates the e-vector rotates rigidly by argp_dot dt.
-  const double dw = r.argp_dot * dt_s;
-  const double c = std::cos(dw), sn = std::sin(dw);
-  *out = mean;
-  out->ex = c * mean.ex - sn * mean.ey;
-  out->ey = sn * mean.ex + c * mean.ey;
-  out->raan = wrap_two_pi(mean.raan + r.raan_dot * dt_s);
-  out->u = wrap_two_pi(mean.u + r.u_dot * dt_s);
+  *out = advance_secular(mean, r.argp_dot, r.raan_dot, r.u_dot, dt_s);
+  return Status::kOk;
+}
+
+Status j2_secular_rates_da(const double a, const double e, const double i, J2Rates* const d_da,
+                           const double mu, const double j2, const double r_ref) {
+  constexpr double kDa = 10.0;  // [m]
+  J2Rates ap{}, am{};
+  Status s = j2_secular_rates(a + kDa, e, i, &ap, mu, j2, r_ref);
+  if (!ok(s)) return s;
+  s = j2_secular_rates(a - kDa, e, i, &am, mu, j2, r_ref);
+  if (!ok(s)) return s;
+  d_da->mean_motion = (ap.mean_motion - am.mean_motion) / (2.0 * kDa);
+  d_da->raan_dot = (ap.raan_dot - am.raan_dot) / (2.0 * kDa);
+  d_da->argp_dot = (ap.argp_dot - am.argp_dot) / (2.0 * kDa);
+  d_da->u_dot = (ap.u_dot - am.u_dot) / (2.0 * kDa);
   return Status::kOk;
 }
 

@@ -4,6 +4,8 @@
 
 #include <cmath>
 
+#include "cubecorr/j2_secular.hpp"
+
 namespace cubecorr {
 
 namespace {
@@ -85,11 +87,7 @@ Status secular_rates_second_order(const double a, const double e, const double i
                                   const double mu, const double j2, const double j4,
                                   const double j6, const double r_ref) noexcept {
   if (out == nullptr) return Status::kFswBadArgument;
-  ClassicalElements el;
-  el.a = a;
-  el.e = e;
-  el.i = i;
-  const Status s = check_classical(el, 0.0);
+  const Status s = check_secular_elements(a, e, i);
   if (!ok(s)) return s;
   double a_b = a;
   if (terms.a_is_drift) {
@@ -122,13 +120,7 @@ Status secular_propagate_second_order(const MeanElements& mean, const double dt_
   const Status s =
       secular_rates_second_order(mean.a, std::hypot(mean.ex, mean.ey), mean.i, &r, terms);
   if (!ok(s)) return s;
-  const double dw = r.argp_dot * dt_s;
-  const double c = std::cos(dw), sn = std::sin(dw);
-  *out = mean;
-  out->ex = c * mean.ex - sn * mean.ey;
-  out->ey = sn * mean.ex + c * mean.ey;
-  out->raan = wrap_two_pi(mean.raan + r.raan_dot * dt_s);
-  out->u = wrap_two_pi(mean.u + r.u_dot * dt_s);
+  *out = advance_secular(mean, r.argp_dot, r.raan_dot, r.u_dot, dt_s);
   return Status::kOk;
 }
 

@@ -25,6 +25,21 @@ struct J2Rates {
 Status j2_secular_rates(double a, double e, double i, J2Rates* out, double mu = kMuEarth,
                         double j2 = kJ2, double r_ref = kREarth);
 
+// d(rates)/da [rad/s per m] of j2_secular_rates by central differences with a 10 m step (the
+// rates are smooth in a; 10 m keeps the rounding of the difference below 1e-9 relative).
+// The one du_dot/da the correctors and the flight-software tick share.
+Status j2_secular_rates_da(double a, double e, double i, J2Rates* d_da, double mu = kMuEarth,
+                           double j2 = kJ2, double r_ref = kREarth);
+
+// Set-up common to the first- and second-order secular rates (secular_rates.hpp): validates
+// (a, e, i) like check_classical with r_min = 0.
+Status check_secular_elements(double a, double e, double i);
+
+// The mean elements after dt [s] under constant secular rates [rad/s]: the e-vector rotates
+// rigidly by argp_dot dt, RAAN and u advance linearly (both wrapped to [0, 2 pi)).
+MeanElements advance_secular(const MeanElements& mean, double argp_dot, double raan_dot,
+                             double u_dot, double dt_s);
+
 // Time derivative of the mean quasi-nonsingular elements under secular J2 alone:
 // [0, -argp_dot ey, argp_dot ex, 0, raan_dot, u_dot]. The e-vector rotates at argp_dot.
 Status j2_secular_drift(const MeanElements& mean, Vec6* xdot, double mu = kMuEarth,
