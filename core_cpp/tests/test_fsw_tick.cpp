@@ -18,6 +18,7 @@
 #include "cubecorr/j2_secular.hpp"
 #include "cubecorr/mean_osc.hpp"
 #include "cubecorr/planner.hpp"
+#include "plan_request_builders.hpp"
 
 using namespace cubecorr;
 
@@ -27,25 +28,7 @@ constexpr double kDeg = kPi / 180.0;
 constexpr double kDay = 86400.0;
 constexpr std::int64_t kSec = 1000000000;
 
-MeanElements mean(double alt_km, double i_deg, double raan_deg, double u_deg) {
-  MeanElements m;
-  m.a = kREarth + alt_km * 1e3;
-  m.ex = 0.0;
-  m.ey = 0.001;
-  m.i = i_deg * kDeg;
-  m.raan = raan_deg * kDeg;
-  m.u = u_deg * kDeg;
-  return m;
-}
-
-// ground/data/default_scenario.toml.
-PlanRequest default_request() {
-  PlanRequest r;
-  r.initial = mean(747.0, 98.38, 30.0, 0.0);
-  r.target = mean(750.0, 98.40, 30.5, 60.0);
-  r.window_s = 30.0 * kDay;
-  return r;
-}
+using cubecorr_test::default_request;
 
 FswConfig default_config() {
   FswConfig c;

@@ -12,6 +12,7 @@
 #include "cubecorr/elements.hpp"
 #include "cubecorr/j2_secular.hpp"
 #include "cubecorr/planner.hpp"
+#include "plan_request_builders.hpp"
 
 using namespace cubecorr;
 
@@ -20,27 +21,8 @@ namespace {
 constexpr double kDeg = kPi / 180.0;
 constexpr double kDay = 86400.0;  // s
 
-// Mean elements with e = 0.001, argp = 90 deg (the default scenario's eccentricity vector).
-MeanElements mean(double alt_km, double i_deg, double raan_deg, double u_deg) {
-  MeanElements m;
-  m.a = kREarth + alt_km * 1e3;
-  m.ex = 0.0;
-  m.ey = 0.001;
-  m.i = i_deg * kDeg;
-  m.raan = raan_deg * kDeg;
-  m.u = u_deg * kDeg;
-  return m;
-}
-
-// ground/data/default_scenario.toml: 747 km -> 750 km, i 98.38 -> 98.40 deg, dRAAN 0.5 deg,
-// du 60 deg, 12 kg, 50 mN, Isp 220 s.
-PlanRequest default_request(double days) {
-  PlanRequest r;
-  r.initial = mean(747.0, 98.38, 30.0, 0.0);
-  r.target = mean(750.0, 98.40, 30.5, 60.0);
-  r.window_s = days * kDay;
-  return r;
-}
+using cubecorr_test::default_request;
+using cubecorr_test::mean_elements;
 
 PlannerConfig config(ThrustMode mode) {
   PlannerConfig c;
@@ -321,8 +303,8 @@ TEST_CASE("planner: infeasible requests name the cause and the shortest window")
   }
   SUBCASE("transfer perigee below the minimum altitude") {
     PlanRequest r;
-    r.initial = mean(320.0, 98.0, 30.0, 0.0);
-    r.target = mean(320.0, 98.0, 30.0, 170.0);
+    r.initial = mean_elements(320.0, 98.0, 30.0, 0.0);
+    r.target = mean_elements(320.0, 98.0, 30.0, 170.0);
     r.window_s = 1.0 * kDay;
     CHECK(run(r, cfg) == Status::kPlanPerigeeTooLow);
     REQUIRE(std::isfinite(g_plan.shortest_window_s));
@@ -427,8 +409,8 @@ TEST_CASE("planner: other inclinations plan and close (hybrid, exactly polar inc
   REQUIRE(g_planner.init(config(ThrustMode::kFinite)) == Status::kOk);
   for (const double i_deg : {28.5, 51.6, 90.0, 120.0}) {
     PlanRequest r;
-    r.initial = mean(600.0, i_deg, 10.0, 0.0);
-    r.target = mean(603.0, i_deg + 0.01, 10.3, 45.0);
+    r.initial = mean_elements(600.0, i_deg, 10.0, 0.0);
+    r.target = mean_elements(603.0, i_deg + 0.01, 10.3, 45.0);
     r.window_s = 20.0 * kDay;
     REQUIRE(g_planner.plan(r, &g_plan) == Status::kOk);
     MeanElements sc, tgt;
@@ -446,7 +428,7 @@ TEST_CASE("planner: other inclinations plan and close (hybrid, exactly polar inc
 }
 
 TEST_CASE("planner: drift-consistent semi-major axis") {
-  const MeanElements m = mean(750.0, 98.4, 30.0, 60.0);
+  const MeanElements m = mean_elements(750.0, 98.4, 30.0, 60.0);
   MeanElements d;
   double e = 0.0;
   REQUIRE(plan_drift_elements(m, 6, &d, &e) == Status::kOk);
