@@ -4,8 +4,6 @@
 #include <cmath>
 
 #include "cubecorr/constants.hpp"
-#include "cubecorr/gve.hpp"
-#include "cubecorr/mean_osc.hpp"
 
 namespace cubecorr {
 
@@ -24,14 +22,9 @@ Status estimate_achieved_dv(const Plan& plan, const int arc_index, const Vec6& e
     return Status::kFswBadArgument;
   }
   const BurnArc& arc = plan.arcs[static_cast<std::size_t>(arc_index)];
-  MeanElements m{};
-  Status s = propagate_plan(plan, arc.t_center_s, &m);
-  if (!ok(s)) return s;
   QnsElements osc{};
-  s = mean_to_osculating(m, &osc);
-  if (!ok(s)) return s;
   Mat63 b{};
-  s = gve_control_matrix(osc, &b);
+  const Status s = plan_control_matrix(plan, arc.t_center_s, &osc, &b);
   if (!ok(s)) return s;
   Eigen::Matrix<double, 5, 3> g = b.topRows<5>();
   Eigen::Matrix<double, 5, 1> w;

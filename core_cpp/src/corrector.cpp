@@ -3,9 +3,7 @@
 
 #include <cmath>
 
-#include "cubecorr/gve.hpp"
 #include "cubecorr/j2_secular.hpp"
-#include "cubecorr/mean_osc.hpp"
 #include "cubecorr/secular_rates.hpp"
 #include "cubecorr/terminal_trim.hpp"
 
@@ -176,14 +174,9 @@ Status predicted_end_error_differential_m(const MeanElements& estimate,
 Status retarget_gain(const Plan& plan, const double t_plan_s,
                      Eigen::Matrix<double, 2, 3>* const g) noexcept {
   if (g == nullptr) return Status::kFswBadArgument;
-  MeanElements m{};
-  Status s = propagate_plan(plan, t_plan_s, &m);
-  if (!ok(s)) return s;
   QnsElements osc{};
-  s = mean_to_osculating(m, &osc);
-  if (!ok(s)) return s;
   Mat63 b{};
-  s = gve_control_matrix(osc, &b);
+  const Status s = plan_control_matrix(plan, t_plan_s, &osc, &b);
   if (!ok(s)) return s;
   // B maps an acceleration to element rates, so for an impulse dx = B dv [m per m/s].
   g->row(0) = b.row(0);            // da per dv [m per m/s]

@@ -433,6 +433,16 @@ Status propagate_plan(const Plan& plan, const double t_s, MeanElements* const ou
   return Status::kOk;
 }
 
+Status plan_control_matrix(const Plan& plan, const double t_s, QnsElements* const osc,
+                           Mat63* const b) {
+  MeanElements m{};
+  Status s = propagate_plan(plan, t_s, &m);
+  if (!ok(s)) return s;
+  s = mean_to_osculating(m, osc);
+  if (!ok(s)) return s;
+  return gve_control_matrix(*osc, b);
+}
+
 // --- Planner ---------------------------------------------------------------------------------------
 
 Status Planner::init(const PlannerConfig& cfg) {

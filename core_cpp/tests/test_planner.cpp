@@ -478,3 +478,21 @@ TEST_CASE("planner: direct baseline") {
   CHECK(bf.plane_change_dv_mps > b.plane_change_dv_mps);
   CHECK(bf.plane_change_dv_mps < 1.03 * b.plane_change_dv_mps);
 }
+
+TEST_CASE("plan_control_matrix: the plan's osculating state and its GVE matrix") {
+  const PlanRequest req = default_request(30.0);
+  REQUIRE(run(req, config(ThrustMode::kFinite)) == Status::kOk);
+  const double t = 10.0 * kDay;
+  QnsElements osc{};
+  Mat63 b{};
+  REQUIRE(plan_control_matrix(g_plan, t, &osc, &b) == Status::kOk);
+  MeanElements m{};
+  REQUIRE(propagate_plan(g_plan, t, &m) == Status::kOk);
+  CHECK(std::fabs(osc.a - m.a) < 20e3);  // J2 short-period a: ~10 km at 750 km
+  CHECK(osc.i == doctest::Approx(m.i).epsilon(1e-3));
+  // Near-circular: da per unit transverse acceleration is 2/n (Vallado eq. 9-24, e = 0).
+  const double n = std::sqrt(kMuEarth / (osc.a * osc.a * osc.a));
+  CHECK(b(0, 1) == doctest::Approx(2.0 / n).epsilon(5e-3));
+  CHECK(std::fabs(b(0, 2)) < 1e-9 * b(0, 1));  // no normal-force effect on a
+  CHECK(plan_control_matrix(g_plan, req.window_s + 1.0, &osc, &b) == Status::kBadDuration);
+}

@@ -249,6 +249,11 @@ Status plan_direct_baseline(const PlanRequest& req, const PlannerConfig& cfg,
 // The closure check: at t_s = tau, RAAN and u equal the target's to the plan's residuals.
 Status propagate_plan(const Plan& plan, double t_s, MeanElements* out);
 
+// The plan's osculating state at t_s (propagate_plan, then mean_to_osculating) and its GVE
+// control matrix there (gve_control_matrix): the linearisation the correctors and the
+// achieved-dv estimate share.
+Status plan_control_matrix(const Plan& plan, double t_s, QnsElements* osc, Mat63* b);
+
 class Planner {
  public:
   // Validate and store the configuration (finite, positive mass/thrust/Isp, arc half-angle in
