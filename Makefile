@@ -8,7 +8,8 @@ VPY := $(VENV)/bin/python
 BUILD_DIR := build/dev
 # Debian packages the build and the tests need (see docs/build.md for why each).
 APT_PACKAGES := libeigen3-dev doctest-dev valgrind gcc-arm-none-eabi libnewlib-arm-none-eabi \
-  libstdc++-arm-none-eabi-newlib qemu-system-arm
+  libstdc++-arm-none-eabi-newlib qemu-system-arm \
+  clang nlohmann-json3-dev
 DEPS_STAMP := $(VENV)/.deps-stamp
 PIP := $(VPY) -m pip --disable-pip-version-check
 EDITABLE_FLAGS := --no-build-isolation -Cbuild-dir=$(BUILD_DIR) \
@@ -16,11 +17,10 @@ EDITABLE_FLAGS := --no-build-isolation -Cbuild-dir=$(BUILD_DIR) \
 
 .PHONY: demo test build sysdeps ctest pytest ruff lint bench clean
 
-# Until the end-to-end demo (issue 11) exists: the J2 plan of the default scenario against the
-# direct baseline, and one day of the default orbit in the full truth model.
+# The main job end to end on the shipped default scenario (docs/demo.md): plan, 30-day closed
+# loop per controller, a small alpha sweep, flight-function timing; writes out/demo/report.md.
 demo: build
-	$(VENV)/bin/cubecorr plan ground/data/default_scenario.toml
-	$(VENV)/bin/cubecorr propagate --duration-s 86400 --drag harris-priester --srp --third-body
+	$(VENV)/bin/cubecorr demo
 
 test: build
 	$(MAKE) --no-print-directory ctest pytest ruff

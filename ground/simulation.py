@@ -17,8 +17,10 @@ Random streams: one ``SeedSequence(seed)`` spawns independent generators for the
 errors, the GNSS noise and the initial fix, so that two controllers run with the same seed see
 the same GNSS noise and the same per-arc execution draws (arc k gets draws k).
 
-Controllers: ``open-loop`` and ``feedback``. ``oracle`` (shooting on the truth model) and the
-learned ``lstm``/``gru`` are later work; they are refused with a clear error.
+Controllers: ``open-loop`` and ``feedback`` (C++, corrector.hpp), ``oracle`` (shooting on the
+truth model, :mod:`ground.oracle`), the learned ``lstm``/``gru`` (the flight blob in the C++
+fixed-point core, nn_corrector.hpp) and ``lstm-float`` (the exported ONNX model in ONNX Runtime,
+:mod:`ground.onnx_corrector`); docs/learning.md.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -34,15 +37,19 @@ from flight import _core, constants
 from flight.ekf import EkfSettings
 from flight.errors import InputError
 from ground.frames import rtn_matrix
+from ground.learned import make_learned_corrector
+from ground.oracle import OracleConfig, OracleCorrector
 from ground.planning import config_from_scenario
 from ground.scenario import Scenario
-from ground.slot import distance_to_orbit, slot_propagator
+from ground.slot import distance_to_orbit, frozen_e_center, slot_propagator
 from ground.truth import TruthModel
 
 #: Controllers this loop can fly now.
-CONTROLLERS: tuple[str, ...] = ("open-loop", "feedback")
+CONTROLLERS: tuple[str, ...] = ("open-loop", "feedback", "oracle", "lstm", "gru", "lstm-float")
+#: Controllers that trim in the reserve at the window's end (the others fly the plan to it).
+TRIMMING_CONTROLLERS: tuple[str, ...] = ("feedback",)
 #: Controllers the scenario schema knows but this increment does not build yet.
-LATER_CONTROLLERS: tuple[str, ...] = ("oracle", "lstm", "gru", "lstm-float")
+LATER_CONTROLLERS: tuple[str, ...] = ()
 
 _NS = 1_000_000_000
 _NEVER = 2**63 - 1
@@ -64,14 +71,38 @@ class SimulationSettings:
     min_replan_interval_s: float = 0.0
     compensate_bias: bool = True
     replan_threshold_m: float = 500.0  #: feedback: re-plan threshold [m]
+    #: Terminal trim (fsw_tick.hpp FswConfig::trim_*; docs/closed-loop.md "Terminal trim"):
+    #: the reserve at the window's end, planned without manoeuvres, in which the trimming
+    #: controllers close the last errors [s] (0: off), the trim decision spacing [s] and the
+    #: margin before the window end after which no trim starts [s].
+    trim_reserve_s: float = 86400.0
+    trim_interval_s: float = 1500.0
+    trim_end_margin_s: float = 600.0
+    #: feedback: the latest trim opportunity its least-squares horizon uses [s]
+    trim_horizon_s: float = 21600.0
+    #: feedback: > 0 replaces the hard horizon by exp(tau / trim_weight_time_s) trim costs [s]
+    trim_weight_time_s: float = 21600.0
+    #: feedback and re-plans against the second-order target (fsw_tick.hpp
+    #: FswConfig::second_order_reference). With the trim reserve it halves the trims at
+    #: alpha = 0 and saves ~2 m/s at alpha = 10 deg (docs/closed-loop.md "Terminal trim").
+    second_order_reference: bool = True
+    #: The run ends with status "reentry" when the truth's altitude above the equatorial
+    #: radius falls below this [m] (100 km: the Karman line, where a CubeSat re-enters).
+    altitude_floor_m: float = 100e3
+    #: lstm / gru / lstm-float: directory holding lstm/ and gru/ model dirs ("" = shipped).
+    model_dir: str = ""
+    #: oracle: shooting settings (ground.oracle.OracleConfig; None = its defaults).
+    oracle: OracleConfig | None = None
 
     def validate(self) -> None:
-        for name in ("series_interval_s", "coast_decision_interval_s", "replan_threshold_m"):
+        for name in ("series_interval_s", "coast_decision_interval_s", "replan_threshold_m",
+                     "trim_interval_s", "trim_horizon_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise InputError(f"simulation.{name} must be finite and > 0 (got {value!r})")
         for name in ("bias_prior_sigma_rad", "drag_prior_sigma", "decision_lead_s",
-                     "min_replan_window_s", "min_replan_interval_s"):
+                     "min_replan_window_s", "min_replan_interval_s", "trim_reserve_s",
+                     "trim_end_margin_s", "altitude_floor_m", "trim_weight_time_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise InputError(f"simulation.{name} must be finite and >= 0 (got {value!r})")
@@ -101,6 +132,12 @@ class SimulationResult:
     fsw_counters: dict[str, float]
     wall_s: float
     series: dict[str, list[float]] = field(default_factory=dict)
+    #: "ok" (flown to the window end) or "reentry" (below the altitude floor at end_t_s)
+    status: str = "ok"
+    end_t_s: float = 0.0  #: when the run ended: the window end, or the re-entry time [s]
+    propellant_exhausted: bool = False  #: a burn was cut short: the tank ran dry
+    #: oracle: one OracleDecision per arc decision (features and label; not in as_dict)
+    decisions: list = field(default_factory=list)
 
     def as_dict(self) -> dict:
         return {
@@ -124,6 +161,9 @@ class SimulationResult:
             "fsw_counters": self.fsw_counters,
             "wall_s": self.wall_s,
             "series": self.series,
+            "status": self.status,
+            "end_t_s": self.end_t_s,
+            "propellant_exhausted": self.propellant_exhausted,
         }
 
 
@@ -139,12 +179,23 @@ def with_alpha(scenario: Scenario, alpha_deg: float | None) -> Scenario:
                                             pointing_sigma_rad=math.radians(alpha_deg)))
 
 
-def make_corrector(name: str, settings: SimulationSettings) -> _core.Corrector:
+def make_corrector(name: str, settings: SimulationSettings, truth: TruthModel | None = None,
+                   scenario: Scenario | None = None) -> _core.Corrector:
+    """The corrector ``name``; the oracle needs the run's truth model and scenario."""
+    if name == "oracle":
+        if truth is None or scenario is None:
+            raise InputError("controller 'oracle' needs the run's truth model and scenario")
+        return OracleCorrector(scenario, truth, settings.oracle or OracleConfig(),
+                               decision_lead_s=settings.decision_lead_s)
+    if name in ("lstm", "gru", "lstm-float"):
+        return make_learned_corrector(name, settings.model_dir)
     if name == "open-loop":
         return _core.OpenLoopCorrector()
     if name == "feedback":
         cfg = _core.FeedbackConfig()
         cfg.replan_threshold_m = settings.replan_threshold_m
+        cfg.trim_horizon_s = settings.trim_horizon_s
+        cfg.trim_weight_time_s = settings.trim_weight_time_s
         return _core.FeedbackCorrector(cfg)
     if name in LATER_CONTROLLERS:
         raise InputError(f"controller {name!r} is not built yet (this increment flies "
@@ -167,12 +218,31 @@ def fsw_config(scenario: Scenario, settings: SimulationSettings,
     cfg.min_replan_interval_s = settings.min_replan_interval_s
     # open-loop flies the plan as is; the bias feedback is part of the feedback controller.
     cfg.compensate_bias = settings.compensate_bias and controller == "feedback"
+    cfg.dry_mass_kg = sc.dry_mass_kg
     # The thruster's execution accuracy is a spec the flight software knows (the paper's
     # alpha): it widens the EKF's velocity covariance at each arc's end. 1 deg at least.
     er = scenario.errors
     cfg.arc_execution_sigma_rad = max(math.hypot(er.pointing_sigma_rad, er.misalignment_rad,
                                                  er.magnitude_sigma), math.radians(1.0))
+    if controller in TRIMMING_CONTROLLERS and settings.trim_reserve_s > 0.0:
+        if not settings.trim_reserve_s < scenario.window_s:
+            raise InputError(f"simulation.trim_reserve_s must be shorter than the window "
+                             f"({scenario.window_s} s; got {settings.trim_reserve_s})")
+        cfg.trim_reserve_s = settings.trim_reserve_s
+        cfg.trim_interval_s = settings.trim_interval_s
+        cfg.trim_end_margin_s = settings.trim_end_margin_s
+        cfg.second_order_reference = settings.second_order_reference
+        # The target's e-vector model: the ground's fit of the slot's libration centre.
+        cfg.have_target_e_center = True
+        cfg.target_e_center_ex, cfg.target_e_center_ey = frozen_e_center(scenario)
     return cfg
+
+
+def first_below_floor(states: np.ndarray, floor_m: float) -> int | None:
+    """Index of the first state (N, >= 3) whose altitude above the equatorial radius is below
+    floor_m, or None."""
+    low = np.flatnonzero(np.linalg.norm(states[:, :3], axis=1) - constants.R_EARTH < floor_m)
+    return int(low[0]) if low.size else None
 
 
 def _mean_of(r: np.ndarray, v: np.ndarray) -> _core.MeanElements:
@@ -196,10 +266,28 @@ def final_element_errors(r: np.ndarray, v: np.ndarray, r_slot: np.ndarray,
     }
 
 
+def element_sample(x_sc: np.ndarray, x_slot: np.ndarray) -> dict[str, float]:
+    """One sample of the element histories (``series``): the spacecraft's first-order mean a and
+    i, and its mean-element errors to the slot (as :func:`final_element_errors`, keys
+    ``err_*``). x_sc, x_slot: ECI (r, v) [m, m/s]."""
+    m_sc = _mean_of(x_sc[:3], x_sc[3:])
+    out = {"mean_a_m": m_sc.a, "mean_i_rad": m_sc.i}
+    errors = final_element_errors(x_sc[:3], x_sc[3:], x_slot[:3], x_slot[3:])
+    out.update({f"err_{k}": v for k, v in errors.items()})
+    return out
+
+
 def simulate(scenario: Scenario, controller: str, seed: int | None = None,
              alpha_deg: float | None = None, settings: SimulationSettings | None = None,
-             on_progress: Callable[[float], None] | None = None) -> SimulationResult:
-    """Fly one mission; ``on_progress`` gets the simulated fraction of the window (0..1)."""
+             on_progress: Callable[[float], None] | None = None,
+             fsw_factory: Callable[[_core.FswConfig, _core.Corrector], Any] | None = None,
+             ) -> SimulationResult:
+    """Fly one mission; ``on_progress`` gets the simulated fraction of the window (0..1).
+
+    ``fsw_factory(config, corrector)`` builds the flight software the loop drives (default
+    ``_core.FlightSoftware``). The HIL run passes one that returns a proxy with the same methods
+    talking to the ``cubecorr-fsw`` process over the packet link (ground/hil/proxy.py).
+    """
     settings = settings or SimulationSettings()
     settings.validate()
     sc = with_alpha(scenario, alpha_deg)
@@ -207,12 +295,14 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
     seed = sc.seed if seed is None else int(seed)
     if seed < 0:
         raise InputError(f"seed must be >= 0 (got {seed})")
-    corrector = make_corrector(controller, settings)
+    if controller not in CONTROLLERS:
+        make_corrector(controller, settings)  # raises the one-line error
     wall0 = time.perf_counter()
 
     rng_thrust, rng_gnss, rng_init = (np.random.default_rng(s)
                                       for s in np.random.SeedSequence(seed).spawn(3))
     truth = TruthModel(sc, rng_thrust)
+    corrector = make_corrector(controller, settings, truth=truth, scenario=sc)
     slot = slot_propagator(sc)
     gn = sc.gnss
     window_s = sc.window_s
@@ -229,7 +319,7 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
     sig_r, sig_v = max(gn.pos_sigma_m, 1e-3), max(gn.vel_sigma_mps, 1e-6)
     p0 = np.diag([sig_r**2] * 3 + [sig_v**2] * 3 + [settings.bias_prior_sigma_rad**2] * 2
                  + [settings.drag_prior_sigma**2])
-    fsw = _core.FlightSoftware(fsw_config(sc, settings, controller), corrector)
+    fsw = (fsw_factory or _core.FlightSoftware)(fsw_config(sc, settings, controller), corrector)
     fsw.start(_core.PlanRequest(sc.initial.elements, sc.target.elements, window_s), x0, p0, 0)
     dv_planned = float(fsw.initial_plan.total_dv_mps)
     mass0 = truth.mass_kg
@@ -249,13 +339,14 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
     min_orbit = (math.inf, 0.0)
     i = 0
     arcs = 0
+    reentry: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, truth rv, slot rv)
 
     def sweep(j_end: int) -> None:
         """Truth and slot through fixes i..j_end-1, noise added, ticked in sub-batches that end
         at series samples."""
-        nonlocal i, min_orbit
+        nonlocal i, min_orbit, reentry
         nonlocal next_sample_s
-        while i < j_end:
+        while i < j_end and reentry is None:
             # Batches end at the first fix at or after the next sample time.
             nxt = max(int(np.searchsorted(fix_ns, round(next_sample_s * _NS), side="left")) + 1,
                       i + 1)
@@ -263,6 +354,10 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
             t_s = fix_ns[i:j] / _NS
             states = np.asarray(truth.propagator.propagate_through(t_s))
             slots = np.asarray(slot.propagate_through(t_s))
+            low = first_below_floor(states, settings.altitude_floor_m)
+            if low is not None:  # the run ends there (status "reentry")
+                reentry = (float(t_s[low]), states[low].copy(), slots[low].copy())
+                return
             d_orb = distance_to_orbit(states[:, :3], slots)
             k = int(np.argmin(d_orb))
             if d_orb[k] < min_orbit[0]:
@@ -286,6 +381,8 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
                 series["bias2_rad"].append(float(est[7]))
                 series["mass_kg"].append(float(truth.mass_kg))
                 series["predicted_miss_m"].append(float(fsw.counters.last_predicted_miss_m))
+                for key, value in element_sample(states[-1], slots[-1]).items():
+                    series.setdefault(key, []).append(float(value))
                 if on_progress is not None:
                     on_progress(float(t_s[-1]) / window_s)
             i = j
@@ -295,7 +392,7 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
         ev_capped = min(ev, window_end_ns)
         j_end = int(np.searchsorted(fix_ns, ev_capped, side="left"))  # fixes strictly before
         sweep(j_end)
-        if ev >= window_end_ns or ev == _NEVER:
+        if ev >= window_end_ns or ev == _NEVER or reentry is not None:
             break
         t_ev = ev / _NS
         truth.coast_to(t_ev)
@@ -308,6 +405,8 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
             i += 1
         else:
             cmd = fsw.tick(ev)
+        if corrector.python_error:
+            raise RuntimeError(f"corrector {controller!r} failed: {corrector.python_error}")
         if cmd.fire:
             arcs += 1
             if cmd.impulsive:
@@ -321,17 +420,23 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
 
     # Serve the remaining fixes up to the window end, then the end itself.
     sweep(fix_ns.size)
-    truth.coast_to(window_s)
-    slot.propagate_to(window_s)
-    if fsw.ekf.time_ns < window_end_ns:
-        fsw.tick(window_end_ns)
-    s_end, q_end = truth.state(), slot.state()
-    r, v = np.asarray(s_end.r_eci), np.asarray(s_end.v_eci)
-    rs, vs = np.asarray(q_end.r_eci), np.asarray(q_end.v_eci)
+    if reentry is None:
+        truth.coast_to(window_s)
+        slot.propagate_to(window_s)
+        if fsw.ekf.time_ns < window_end_ns:
+            fsw.tick(window_end_ns)
+        s_end, q_end = truth.state(), slot.state()
+        r, v = np.asarray(s_end.r_eci), np.asarray(s_end.v_eci)
+        rs, vs = np.asarray(q_end.r_eci), np.asarray(q_end.v_eci)
+        status, end_t = "ok", window_s
+    else:
+        end_t, x_end, x_slot = reentry
+        r, v, rs, vs = x_end[:3], x_end[3:], x_slot[:3], x_slot[3:]
+        status = "reentry"
     miss_vec = r - rs
     d_final = float(distance_to_orbit(r[None, :], np.concatenate([rs, vs])[None, :])[0])
     if d_final < min_orbit[0]:
-        min_orbit = (d_final, window_s)
+        min_orbit = (d_final, end_t)
     isp_g0 = sc.thruster.isp_s * constants.G0
     dv_used = float(sum(isp_g0 * math.log(b.mass_start_kg / b.mass_end_kg)
                         for b in truth.burns if b.mass_end_kg > 0.0))
@@ -359,4 +464,8 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
         fsw_counters=dict(counters.as_dict()),
         wall_s=time.perf_counter() - wall0,
         series=series,
+        status=status,
+        end_t_s=end_t,
+        propellant_exhausted=truth.propellant_exhausted,
+        decisions=list(getattr(corrector, "decisions", [])),
     )

@@ -19,7 +19,7 @@ const char* status_message(Status s) {
     case Status::kBadRadius: return "position r_eci must have a norm >= half the Earth's radius (3189068 m)";
     case Status::kMeanOscNoConvergence: return "osculating-to-mean iteration did not converge within kMeanOscMaxIter = 20 corrections: eccentricity e must be well below 1 (e < 0.99)";
     case Status::kPlanBadConfig: return "planner configuration: mass_kg, thrust_n and isp_s must be finite and > 0, max_arc_half_angle_rad in (0, pi/2), start_delay_s, end_margin_s, min_arc_gap_s and min_perigee_altitude_m finite and >= 0, energy_degree in 2..6";
-    case Status::kPlanBadWindow: return "window must be finite and > 0 s";
+    case Status::kPlanBadWindow: return "window must be finite, > 0 s and <= kPlanMaxWindowS = 1e9 s";
     case Status::kPlanNoTransferInclination: return "no transfer inclination closes the RAAN gap within the window: the required node rate needs |cos i_t| > 1 (window too short for J2 drift)";
     case Status::kPlanPerigeeTooLow: return "transfer orbit perigee below the minimum altitude (min_perigee_altitude_m, default 300 km): the phase gap needs too low a transfer orbit for this window";
     case Status::kPlanWindowTooShort: return "window shorter than the burns: the initial and final burns (arcs at thrust/mass, at their arguments of latitude) do not fit in the window";
@@ -41,6 +41,17 @@ const char* status_message(Status s) {
     case Status::kFswNotStarted: return "flight-software tick before a successful start() (plan and EKF reset)";
     case Status::kFswBadTime: return "flight-software tick time must be >= the filter's time (ticks in non-decreasing int64 ns)";
     case Status::kFswGapTooLong: return "flight-software tick gap too long: at most kFswMaxPredictChunks = 64 EKF predicts of kEkfMaxSubsteps * h_max_s between two ticks";
+    case Status::kPktTruncated: return "packet truncated: a CCSDS space packet needs the 6-octet primary header and the 2-octet CRC-16 (8 octets at least)";
+    case Status::kPktBadHeader: return "packet header: version must be 0, the secondary header flag 0, the type TC for packets to the FSW, and the sequence flags unsegmented (3) except for blob segments";
+    case Status::kPktBadLength: return "packet length: the data length field + 7 must equal the datagram length, at most kSpMaxPacketSize = 2048 octets";
+    case Status::kPktBadCrc: return "packet CRC-16/CCITT mismatch: the packet error control field must equal the CRC over the header and payload (corrupted packet)";
+    case Status::kPktUnknownApid: return "unknown APID: the FSW accepts 0x100-0x102 (simulator) and 0x300-0x305 (telecommands), docs/packets.md";
+    case Status::kPktBadPayloadLength: return "packet payload length differs from the APID's layout (docs/packets.md)";
+    case Status::kPktBufferTooSmall: return "packet encoder: output buffer too small (at most kSpMaxPacketSize = 2048 octets)";
+    case Status::kTcBadValue: return "telecommand value out of range: doubles must be finite (NaN never; +inf only for the NIS gate), window_s > 0, t0_ns >= 0, flags 0 or 1, corrector 0..1, mode 0..2, the shutdown key must match";
+    case Status::kTcModeRefused: return "telecommand refused in this mode: loads only in SAFE (target after a configuration), STANDBY and MANEUVER need a valid plan, MANEUVER only from STANDBY, ticks not in SAFE";
+    case Status::kTcBadSegment: return "blob segment: total_size 1..524288 octets, segments of at most 1024 octets in order (first at offset 0, each at the bytes received so far), the last completing total_size";
+    case Status::kPlanBadAngle: return "plan request angles: |u| and |raan| of the initial and target mean elements must be <= kPlanMaxAngleRad = 1e6 rad";
     case Status::kCount: break;
   }
   return "unknown status";
