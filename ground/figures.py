@@ -238,8 +238,8 @@ def miss_vs_alpha(points: Sequence[CampaignPoint], out_dir: Path,
     ax.set(title="miss distance to the slot at the window end (band: 5-95 %)",
            ylabel="[km]")
     ax_orbit.set(title="paper's figure: min distance to the target orbit", ylabel="[km]")
-    ax.legend(fontsize="small", loc="upper left")
-    ax_orbit.legend(fontsize="small", loc="lower right")
+    ax.legend(fontsize="small", loc="center", bbox_to_anchor=(0.55, 0.42))
+    ax_orbit.legend(fontsize="small", loc="center right")
     fig.tight_layout()
     _save(fig, png)
     _points_csv(csv_path, points)
@@ -248,10 +248,11 @@ def miss_vs_alpha(points: Sequence[CampaignPoint], out_dir: Path,
 
 def dv_vs_alpha(points: Sequence[CampaignPoint], out_dir: Path,
                 stem: str = "dv_vs_alpha") -> FigureFiles:
-    """dv used against alpha per controller (mean, 5-95 % bars), the plan's mean dv and the
-    +10 % line of the dv target."""
+    """dv used against alpha per controller (mean, 5-95 % bars), with each controller's mean
+    planned dv (dashed; a controller may plan differently, e.g. with a terminal reserve) and
+    +10 % of it (dotted: the dv target of the Closed-loop issue)."""
     png, csv_path = _out(out_dir, stem)
-    fig = Figure(figsize=(6.4, 4.4))
+    fig = Figure(figsize=(6.8, 4.6))
     ax = fig.subplots()
     by = _by_controller(points)
     width = 0.6
@@ -260,12 +261,14 @@ def dv_vs_alpha(points: Sequence[CampaignPoint], out_dir: Path,
         mean = np.array([p.mean_dv_mps for p in pts])
         err = np.array([[m - p.p5_dv_mps for m, p in zip(mean, pts, strict=True)],
                         [p.p95_dv_mps - m for m, p in zip(mean, pts, strict=True)]])
-        ax.errorbar(a, mean, yerr=err, fmt="o-", capsize=3, label=name)
-    planned = float(np.mean([p.mean_dv_planned_mps for p in points]))
-    ax.axhline(planned, color="k", lw=1, label=f"planned (mean) {planned:.2f} m/s")
-    ax.axhline(planned * (1 + DV_TOLERANCE), color="k", lw=1, ls=":", label="planned + 10 %")
-    ax.set(title="dv used against alpha (bars: 5-95 %)",
-           xlabel="pointing error sigma alpha [deg]", ylabel="dv used [m/s]")
+        bars = ax.errorbar(a, mean, yerr=err, fmt="o-", capsize=3, label=f"{name} used")
+        planned = float(np.mean([p.mean_dv_planned_mps for p in pts]))
+        color = bars[0].get_color()
+        ax.axhline(planned, color=color, lw=1, ls="--",
+                   label=f"{name} planned {planned:.2f} m/s")
+        ax.axhline(planned * (1 + DV_TOLERANCE), color=color, lw=1, ls=":")
+    ax.set(title="dv used against alpha (bars: 5-95 %; dotted: planned + 10 %)",
+           xlabel="pointing error sigma alpha [deg]", ylabel="dv [m/s]")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize="small")
     fig.tight_layout()
