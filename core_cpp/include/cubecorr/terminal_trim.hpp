@@ -18,10 +18,10 @@
 //   dv = -G^T (G G^T + lambda I)^-1 Phi(T) x,   G_k = Phi(T - tau_k) B(u_k),
 // and only dv_0 is flown now: the next decision solves again from the new estimate, so each
 // trim's execution error (about sin(alpha) of its size) is taken out by the following ones.
-// The horizon (shorter than the reserve) front-loads the correction: with every opportunity to
-// the end, the least-squares spread closes the error linearly in time and leaves the largest
-// trims, and so the largest execution errors, for the last orbits (measured:
-// docs/closed-loop.md).
+// A short horizon, or weights exp(tau_k / T_w) on the later opportunities' cost, front-load
+// the correction: with every opportunity equal, the least-squares spread closes the error
+// linearly in time and leaves the largest trims, and so the largest execution errors, for the
+// last orbits (measured: docs/closed-loop.md).
 //
 // Flight discipline: no heap, no exceptions, no recursion, loops bounded by kTrimMaxSlots.
 #pragma once
@@ -42,9 +42,12 @@ Status trim_relative_state(const MeanElements& chaser, const MeanElements& targe
 // to the window end; interval_s: spacing of the opportunities; last_start_s: the latest
 // opportunity (from now) that may still fire; horizon_s: the latest opportunity used (> 0);
 // damping: lambda as a fraction of the mean diagonal of G G^T (>= 0, regularises a horizon
-// with few opportunities).
+// with few opportunities); weight_time_s: when > 0, opportunity k costs
+// exp(tau_k / weight_time_s) |dv_k|^2 (later trims dearer, but still available to stop a
+// phasing drift); 0: all equal.
 Status trim_first_dv(const MeanElements& estimate, const MeanElements& target,
                      double time_to_end_s, double interval_s, double last_start_s,
-                     double horizon_s, double damping, Vec3* dv_rtn_mps) noexcept;
+                     double horizon_s, double damping, Vec3* dv_rtn_mps,
+                     double weight_time_s = 0.0) noexcept;
 
 }  // namespace cubecorr
