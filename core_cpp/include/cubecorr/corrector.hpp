@@ -122,6 +122,8 @@ struct FeedbackConfig {
 //     where du compares the *true* argument of latitude reconstructed from each element set,
 //     u_true ~ u_mean + 2 (ex sin u - ey cos u) (equation of the centre, first order in e), so
 //     that the e-vector model difference does not read as a phase error.
+//   * In the trim reserve (DecisionInput::trim): the first dv of the terminal-trim horizon
+//     against the target slot (terminal_trim.hpp), capped at trim_max_dv_mps.
 class FeedbackCorrector final : public Corrector {
  public:
   Status init(const FeedbackConfig& cfg) noexcept;
