@@ -17,8 +17,10 @@ Random streams: one ``SeedSequence(seed)`` spawns independent generators for the
 errors, the GNSS noise and the initial fix, so that two controllers run with the same seed see
 the same GNSS noise and the same per-arc execution draws (arc k gets draws k).
 
-Controllers: ``open-loop`` and ``feedback``. ``oracle`` (shooting on the truth model) and the
-learned ``lstm``/``gru`` are later work; they are refused with a clear error.
+Controllers: ``open-loop`` and ``feedback`` (C++, corrector.hpp), ``oracle`` (shooting on the
+truth model, :mod:`ground.oracle`), the learned ``lstm``/``gru`` (the flight blob in the C++
+fixed-point core, nn_corrector.hpp) and ``lstm-float`` (the exported ONNX model in ONNX Runtime,
+:mod:`ground.onnx_corrector`); docs/learning.md.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -34,17 +37,19 @@ from flight import _core, constants
 from flight.ekf import EkfSettings
 from flight.errors import InputError
 from ground.frames import rtn_matrix
+from ground.learned import make_learned_corrector
+from ground.oracle import OracleConfig, OracleCorrector
 from ground.planning import config_from_scenario
 from ground.scenario import Scenario
 from ground.slot import distance_to_orbit, frozen_e_center, slot_propagator
 from ground.truth import TruthModel
 
 #: Controllers this loop can fly now.
-CONTROLLERS: tuple[str, ...] = ("open-loop", "feedback")
+CONTROLLERS: tuple[str, ...] = ("open-loop", "feedback", "oracle", "lstm", "gru", "lstm-float")
 #: Controllers that trim in the reserve at the window's end (the others fly the plan to it).
 TRIMMING_CONTROLLERS: tuple[str, ...] = ("feedback",)
 #: Controllers the scenario schema knows but this increment does not build yet.
-LATER_CONTROLLERS: tuple[str, ...] = ("oracle", "lstm", "gru", "lstm-float")
+LATER_CONTROLLERS: tuple[str, ...] = ()
 
 _NS = 1_000_000_000
 _NEVER = 2**63 - 1
@@ -84,6 +89,10 @@ class SimulationSettings:
     #: The run ends with status "reentry" when the truth's altitude above the equatorial
     #: radius falls below this [m] (100 km: the Karman line, where a CubeSat re-enters).
     altitude_floor_m: float = 100e3
+    #: lstm / gru / lstm-float: directory holding lstm/ and gru/ model dirs ("" = shipped).
+    model_dir: str = ""
+    #: oracle: shooting settings (ground.oracle.OracleConfig; None = its defaults).
+    oracle: OracleConfig | None = None
 
     def validate(self) -> None:
         for name in ("series_interval_s", "coast_decision_interval_s", "replan_threshold_m",
@@ -127,6 +136,8 @@ class SimulationResult:
     status: str = "ok"
     end_t_s: float = 0.0  #: when the run ended: the window end, or the re-entry time [s]
     propellant_exhausted: bool = False  #: a burn was cut short: the tank ran dry
+    #: oracle: one OracleDecision per arc decision (features and label; not in as_dict)
+    decisions: list = field(default_factory=list)
 
     def as_dict(self) -> dict:
         return {
@@ -168,7 +179,16 @@ def with_alpha(scenario: Scenario, alpha_deg: float | None) -> Scenario:
                                             pointing_sigma_rad=math.radians(alpha_deg)))
 
 
-def make_corrector(name: str, settings: SimulationSettings) -> _core.Corrector:
+def make_corrector(name: str, settings: SimulationSettings, truth: TruthModel | None = None,
+                   scenario: Scenario | None = None) -> _core.Corrector:
+    """The corrector ``name``; the oracle needs the run's truth model and scenario."""
+    if name == "oracle":
+        if truth is None or scenario is None:
+            raise InputError("controller 'oracle' needs the run's truth model and scenario")
+        return OracleCorrector(scenario, truth, settings.oracle or OracleConfig(),
+                               decision_lead_s=settings.decision_lead_s)
+    if name in ("lstm", "gru", "lstm-float"):
+        return make_learned_corrector(name, settings.model_dir)
     if name == "open-loop":
         return _core.OpenLoopCorrector()
     if name == "feedback":
@@ -246,10 +266,28 @@ def final_element_errors(r: np.ndarray, v: np.ndarray, r_slot: np.ndarray,
     }
 
 
+def element_sample(x_sc: np.ndarray, x_slot: np.ndarray) -> dict[str, float]:
+    """One sample of the element histories (``series``): the spacecraft's first-order mean a and
+    i, and its mean-element errors to the slot (as :func:`final_element_errors`, keys
+    ``err_*``). x_sc, x_slot: ECI (r, v) [m, m/s]."""
+    m_sc = _mean_of(x_sc[:3], x_sc[3:])
+    out = {"mean_a_m": m_sc.a, "mean_i_rad": m_sc.i}
+    errors = final_element_errors(x_sc[:3], x_sc[3:], x_slot[:3], x_slot[3:])
+    out.update({f"err_{k}": v for k, v in errors.items()})
+    return out
+
+
 def simulate(scenario: Scenario, controller: str, seed: int | None = None,
              alpha_deg: float | None = None, settings: SimulationSettings | None = None,
-             on_progress: Callable[[float], None] | None = None) -> SimulationResult:
-    """Fly one mission; ``on_progress`` gets the simulated fraction of the window (0..1)."""
+             on_progress: Callable[[float], None] | None = None,
+             fsw_factory: Callable[[_core.FswConfig, _core.Corrector], Any] | None = None,
+             ) -> SimulationResult:
+    """Fly one mission; ``on_progress`` gets the simulated fraction of the window (0..1).
+
+    ``fsw_factory(config, corrector)`` builds the flight software the loop drives (default
+    ``_core.FlightSoftware``). The HIL run passes one that returns a proxy with the same methods
+    talking to the ``cubecorr-fsw`` process over the packet link (ground/hil/proxy.py).
+    """
     settings = settings or SimulationSettings()
     settings.validate()
     sc = with_alpha(scenario, alpha_deg)
@@ -257,12 +295,14 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
     seed = sc.seed if seed is None else int(seed)
     if seed < 0:
         raise InputError(f"seed must be >= 0 (got {seed})")
-    corrector = make_corrector(controller, settings)
+    if controller not in CONTROLLERS:
+        make_corrector(controller, settings)  # raises the one-line error
     wall0 = time.perf_counter()
 
     rng_thrust, rng_gnss, rng_init = (np.random.default_rng(s)
                                       for s in np.random.SeedSequence(seed).spawn(3))
     truth = TruthModel(sc, rng_thrust)
+    corrector = make_corrector(controller, settings, truth=truth, scenario=sc)
     slot = slot_propagator(sc)
     gn = sc.gnss
     window_s = sc.window_s
@@ -279,7 +319,7 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
     sig_r, sig_v = max(gn.pos_sigma_m, 1e-3), max(gn.vel_sigma_mps, 1e-6)
     p0 = np.diag([sig_r**2] * 3 + [sig_v**2] * 3 + [settings.bias_prior_sigma_rad**2] * 2
                  + [settings.drag_prior_sigma**2])
-    fsw = _core.FlightSoftware(fsw_config(sc, settings, controller), corrector)
+    fsw = (fsw_factory or _core.FlightSoftware)(fsw_config(sc, settings, controller), corrector)
     fsw.start(_core.PlanRequest(sc.initial.elements, sc.target.elements, window_s), x0, p0, 0)
     dv_planned = float(fsw.initial_plan.total_dv_mps)
     mass0 = truth.mass_kg
@@ -341,6 +381,8 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
                 series["bias2_rad"].append(float(est[7]))
                 series["mass_kg"].append(float(truth.mass_kg))
                 series["predicted_miss_m"].append(float(fsw.counters.last_predicted_miss_m))
+                for key, value in element_sample(states[-1], slots[-1]).items():
+                    series.setdefault(key, []).append(float(value))
                 if on_progress is not None:
                     on_progress(float(t_s[-1]) / window_s)
             i = j
@@ -363,6 +405,8 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
             i += 1
         else:
             cmd = fsw.tick(ev)
+        if corrector.python_error:
+            raise RuntimeError(f"corrector {controller!r} failed: {corrector.python_error}")
         if cmd.fire:
             arcs += 1
             if cmd.impulsive:
@@ -423,4 +467,5 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
         status=status,
         end_t_s=end_t,
         propellant_exhausted=truth.propellant_exhausted,
+        decisions=list(getattr(corrector, "decisions", [])),
     )

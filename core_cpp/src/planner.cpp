@@ -4,10 +4,11 @@
 //  1. Drift-consistent initial and target states (exact zonal energy -> mean a).
 //  2. For each revolution candidate j (the phase to gain is du_j = u_f - u_0 + 2 pi j): the
 //     closed-form transfer orbit of the paper's eqs. 5-7 (corrected), its feasibility and an
-//     eq. 8 dv estimate; keep the cheapest feasible j.
+//     eq. 8 dv estimate, for the node sequence and for the hybrid one (the RAAN split of a
+//     linearised, convex dv model; planner.hpp); keep the cheapest feasible candidate.
 //  3. Anchor the thrust arcs in (unwrapped) mean argument of latitude: M1 pairs at u = pi/2 +
-//     m pi right after the start, M2 at the nodes after M1, M4 at the last nodes before tau,
-//     M3 pairs before M4.
+//     m pi right after the start, M2 at the nodes (hybrid: +-psi) after M1, M4 at the last
+//     nodes (hybrid: -+psi) before tau, M3 pairs before M4.
 //  4. Newton on (a_t, i_t) for the RAAN and u residuals at tau in an inner model whose arc jumps
 //     are linear in dv with frozen per-arc coefficients, corrected by the defect of the full
 //     model (GL quadrature of the GVE over each arc); refresh the coefficients and repeat until
@@ -15,6 +16,7 @@
 #include "cubecorr/planner.hpp"
 
 #include <cmath>
+#include <initializer_list>
 #include <limits>
 
 #include "cubecorr/gravity_zonal.hpp"
@@ -210,6 +212,9 @@ struct Candidate {
   double dv_estimate{0.0};
   double u_end{0.0};
   int k{0};
+  double split{0.0};     // RAAN given to M2/M4 directly (0: the pure sequence) [rad]
+  double phase2{0.0};    // mean u of the M2 arc centres modulo pi [rad] (0: the nodes)
+  double phase4{0.0};    // and of M4
 };
 
 }  // namespace
@@ -312,18 +317,17 @@ namespace {
 //  - Normal finite arc: every row is (r/h) x {sin u, cos u} x slowly varying factors, whose mean
 //    over the arc is the centre value times sinc(u_dot D / 2): one node at the centre.
 //  - Impulse: the centre value.
-Status eval_coeffs(const State& c, const BurnArc& arc, const bool impulsive,
+// r: the Kozai rates of c (of its a, e, i, which the coast to the arc centre does not change;
+// the caller evaluated them once after the previous arc).
+Status eval_coeffs(const State& c, const J2Rates& r, const BurnArc& arc, const bool impulsive,
                    Planner::ArcCoeffs* co) {
-  J2Rates r{};
-  Status st = rates_of(c, &r);
-  if (!ok(st)) return st;
+  Status st = Status::kOk;
   NodeTerms nt[2];
   int n_nodes = 1;
   if (!impulsive && arc.axis == ArcAxis::kTransverse && arc.quad_half_s > 0.0) {
     for (int k = 0; k < 2; ++k) {
       State x = c;
-      st = coast(&x, c.t + (k == 0 ? -1.0 : 1.0) * kGl2 * arc.quad_half_s);
-      if (!ok(st)) return st;
+      coast_with(&x, c.t + (k == 0 ? -1.0 : 1.0) * kGl2 * arc.quad_half_s, r);
       st = node_terms(x, &nt[k]);
       if (!ok(st)) return st;
     }
@@ -344,6 +348,7 @@ Status eval_coeffs(const State& c, const BurnArc& arc, const bool impulsive,
   co->vt = vt;
   co->vt_e = vt_e;
   co->a_ref = c.a;
+  co->i_ref = c.i;
   co->dex = col(1);
   co->dey = col(2);
   co->du = col(5);
@@ -404,23 +409,26 @@ Status propagate_plan(const Plan& plan, const double t_s, MeanElements* const ou
   s.u = plan.initial_drift.u;
   s.energy = plan.initial_energy_jpkg;
   const bool impulsive = plan.mode == ThrustMode::kImpulsive;
-  Status st = Status::kOk;
+  // The rates are evaluated once per jump, as in the planner's simulate().
+  J2Rates r{};
+  Status st = rates_of(s, &r);
+  if (!ok(st)) return st;
   for (int k = 0; k < plan.n_arcs; ++k) {
     const BurnArc& arc = plan.arcs[static_cast<std::size_t>(k)];
     if (arc.t_center_s > t_s) break;
-    st = coast(&s, arc.t_center_s);
-    if (!ok(st)) return st;
+    coast_with(&s, arc.t_center_s, r);
     Planner::ArcCoeffs co;
-    st = eval_coeffs(s, arc, impulsive, &co);
+    st = eval_coeffs(s, r, arc, impulsive, &co);
     if (!ok(st)) return st;
     Vec6 dx;
     double de = 0.0;
     jump_of(co, arc.axis, impulsive, arc.dv_rtn_mps, arc.duration_s, &dx, &de);
     st = apply_jump(&s, dx, de);
     if (!ok(st)) return st;
+    st = rates_of(s, &r);
+    if (!ok(st)) return st;
   }
-  st = coast(&s, t_s);
-  if (!ok(st)) return st;
+  coast_with(&s, t_s, r);
   *out = to_mean(s);
   return Status::kOk;
 }
@@ -438,7 +446,8 @@ Status Planner::init(const PlannerConfig& cfg) {
       !(cfg.max_arc_half_angle_rad > 0.0) || !(cfg.max_arc_half_angle_rad < kHalfPi) ||
       cfg.min_perigee_altitude_m < 0.0 || cfg.start_delay_s < 0.0 || cfg.end_margin_s < 0.0 ||
       cfg.min_arc_gap_s < 0.0 || cfg.energy_degree < 2 || cfg.energy_degree > kMaxZonalDegree ||
-      (cfg.mode != ThrustMode::kFinite && cfg.mode != ThrustMode::kImpulsive)) {
+      (cfg.mode != ThrustMode::kFinite && cfg.mode != ThrustMode::kImpulsive) ||
+      (cfg.plane_change != PlaneChange::kCheapest && cfg.plane_change != PlaneChange::kNodes)) {
     return Status::kPlanBadConfig;
   }
   cfg_ = cfg;
@@ -457,6 +466,19 @@ struct Context {
   double d_raan{0.0}; // RAAN gap wrap_pi(raan_f - raan_0)
   J2Rates rates_f{};
   bool impulsive{false};
+  // First-order partials of the Kozai rates at the target (j2_secular.hpp's rates: n (R/p)^2
+  // ~ a^-7/2, Keplerian n ~ a^-3/2): RAAN and mean-u rates per m of a and per rad of i.
+  double raan_da{0.0};
+  double raan_di{0.0};
+  double u_da{0.0};
+  double u_da_j2{0.0};  // the J2 part of u_da (eq. 7; the Keplerian -3/2 n / a is eq. 6)
+  double u_di{0.0};
+  // Constants of linear_cost: sin and cos of i_f, the circular speed v_f [m/s], and the
+  // determinant of the partials' matrix [rad^2 / (s^2 m)] (tau-independent).
+  double sin_f{0.0};
+  double cos_f{0.0};
+  double v_f{0.0};
+  double lin_det{0.0};
 };
 
 double accel_of(const Context& cx, const double mass) { return cx.cfg->thrust_n / mass; }
@@ -466,33 +488,51 @@ double max_arc_s(const Context& cx, const double rate) {
   return 2.0 * cx.cfg->max_arc_half_angle_rad / rate;
 }
 
+// Arc phases of the inclination burns for a direct RAAN share `split`: both burns get the same
+// |psi|, with tan psi = sin i |split| / (|di2| + |di4|), so that their plane rotations
+// (di, sin i dRAAN) are parallel and each takes the share |di_m| / (|di2| + |di4|) of split.
+// A burn at u = psi + m pi turns the plane about the radius there: di ~ cos psi, dRAAN ~ sin psi
+// / sin i per unit rotation (Vallado 4th ed. §6.5, the combined plane change). psi is clamped
+// at kPlanMaxSplitPhase; the drift (Newton) then closes what the clamp removes.
+void split_phases(const double split, const double sin_i, const double di2, const double di4,
+                  double* phase2, double* phase4, double* psi_out) {
+  const double sum = std::fabs(di2) + std::fabs(di4);
+  double psi = 0.0;
+  if (split != 0.0) {
+    psi = sum > 0.0 ? std::atan(sin_i * std::fabs(split) / sum) : kPlanMaxSplitPhase;
+    psi = std::fmin(psi, kPlanMaxSplitPhase) * sign_of(split);
+  }
+  *phase2 = (di2 == 0.0 || psi == 0.0) ? 0.0 : sign_of(di2) * psi;
+  *phase4 = (di4 == 0.0 || psi == 0.0) ? 0.0 : sign_of(di4) * psi;
+  *psi_out = psi;
+}
+
 // The closed-form transfer orbit of one revolution candidate: eq. 5 (corrected) for i_t with
-// the exact Kozai node rate, eq. 6-7 (corrected) for a_t, swept kPlanGuessIter times because
-// they are coupled (n_t, p_t in eq. 5; i_t in eq. 7).
-Candidate closed_form(const Context& cx, const int j) {
+// the exact Kozai node rate, eq. 6-7 (corrected) for a_t, swept up to kPlanGuessIter times
+// (until a_t moves by less than kPlanGuessTolA) because they are coupled (n_t, p_t in eq. 5;
+// i_t in eq. 7). `split`: the RAAN the inclination burns change directly (hybrid sequence; 0
+// for the paper's), so drift must close d_raan - split, and the phase gap grows by
+// cos(i) split (u is counted from the node: du = -cos i dRAAN, the u row of gve.hpp).
+Candidate closed_form(const Context& cx, const int j, const double split) {
   Candidate c;
   c.j = j;
+  c.split = split;
   const State& f = cx.f0;
   const double e0 = ecc(cx.s0);
-  const double e_f = ecc(f);
   const double tau = cx.tau;
   // Phase the spacecraft must gain on the target slot over tau.
   const double du = (f.u - cx.s0.u) + kTwoPi * j;
   c.u_end = cx.s0.u + du + cx.rates_f.u_dot * tau;
   c.k = static_cast<int>(std::floor((du + cx.rates_f.u_dot * tau) / kTwoPi));
-  // Eq. 4: the transfer node rate equals the target's plus the gap over tau.
-  const double raan_rate_t = cx.rates_f.raan_dot + cx.d_raan / tau;
+  const double sf = std::sin(f.i), cf = std::cos(f.i);
+  const double du_drift = du + cf * split;
+  // Eq. 4: the transfer node rate equals the target's plus the drift's share of the gap over
+  // tau.
+  const double raan_rate_t = cx.rates_f.raan_dot + (cx.d_raan - split) / tau;
   const double n_f = std::sqrt(kMuEarth / (f.a * f.a * f.a));
   const double revs_f = n_f * tau / kTwoPi;  // the paper's k: target revolutions in tau
-  // First-order J2 part of the u rate, u_dot - n (Kozai), and its partials at the target
-  // (derived from j2_secular.hpp's rates: d/da of n (R/p)^2 ~ a^-7/2).
-  const double p_f = f.a * (1.0 - e_f * e_f);
-  const double eta_f = std::sqrt(1.0 - e_f * e_f);
-  const double kf = kJ2 * (kREarth / p_f) * (kREarth / p_f);
-  const double sf = std::sin(f.i), cf = std::cos(f.i);
-  const double udot_j2 = cx.rates_f.u_dot - n_f;
-  const double dudot_da = -3.5 * udot_j2 / f.a;
-  const double dudot_di = 0.75 * n_f * kf * (-6.0 * eta_f - 10.0) * sf * cf;
+  const double dudot_da = cx.u_da_j2;
+  const double dudot_di = cx.u_di;
   double a_t = f.a, i_t = f.i;
   for (int it = 0; it < kPlanGuessIter; ++it) {
     J2Rates rt{};
@@ -513,12 +553,15 @@ Candidate closed_form(const Context& cx, const int j) {
     // Eq. 7 corrected: the J2 phase the transfer gains on the target, to first order.
     const double du_j2 = (dudot_da * (a_t - f.a) + dudot_di * (i_t - f.i)) * tau;
     // Eq. 6 corrected: (a_t / a_f)^(-3/2) = 1 + (du - du_J2) / (2 pi k).
-    const double ratio = 1.0 + (du - du_j2) / (kTwoPi * revs_f);
+    const double ratio = 1.0 + (du_drift - du_j2) / (kTwoPi * revs_f);
     if (!(ratio > 0.0)) {
       c.status = Status::kPlanPerigeeTooLow;
       return c;
     }
+    const double a_prev = a_t;
     a_t = f.a * std::pow(ratio, -2.0 / 3.0);
+    // The sweeps contract ~1e-3-fold (i_t's pull on eq. 7 is O(J2) of a's): 3 or 4 reach it.
+    if (std::fabs(a_t - a_prev) < kPlanGuessTolA) break;
   }
   c.a_t = a_t;
   c.i_t = i_t;
@@ -530,12 +573,66 @@ Candidate closed_form(const Context& cx, const int j) {
     c.status = Status::kPlanPerigeeTooLow;
     return c;
   }
-  // Eq. 8 estimate: tangential dv ~ |dE| / v, normal dv ~ v |di|.
+  const double di2 = i_t - cx.s0.i, di4 = f.i - i_t;
+  double psi = 0.0;
+  split_phases(split, sf, di2, di4, &c.phase2, &c.phase4, &psi);
+  // Eq. 8 estimate: tangential dv ~ |dE| / v, normal dv ~ v |di| / cos(psi).
   const double e_t = energy_from_drift_a(a_t, e0, i_t);
   const double v0 = std::sqrt(kMuEarth / cx.s0.a), vt = std::sqrt(kMuEarth / a_t);
   c.dv_estimate = std::fabs(e_t - cx.s0.energy) / v0 + std::fabs(f.energy - e_t) / vt +
-                  vt * (std::fabs(i_t - cx.s0.i) + std::fabs(f.i - i_t));
+                  vt * (std::fabs(di2) + std::fabs(di4)) / std::cos(psi);
   return c;
+}
+
+// Eq. 8 dv [m/s] of the linearised problem for the phase gap du and the direct RAAN share
+// `split`: (a_t, i_t) from the Kozai partials at the target,
+//   [raan_da raan_di; u_da u_di] tau (a_t - a_f, i_t - i_f) = (d_raan - split, du + cos i split),
+// and dv / v = (|a_t - a0| + |a_f - a_t|) / (2 a) + hypot(|i_t - i0| + |i_f - i_t|, sin i split)
+// (tangential dv = v da / (2a), vis-viva; parallel plane rotations, split_phases). Convex in
+// split: a sum of |affine| terms and the norm of an affine-convex pair.
+double linear_cost(const Context& cx, const double du, const double split) {
+  const State& f = cx.f0;
+  const double r0 = cx.d_raan - split;
+  const double r1 = du + cx.cos_f * split;
+  const double det_tau = cx.lin_det * cx.tau;  // cx.tau changes in the shortest-window search
+  const double da = (cx.u_di * r0 - cx.raan_di * r1) / det_tau;
+  const double di = (cx.raan_da * r1 - cx.u_da * r0) / det_tau;
+  const double a_t = f.a + da, i_t = f.i + di;
+  // Plane rotations of ~1e-2 rad: the plain root neither overflows nor underflows.
+  const double rot_i = std::fabs(i_t - cx.s0.i) + std::fabs(di);
+  const double rot_raan = cx.sin_f * split;
+  return cx.v_f * ((std::fabs(a_t - cx.s0.a) + std::fabs(da)) / (2.0 * f.a) +
+                   std::sqrt(rot_i * rot_i + rot_raan * rot_raan));
+}
+
+// The direct RAAN share that minimises linear_cost for phase gap du: golden section
+// (kPlanSplitIter steps, bracket shrinks to 0.618^30 = 5e-7) on [-B, B], B = 2 |d_raan| + the
+// RAAN the phasing altitude alone drifts (the optimum lies between 0 and about d_raan; the
+// bracket is wider so that it is never active).
+double best_split(const Context& cx, const double du) {
+  const double da_phase = du / (cx.u_da * cx.tau);
+  const double bound = 2.0 * std::fabs(cx.d_raan) + std::fabs(cx.raan_da * da_phase * cx.tau);
+  if (!(bound > 0.0)) return 0.0;
+  constexpr double kG = 0.61803398874989484820;  // (sqrt(5) - 1) / 2
+  double lo = -bound, hi = bound;
+  double x1 = hi - kG * (hi - lo), x2 = lo + kG * (hi - lo);
+  double f1 = linear_cost(cx, du, x1), f2 = linear_cost(cx, du, x2);
+  for (int it = 0; it < kPlanSplitIter; ++it) {
+    if (f1 < f2) {
+      hi = x2;
+      x2 = x1;
+      f2 = f1;
+      x1 = hi - kG * (hi - lo);
+      f1 = linear_cost(cx, du, x1);
+    } else {
+      lo = x1;
+      x1 = x2;
+      f1 = f2;
+      x2 = lo + kG * (hi - lo);
+      f2 = linear_cost(cx, du, x2);
+    }
+  }
+  return 0.5 * (lo + hi);
 }
 
 // Estimated dv [m/s] and arc counts of the four manoeuvres of a transfer (a_t, i_t).
@@ -545,14 +642,15 @@ struct Layout {
   double arc_s[kPlanManeuvers]{};  // estimated duration of one arc [s]
 };
 
-Status layout_for(const Context& cx, const double a_t, const double i_t, Layout* lay) {
+Status layout_for(const Context& cx, const Candidate& cand, Layout* lay) {
+  const double a_t = cand.a_t, i_t = cand.i_t;
   const double e0 = ecc(cx.s0);
   const double e_t = energy_from_drift_a(a_t, e0, i_t);
   const double v0 = std::sqrt(kMuEarth / cx.s0.a), vt = std::sqrt(kMuEarth / a_t);
   lay->dv[0] = std::fabs(e_t - cx.s0.energy) / v0;
-  lay->dv[1] = vt * std::fabs(i_t - cx.s0.i);
+  lay->dv[1] = vt * std::fabs(i_t - cx.s0.i) / std::cos(cand.phase2);
   lay->dv[2] = std::fabs(cx.f0.energy - e_t) / vt;
-  lay->dv[3] = vt * std::fabs(cx.f0.i - i_t);
+  lay->dv[3] = vt * std::fabs(cx.f0.i - i_t) / std::cos(cand.phase4);
   J2Rates rt{};
   const Status st = j2_secular_rates(a_t, e0, i_t, &rt);
   if (!ok(st)) return st;
@@ -561,6 +659,8 @@ Status layout_for(const Context& cx, const double a_t, const double i_t, Layout*
   for (int m = 0; m < kPlanManeuvers; ++m) {
     const bool tangential = (m % 2) == 0;
     if (cx.impulsive) {
+      // One exact plane rotation by delta, sin(delta) = dv / v_t (size_arc): it must exist.
+      if (!tangential && !(lay->dv[m] < vt)) return Status::kPlanTooManyArcs;
       lay->n_arcs[m] = tangential ? 2 : 1;
       lay->arc_s[m] = 0.0;
       continue;
@@ -590,7 +690,7 @@ Status layout_for(const Context& cx, const double a_t, const double i_t, Layout*
 // and u_anchor_rad of plan->arcs[0 .. n) and the manoeuvre index ranges.
 Status build_schedule(const Context& cx, const Candidate& cand, Plan* plan) {
   Layout lay;
-  Status st = layout_for(cx, cand.a_t, cand.i_t, &lay);
+  Status st = layout_for(cx, cand, &lay);
   if (!ok(st)) return st;
   J2Rates r0{}, rt{};
   st = rates_of(cx.s0, &r0);
@@ -608,19 +708,19 @@ Status build_schedule(const Context& cx, const Candidate& cand, Plan* plan) {
     const double first = next_anchor(u_min, kHalfPi);
     for (int k = 0; k < lay.n_arcs[0]; ++k) anchors[0][k] = first + kPi * k;
   }
-  // M2: normal arcs at the nodes after M1.
+  // M2: normal arcs at the nodes (hybrid: at u = phase2 mod pi) after M1.
   {
     const double last1 = anchors[0][lay.n_arcs[0] - 1];
     const double u_min =
         last1 + (0.5 * (lay.arc_s[0] + lay.arc_s[1]) * inflate + gap_s) * udt;
-    const double first = next_anchor(u_min, 0.0);
+    const double first = next_anchor(u_min, cand.phase2);
     for (int k = 0; k < lay.n_arcs[1]; ++k) anchors[1][k] = first + kPi * k;
   }
-  // M4: the last nodes whose arcs end end_margin_s before tau.
+  // M4: the last nodes (hybrid: u = phase4 mod pi) whose arcs end end_margin_s before tau.
   {
     const double u_max =
         cand.u_end - (0.5 * lay.arc_s[3] * inflate + cx.cfg->end_margin_s) * udf;
-    const double last = prev_anchor(u_max, 0.0);
+    const double last = prev_anchor(u_max, cand.phase4);
     for (int k = 0; k < lay.n_arcs[3]; ++k) {
       anchors[3][k] = last - kPi * (lay.n_arcs[3] - 1 - k);
     }
@@ -639,9 +739,11 @@ Status build_schedule(const Context& cx, const Candidate& cand, Plan* plan) {
   const double start3 = anchors[2][0] - (0.5 * lay.arc_s[2] * inflate + gap_s) * udt;
   if (!(start3 > end2)) return Status::kPlanWindowTooShort;
   int n = 0;
+  const double phases[kPlanManeuvers] = {kHalfPi, cand.phase2, kHalfPi, cand.phase4};
   for (int m = 0; m < kPlanManeuvers; ++m) {
     plan->maneuvers[static_cast<std::size_t>(m)].first_arc = n;
     plan->maneuvers[static_cast<std::size_t>(m)].n_arcs = lay.n_arcs[m];
+    plan->maneuvers[static_cast<std::size_t>(m)].phase_rad = phases[m];
     for (int k = 0; k < lay.n_arcs[m]; ++k) {
       BurnArc& arc = plan->arcs[static_cast<std::size_t>(n)];
       arc = BurnArc{};
@@ -654,26 +756,6 @@ Status build_schedule(const Context& cx, const Candidate& cand, Plan* plan) {
   }
   plan->n_arcs = n;
   return Status::kOk;
-}
-
-// Initial (analytic, circular-orbit) coefficients of every arc, before any quadrature.
-void init_coeffs(const Context& cx, const Plan& plan, Planner::ArcCoeffs* co) {
-  const double v = std::sqrt(kMuEarth / cx.f0.a);
-  for (int k = 0; k < plan.n_arcs; ++k) {
-    const BurnArc& arc = plan.arcs[static_cast<std::size_t>(k)];
-    Planner::ArcCoeffs c;
-    c.vt = v;
-    c.rate = cx.rates_f.u_dot;
-    c.a_ref = cx.f0.a;
-    if (arc.axis == ArcAxis::kTransverse) {
-      c.primary = v;
-    } else {
-      // di/dv = r cos u / h = cos u / v: +1/v at the ascending node, -1/v at the descending.
-      const double node = std::round(arc.u_anchor_rad / kPi);
-      c.primary = (std::fmod(std::fabs(node), 2.0) < 0.5 ? 1.0 : -1.0) / v;
-    }
-    co[k] = c;
-  }
 }
 
 // dv and duration of one arc for the change `want` (energy [J/kg] for a tangential arc,
@@ -748,21 +830,40 @@ Status size_pair(const Planner::ArcCoeffs& c1, const double want, const double a
 
 // Inner model: carry the coefficients to the mean a the trajectory now has at the arc (Newton
 // moves a by metres to kilometres): speeds scale as a^-1/2, the per-dv rates (r/h ~ 1/v) as
-// a^1/2, the mean motion as a^-3/2 (vis-viva, Kepler's third law).
-Planner::ArcCoeffs scaled(const Planner::ArcCoeffs& c, const double a) {
+// a^1/2, the mean motion as a^-3/2 (vis-viva, Kepler's third law). Normal arcs also to its
+// inclination i: the RAAN row of the N column is r sin u / (h sin i), the e-vector and u rows
+// are proportional to r sin u cot i / h (gve.cpp). Off the nodes (hybrid) the u jump is
+// -cos i dRAAN, and without this scaling a 1e-5 rad change of i_t left a 1e-7 rad defect
+// between the inner and the full model (a second pass) for 1 deg of RAAN in 30 days.
+Planner::ArcCoeffs scaled(const Planner::ArcCoeffs& c, const double a, const double i,
+                          const ArcAxis axis) {
   if (!(c.a_ref > 0.0)) return c;
   const double q = std::sqrt(a / c.a_ref);
   Planner::ArcCoeffs o = c;
+  if (axis == ArcAxis::kNormal && c.i_ref > 0.0 && i != c.i_ref) {
+    const double s_ref = std::sin(c.i_ref), s_now = std::sin(i);
+    const double c_ref = std::cos(c.i_ref);
+    o.draan = c.draan * (s_ref / s_now);
+    // At i = 90 deg exactly the cot i rows vanish and carry no ratio; the full model's next
+    // pass then absorbs their (tiny) change.
+    if (std::fabs(c_ref) > 1e-9) {
+      const double q_cot = (std::cos(i) * s_ref) / (s_now * c_ref);
+      o.dex = c.dex * q_cot;
+      o.dey = c.dey * q_cot;
+      o.du = c.du * q_cot;
+    }
+  }
+  o.dex *= q;
+  o.dey *= q;
+  o.du *= q;
+  o.draan *= q;
+  o.i_ref = i;
   o.vt = c.vt / q;
   o.vt_e = c.vt_e / q;
   o.rate = c.rate / (q * q * q);
-  o.dex = c.dex * q;
-  o.dey = c.dey * q;
-  o.du = c.du * q;
   o.t_dex = c.t_dex * q;
   o.t_dey = c.t_dey * q;
   o.t_du = c.t_du * q;
-  o.draan = c.draan * q;
   o.primary = c.primary * q;
   o.a_ref = a;
   return o;
@@ -788,16 +889,20 @@ Status simulate(const Context& cx, const double a_t, const double i_t, const Goa
   double prev_end = cx.cfg->start_delay_s - gap_s;
   double pair_energy = 0.0;  // energy the current pair must reach [J/kg]
   const double ve = cx.cfg->isp_s * kG0;  // effective exhaust speed [m/s]
-  Status st = Status::kOk;
+  if (full) {
+    for (ManeuverSummary& man : plan->maneuvers) man.raan_jump_rad = 0.0;
+  }
+  // Kozai rates of the current a, e, i: evaluated once after each jump, and used for the coast
+  // to the next arc, its quadrature nodes and the waypoint.
+  J2Rates r{};
+  Status st = rates_of(s, &r);
+  if (!ok(st)) return st;
   for (int k = 0; k < plan->n_arcs; ++k) {
     BurnArc& arc = plan->arcs[static_cast<std::size_t>(k)];
     Planner::ArcCoeffs& c = co[k];
     const ManeuverSummary& man = plan->maneuvers[static_cast<std::size_t>(arc.maneuver)];
     const int remaining = man.first_arc + man.n_arcs - k;
     // Time of the arc centre: where the secular motion reaches the anchor.
-    J2Rates r{};
-    st = rates_of(s, &r);
-    if (!ok(st)) return st;
     if (!(arc.u_anchor_rad > s.u)) return Status::kPlanWindowTooShort;
     coast_with(&s, s.t + (arc.u_anchor_rad - s.u) / r.u_dot, r);
     const double f = accel_of(cx, s.mass);
@@ -810,11 +915,11 @@ Status simulate(const Context& cx, const double a_t, const double i_t, const Goa
         : ((arc.maneuver == 1 ? tg.i_t : tg.i_f) - s.i) / remaining;
     Planner::ArcCoeffs cc;
     if (full) {
-      st = eval_coeffs(s, arc, cx.impulsive, &c);
+      st = eval_coeffs(s, r, arc, cx.impulsive, &c);
       if (!ok(st)) return st;
       cc = c;
     } else {
-      cc = scaled(c, s.a);
+      cc = scaled(c, s.a, s.i, arc.axis);
       if (tangential) cc.primary = cc.vt;  // a speed for T arcs, not a per-dv rate
     }
     Vec3 dv = Vec3::Zero();
@@ -851,20 +956,21 @@ Status simulate(const Context& cx, const double a_t, const double i_t, const Goa
       arc.dv_rtn_mps = dv;
       arc.accel_mps2 = cx.impulsive ? 0.0 : f;
       arc.mass_kg = s.mass;
+      plan->maneuvers[static_cast<std::size_t>(arc.maneuver)].raan_jump_rad += dx(4);
     }
     st = apply_jump(&s, dx, de);
+    if (!ok(st)) return st;
+    st = rates_of(s, &r);
     if (!ok(st)) return st;
     s.mass *= std::exp(-dv.norm() / ve);  // rocket equation (Tsiolkovsky)
     if (full) {
       State w = s;
-      st = coast(&w, t_start + duration);
-      if (!ok(st)) return st;
+      coast_with(&w, t_start + duration, r);
       arc.waypoint = to_mean(w);
     }
   }
   if (check && prev_end > cx.tau - cx.cfg->end_margin_s) return Status::kPlanWindowTooShort;
-  st = coast(&s, cx.tau);
-  if (!ok(st)) return st;
+  coast_with(&s, cx.tau, r);
   res[0] = s.raan - goal.raan_end;
   res[1] = s.u - goal.u_end;
   if (final_state != nullptr) *final_state = s;
@@ -927,30 +1033,89 @@ Status newton(const Context& cx, const Goal& goal, Plan* plan, Planner::ArcCoeff
   return Status::kPlanNoConvergence;
 }
 
-// Closed-form stage: pick the cheapest feasible revolution candidate. On failure returns the
-// status of the candidate nearest the smallest phase gap.
-Status best_candidate(const Context& cx, Candidate* best) {
+// The closed-form stage's result: the cheapest feasible candidate of each sequence over the
+// revolution choices j.
+struct Choice {
+  Candidate pure{};
+  Candidate hybrid{};
+  bool has_pure{false};
+  bool has_hybrid{false};
+  Status pure_status{Status::kOk};  // why no pure candidate is feasible (when !has_pure)
+  // The hybrid is flown only when its eq. 8 estimate is strictly lower.
+  bool hybrid_first() const {
+    return has_hybrid && (!has_pure || hybrid.dv_estimate < pure.dv_estimate);
+  }
+};
+
+constexpr int kRevCandidates = 2 * kPlanRevSearch + 1;
+
+// The cheapest feasible closed-form candidate of one sequence (the splits: 0 for the pure one).
+// The candidates are evaluated in increasing linear_cost `lin` (NaN: skip), and the screening
+// stops at the first one whose linear cost exceeds the best closed-form estimate found by
+// kPlanScreenMargin: the linear model is within 5 % of the closed form (measured on the default
+// scenario, 7-60 days, all j), so no skipped candidate could have been cheaper. Without a
+// feasible candidate all are evaluated; status[] holds each evaluated one's status.
+void screen(const Context& cx, const int j0, const double lin[kRevCandidates],
+            const double split[kRevCandidates], Candidate* best, bool* found,
+            Status status[kRevCandidates]) {
+  bool done[kRevCandidates] = {};
+  for (int n = 0; n < kRevCandidates; ++n) {
+    int pick = -1;
+    for (int k = 0; k < kRevCandidates; ++k) {
+      if (!done[k] && std::isfinite(lin[k]) && (pick < 0 || lin[k] < lin[pick])) pick = k;
+    }
+    if (pick < 0) break;
+    if (*found && lin[pick] > best->dv_estimate * (1.0 + kPlanScreenMargin)) break;
+    done[pick] = true;
+    Candidate c = closed_form(cx, j0 + pick - kPlanRevSearch, split[pick]);
+    Layout lay;
+    if (ok(c.status)) c.status = layout_for(cx, c, &lay);
+    status[pick] = c.status;
+    if (ok(c.status) && (!*found || c.dv_estimate < best->dv_estimate)) {
+      *best = c;
+      *found = true;
+    }
+  }
+}
+
+// Closed-form stage over the revolution choices j: the pure sequence (split 0) and, with
+// PlaneChange::kCheapest, the hybrid with best_split's share for the same j. A candidate is
+// feasible when its closed form and layout are. pure_status is the status of the pure
+// candidate of the smallest phase gap (j0) when no pure candidate is feasible: the paper's
+// sequence names the cause of an infeasible request.
+Status best_candidates(const Context& cx, Choice* ch) {
+  *ch = Choice{};
   // j0: the candidate whose phase gap u_f - u_0 + 2 pi j lies in (-pi, pi].
   const double gap = cx.f0.u - cx.s0.u;
   const int j0 = -static_cast<int>(std::round(gap / kTwoPi));
-  bool found = false;
-  Status first_fail = Status::kOk;
-  for (int dj = -kPlanRevSearch; dj <= kPlanRevSearch; ++dj) {
-    Candidate c = closed_form(cx, j0 + dj);
-    if (ok(c.status)) {
-      Layout lay;
-      c.status = layout_for(cx, c.a_t, c.i_t, &lay);
-    }
-    if (!ok(c.status)) {
-      if (dj == 0 || ok(first_fail)) first_fail = c.status;
-      continue;
-    }
-    if (!found || c.dv_estimate < best->dv_estimate) {
-      *best = c;
-      found = true;
-    }
+  const bool try_hybrid = cx.cfg->plane_change == PlaneChange::kCheapest;
+  double lin_pure[kRevCandidates], lin_hybrid[kRevCandidates];
+  double zero[kRevCandidates], split[kRevCandidates];
+  for (int k = 0; k < kRevCandidates; ++k) {
+    const double du = gap + kTwoPi * (j0 + k - kPlanRevSearch);
+    zero[k] = 0.0;
+    lin_pure[k] = linear_cost(cx, du, 0.0);
+    split[k] = try_hybrid ? best_split(cx, du) : 0.0;
+    lin_hybrid[k] = split[k] != 0.0 ? linear_cost(cx, du, split[k]) : kNaN;
   }
-  return found ? Status::kOk : first_fail;
+  Status status[kRevCandidates];
+  for (Status& st : status) st = Status::kOk;
+  screen(cx, j0, lin_pure, zero, &ch->pure, &ch->has_pure, status);
+  ch->pure_status = ch->has_pure ? Status::kOk : status[kPlanRevSearch];
+  if (try_hybrid) {
+    Status hybrid_status[kRevCandidates];
+    screen(cx, j0, lin_hybrid, split, &ch->hybrid, &ch->has_hybrid, hybrid_status);
+  }
+  return ch->has_pure || ch->has_hybrid ? Status::kOk : ch->pure_status;
+}
+
+// The candidate the closed-form stage would fly.
+Status best_candidate(const Context& cx, Candidate* best) {
+  Choice ch;
+  const Status st = best_candidates(cx, &ch);
+  if (!ok(st)) return st;
+  *best = ch.hybrid_first() ? ch.hybrid : ch.pure;
+  return Status::kOk;
 }
 
 // Is a window feasible in the closed-form stage (candidate + schedule)?
@@ -989,7 +1154,13 @@ struct Prepared {
 
 Status prepare(const PlanRequest& req, const PlannerConfig& cfg, Context* cx, Prepared* pp) {
   if (!std::isfinite(req.window_s)) return Status::kPlanBadWindow;
-  if (!(req.window_s > 0.0)) return Status::kPlanBadWindow;
+  if (!(req.window_s > 0.0 && req.window_s <= kPlanMaxWindowS)) return Status::kPlanBadWindow;
+  // The phasing search counts revolutions of the u gap in an int; a larger angle would overflow
+  // it (undefined behaviour, found by the HIL packet fuzzer, docs/hil.md). NaN/Inf are left to
+  // plan_drift_elements (kNonFinite).
+  for (const double angle : {req.initial.u, req.initial.raan, req.target.u, req.target.raan}) {
+    if (std::isfinite(angle) && std::fabs(angle) > kPlanMaxAngleRad) return Status::kPlanBadAngle;
+  }
   Status st = plan_drift_elements(req.initial, cfg.energy_degree, &pp->d0, &pp->e0);
   if (!ok(st)) return st;
   st = plan_drift_elements(req.target, cfg.energy_degree, &pp->df, &pp->ef);
@@ -1000,7 +1171,28 @@ Status prepare(const PlanRequest& req, const PlannerConfig& cfg, Context* cx, Pr
   cx->tau = req.window_s;
   cx->d_raan = wrap_pi(pp->df.raan - pp->d0.raan);
   cx->impulsive = cfg.mode == ThrustMode::kImpulsive;
-  return rates_of(cx->f0, &cx->rates_f);
+  st = rates_of(cx->f0, &cx->rates_f);
+  if (!ok(st)) return st;
+  // Kozai partials at the target (derived from j2_secular.hpp's rates; the i-dependence of
+  // nbar is O(J2^2) and left out): d/da of n (R/p)^2 is -7/2 of it per a, of n is -3/2;
+  // d(raan_dot)/di = 3/2 nbar J2 (R/p)^2 sin i; the u-rate's i-partial is eq. 7's coefficient.
+  const State& f = cx->f0;
+  const double e_f = ecc(f);
+  const double n_f = std::sqrt(kMuEarth / (f.a * f.a * f.a));
+  const double p_f = f.a * (1.0 - e_f * e_f);
+  const double eta_f = std::sqrt(1.0 - e_f * e_f);
+  const double kf = kJ2 * (kREarth / p_f) * (kREarth / p_f);
+  const double sf = std::sin(f.i), cf = std::cos(f.i);
+  cx->u_da_j2 = -3.5 * (cx->rates_f.u_dot - n_f) / f.a;
+  cx->u_da = cx->u_da_j2 - 1.5 * n_f / f.a;
+  cx->u_di = 0.75 * n_f * kf * (-6.0 * eta_f - 10.0) * sf * cf;
+  cx->raan_da = -3.5 * cx->rates_f.raan_dot / f.a;
+  cx->raan_di = 1.5 * cx->rates_f.mean_motion * kf * sf;
+  cx->sin_f = sf;
+  cx->cos_f = cf;
+  cx->v_f = std::sqrt(kMuEarth / f.a);
+  cx->lin_det = cx->raan_da * cx->u_di - cx->raan_di * cx->u_da;
+  return Status::kOk;
 }
 
 // Direct baseline on a prepared context.
@@ -1057,10 +1249,12 @@ Status baseline(const Context& cx, BaselinePlan* out) {
         good = false;
         break;
       }
-      // d(u_dot)/da ~ -3/2 u_dot / a (Keplerian part dominates).
+      // d(u_dot)/da ~ -3/2 u_dot / a (Keplerian part dominates; the J2 part's 7/2 makes the
+      // iteration contract ~1e-3-fold, so 3-4 steps reach the micrometre).
       const double step = (r.u_dot - udot_req) / (-1.5 * r.u_dot / a);
       a -= step;
       if (!(a > kREarth)) good = false;
+      if (std::fabs(step) < kPlanGuessTolA * 1e-3) break;
     }
     if (!good || a * (1.0 - e0) - kREarth < cx.cfg->min_perigee_altitude_m) continue;
     const double e_ph = energy_from_drift_a(a, e0, f.i);
@@ -1125,14 +1319,13 @@ Status plan_direct_baseline(const PlanRequest& req, const PlannerConfig& cfg,
 
 namespace {
 
-// The J2 solve on a prepared context: closed-form candidate, schedule, Newton passes, and the
-// plan summary. On failure out->n_arcs is 0 and out's other fields are scratch.
-Status solve(const Context& cx, Planner::ArcCoeffs* coeffs, Plan* out) {
+// The J2 solve of one closed-form candidate: schedule, Newton passes, and the plan summary.
+// On failure out->n_arcs is 0 and out's other fields are scratch.
+Status solve_candidate(const Context& cx, const Candidate& cand, Planner::ArcCoeffs* coeffs,
+                       Plan* out) {
   out->n_arcs = 0;
   out->residuals = PlanResiduals{};
-  Candidate cand;
-  Status st = best_candidate(cx, &cand);
-  if (ok(st)) st = build_schedule(cx, cand, out);
+  Status st = build_schedule(cx, cand, out);
   if (!ok(st)) {
     out->n_arcs = 0;
     return st;
@@ -1145,6 +1338,8 @@ Status solve(const Context& cx, Planner::ArcCoeffs* coeffs, Plan* out) {
   out->transfer.guess_a_m = cand.a_t;
   out->transfer.guess_i_rad = cand.i_t;
   out->transfer.k = cand.k;
+  out->transfer.hybrid = cand.split != 0.0;
+  out->transfer.split_raan_rad = cand.split;
 
   double a_t = cand.a_t, i_t = cand.i_t;
   int iterations = 0, passes = 0;
@@ -1152,8 +1347,7 @@ Status solve(const Context& cx, Planner::ArcCoeffs* coeffs, Plan* out) {
   bool converged = false;
   for (int attempt = 0; attempt < kPlanMaxScheduleTries && !converged; ++attempt) {
     // Seed the inner model's coefficients with one full evaluation at the current transfer
-    // orbit (its residual is not used); circular-orbit values only size that evaluation.
-    init_coeffs(cx, *out, coeffs);
+    // orbit (its residual is not used; it evaluates every arc's coefficients before use).
     double r_seed[2];
     st = simulate(cx, a_t, i_t, goal, true, out, coeffs, r_seed, nullptr);
     if (!ok(st)) break;
@@ -1218,6 +1412,29 @@ Status solve(const Context& cx, Planner::ArcCoeffs* coeffs, Plan* out) {
   out->transfer.u_rate_radps = rt.u_dot;
   finish(cx, goal, fin, out);
   return Status::kOk;
+}
+
+// The J2 solve on a prepared context: the closed-form stage, then the cheaper sequence; if its
+// solve fails, the other one. When both fail the pure sequence's status is returned.
+Status solve(const Context& cx, Planner::ArcCoeffs* coeffs, Plan* out) {
+  out->n_arcs = 0;
+  out->residuals = PlanResiduals{};
+  Choice ch;
+  Status st = best_candidates(cx, &ch);
+  if (!ok(st)) return st;
+  const bool hybrid_first = ch.hybrid_first();
+  st = solve_candidate(cx, hybrid_first ? ch.hybrid : ch.pure, coeffs, out);
+  if (!ok(st) && hybrid_first && ch.has_pure) {
+    st = solve_candidate(cx, ch.pure, coeffs, out);
+  } else if (!ok(st) && !hybrid_first && ch.has_hybrid) {
+    const Status sh = solve_candidate(cx, ch.hybrid, coeffs, out);
+    if (ok(sh)) st = sh;
+  } else if (!ok(st) && !ch.has_pure) {
+    st = ch.pure_status;  // the paper's sequence names the cause
+  }
+  out->transfer.pure_estimate_mps = ch.has_pure ? ch.pure.dv_estimate : kNaN;
+  out->transfer.hybrid_estimate_mps = ch.has_hybrid ? ch.hybrid.dv_estimate : kNaN;
+  return st;
 }
 
 // Is a window feasible? The closed-form stage first (cheap), then the full solve.
