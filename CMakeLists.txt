@@ -114,8 +114,12 @@ if(CUBECORR_BUILD_FUZZ)
     COMMENT "libFuzzer target fuzz_packets (clang, ASan + UBSan)")
   add_custom_target(fuzz_packets ALL DEPENDS ${_fuzz_bin})
   if(CUBECORR_BUILD_TESTS)
+    # libFuzzer writes new inputs into its first corpus directory: that is a build-tree folder,
+    # so the smoke run only reads the seed corpus committed under core_cpp/fuzz/corpus.
+    set(_fuzz_out ${CMAKE_CURRENT_BINARY_DIR}/fuzz/corpus_out)
+    file(MAKE_DIRECTORY ${_fuzz_out})
     add_test(NAME fuzz_packets_smoke
              COMMAND ${_fuzz_bin} -runs=200000 -max_total_time=10 -seed=1 -max_len=4096
-                     ${CMAKE_CURRENT_SOURCE_DIR}/core_cpp/fuzz/corpus)
+                     ${_fuzz_out} ${CMAKE_CURRENT_SOURCE_DIR}/core_cpp/fuzz/corpus)
   endif()
 endif()
