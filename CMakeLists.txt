@@ -67,5 +67,8 @@ if(CUBECORR_BUILD_TESTS)
   target_link_libraries(cubecorr_tests PRIVATE cubecorr_core cubecorr_sim doctest::doctest)
   # GCC 12 reports the malloc/free-based operator new replacement in main.cpp as mismatched.
   target_compile_options(cubecorr_tests PRIVATE -Wall -Wextra -Wno-mismatched-new-delete)
+  # Test data in the source tree (the shipped models, ground/data/models; test_nn_corrector.cpp).
+  target_compile_definitions(cubecorr_tests PRIVATE
+                             CUBECORR_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
   doctest_discover_tests(cubecorr_tests)
 endif()

@@ -125,12 +125,20 @@ class Dataset:
         return int(sum(len(a) for a in self.x))
 
 
+def _std(a: np.ndarray) -> np.ndarray:
+    """Per-column std; 1 for a (near-)constant column, whose standardised value is then 0
+    either way. A tiny floor instead would multiply its weights by 1/floor at export and
+    cancel catastrophically in float32 (measured: 7e-5 of ONNX-vs-PyTorch difference with the
+    constant time-to-burn feature at a 1e-6 floor)."""
+    s = a.std(0)
+    return np.where(s > 1e-9 * np.maximum(np.abs(a.mean(0)), 1.0), s, 1.0)
+
+
 def normalization(xs: list[np.ndarray], ys: list[np.ndarray]) -> dict:
-    """Mean and std per feature and label over all rows (std floored at 1e-6 of scale 1)."""
+    """Mean and std per feature and label over all rows (std 1 for a constant column)."""
     x, y = np.concatenate(xs), np.concatenate(ys)
-    return {"feature_mean": x.mean(0).tolist(),
-            "feature_std": np.maximum(x.std(0), 1e-6).tolist(),
-            "label_mean": y.mean(0).tolist(), "label_std": np.maximum(y.std(0), 1e-6).tolist(),
+    return {"feature_mean": x.mean(0).tolist(), "feature_std": _std(x).tolist(),
+            "label_mean": y.mean(0).tolist(), "label_std": _std(y).tolist(),
             "features": list(FEATURES), "labels": list(LABELS)}
 
 

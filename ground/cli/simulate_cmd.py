@@ -8,7 +8,7 @@ import sys
 
 from flight.errors import InputError
 from ground.scenario import load_scenario
-from ground.simulation import CONTROLLERS, LATER_CONTROLLERS, simulate
+from ground.simulation import CONTROLLERS, LATER_CONTROLLERS, SimulationSettings, simulate
 from ground.units import KM
 
 #: Progress bar for runs longer than this many simulated days.
@@ -39,6 +39,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--alpha", type=_float_arg, default=None,
                    help="pointing error sigma [deg], 0..90 (default: the scenario's "
                    "errors.pointing_sigma_deg)")
+    p.add_argument("--model-dir", default="",
+                   help="lstm/gru/lstm-float: model directory (default: the shipped models, "
+                   "ground/data/models)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
@@ -67,7 +70,8 @@ def run(args: argparse.Namespace) -> dict:
             bar.update(round(frac * 1000) - bar.n)
     try:
         res = simulate(sc, controller, seed=args.seed, alpha_deg=args.alpha,
-                       on_progress=progress)
+                       on_progress=progress,
+                       settings=SimulationSettings(model_dir=args.model_dir))
     finally:
         if bar is not None:
             bar.close()

@@ -1,0 +1,253 @@
+// The learned corrector (nn_corrector.hpp), the feature builder (nn_features.hpp) and the
+// achieved-dv estimate (arc_estimate.hpp), in the flight-software tick. Uses the shipped
+// models (ground/data/models/{lstm,gru}/flight.blob, read once before the counted part).
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <limits>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "alloc_counter.hpp"
+#include "cubecorr/arc_estimate.hpp"
+#include "cubecorr/constants.hpp"
+#include "cubecorr/elements.hpp"
+#include "cubecorr/fsw_tick.hpp"
+#include "cubecorr/mean_osc.hpp"
+#include "cubecorr/nn_corrector.hpp"
+#include "cubecorr/nn_features.hpp"
+
+using namespace cubecorr;
+
+namespace {
+
+constexpr double kDeg = kPi / 180.0;
+
+std::vector<std::uint8_t> read_file(const std::string& path) {
+  std::vector<std::uint8_t> out;
+  std::FILE* f = std::fopen(path.c_str(), "rb");
+  if (f == nullptr) return out;
+  std::uint8_t buf[4096];
+  std::size_t n = 0;
+  while ((n = std::fread(buf, 1, sizeof buf, f)) > 0) out.insert(out.end(), buf, buf + n);
+  std::fclose(f);
+  return out;
+}
+
+std::vector<std::uint8_t> shipped_blob(const char* cell) {
+  return read_file(std::string(CUBECORR_SOURCE_DIR) + "/ground/data/models/" + cell +
+                   "/flight.blob");
+}
+
+MeanElements mean(double alt_km, double i_deg, double raan_deg, double u_deg) {
+  MeanElements m;
+  m.a = kREarth + alt_km * 1e3;
+  m.ey = 0.001;
+  m.i = i_deg * kDeg;
+  m.raan = raan_deg * kDeg;
+  m.u = u_deg * kDeg;
+  return m;
+}
+
+// A corrector that flies the plan and keeps what the tick offered at each arc decision.
+class Recorder final : public Corrector {
+ public:
+  static constexpr int kMax = 64;
+  Status decide(const DecisionInput& in, Adjustment* out) noexcept override {
+    *out = Adjustment{};
+    if (in.before_arc && n < kMax) {
+      have[n] = in.have_last_achieved;
+      achieved[n] = in.last_achieved_dv_rtn_mps;
+      cmd[n] = in.last_cmd_dv_rtn_mps;
+      to_burn[n] = in.time_to_next_burn_s;
+      ++n;
+    }
+    return Status::kOk;
+  }
+  const char* name() const noexcept override { return "recorder"; }
+  int n{0};
+  bool have[kMax]{};
+  Vec3 achieved[kMax]{};
+  Vec3 cmd[kMax]{};
+  double to_burn[kMax]{};
+};
+
+FswConfig config() {
+  FswConfig c;
+  c.planner.mass_kg = 12.0;
+  c.planner.thrust_n = 0.05;
+  c.planner.isp_s = 220.0;
+  return c;
+}
+
+PlanRequest request() {
+  PlanRequest r;
+  r.initial = mean(747.0, 98.38, 30.0, 0.0);
+  r.target = mean(750.0, 98.40, 30.5, 60.0);
+  r.window_s = 30.0 * 86400.0;
+  return r;
+}
+
+Status start(FlightSoftware* f, Corrector* c) {
+  Status s = f->init(config(), c);
+  if (!ok(s)) return s;
+  const PlanRequest req = request();
+  QnsElements osc;
+  s = mean_to_osculating(req.initial, &osc);
+  if (!ok(s)) return s;
+  CartesianState cs;
+  s = qns_to_cartesian(osc, kMuEarth, &cs);
+  if (!ok(s)) return s;
+  EkfVec x = EkfVec::Zero();
+  x.segment<3>(0) = cs.r_eci;
+  x.segment<3>(3) = cs.v_eci;
+  x(8) = 1.0;
+  EkfVec d;
+  d << 25, 25, 25, 2.5e-3, 2.5e-3, 2.5e-3, 3e-4, 3e-4, 0.25;
+  return f->start(req, x, d.asDiagonal(), 0);
+}
+
+int run_events(FlightSoftware* f) {
+  int commands = 0;
+  for (int k = 0; k < 100000; ++k) {
+    const std::int64_t t = f->next_event_ns();
+    if (t == std::numeric_limits<std::int64_t>::max()) break;
+    ThrustCommand cmd;
+    if (!ok(f->tick(t, nullptr, &cmd))) return -1;
+    if (cmd.fire) ++commands;
+    if (t >= f->window_end_ns()) break;
+  }
+  return commands;
+}
+
+}  // namespace
+
+TEST_CASE("tick: the achieved-dv estimate, next waypoint and time to burn reach the corrector") {
+  auto f = std::make_unique<FlightSoftware>();
+  auto rec = std::make_unique<Recorder>();
+  REQUIRE(start(f.get(), rec.get()) == Status::kOk);
+  REQUIRE(run_events(f.get()) > 8);
+  REQUIRE(rec->n > 8);
+  CHECK_FALSE(rec->have[0]);  // nothing flown before the first arc
+  int compared = 0;
+  for (int k = 1; k < rec->n; ++k) {
+    CHECK(rec->to_burn[k] == doctest::Approx(10.0).epsilon(1e-6));  // decision_lead_s
+    if (!rec->have[k]) continue;
+    // No fixes: the EKF flies the commanded thrust exactly, so the estimate sees no execution
+    // error; what is left is the planner model's own mismatch over the arc.
+    CHECK((rec->achieved[k] - rec->cmd[k]).norm() < 0.05 * rec->cmd[k].norm());
+    ++compared;
+  }
+  CHECK(compared >= rec->n - 3);
+}
+
+TEST_CASE("nn_features: layout, units and refusals") {
+  Plan plan{};
+  plan.n_arcs = 1;
+  plan.arcs[0].dv_rtn_mps = Vec3(0.0, 1.5, 0.0);
+  DecisionInput in{};
+  double x[kNnFeatures];
+  CHECK(nn_features(in, x) == Status::kFswBadArgument);  // no plan
+  in.plan = &plan;
+  in.before_arc = true;
+  in.arc_index = 0;
+  in.planned = mean(750.0, 98.4, 30.0, 10.0);
+  in.estimate = in.planned;
+  in.estimate.a += 250.0;
+  in.estimate.u += 1e-4;
+  in.next_waypoint = in.planned;
+  in.next_waypoint.i += 2e-4;
+  in.time_to_next_burn_s = 10.0;
+  in.time_to_window_end_s = 2.0 * 86400.0;
+  in.bias_rad = CorrVec2(1e-3, -2e-3);
+  in.bias_sigma_rad = CorrVec2(5e-3, 5e-3);
+  in.last_cmd_dv_rtn_mps = Vec3(0.0, -1.0, 0.1);
+  in.have_last_achieved = true;
+  in.last_achieved_dv_rtn_mps = Vec3(0.01, -0.98, 0.12);
+  in.next_arc_dv_rtn_mps = plan.arcs[0].dv_rtn_mps;
+  REQUIRE(nn_features(in, x) == Status::kOk);
+  CHECK(x[0] == doctest::Approx(0.25));    // da [km]
+  CHECK(x[5] == doctest::Approx(0.1));     // du [mrad]
+  CHECK(x[9] == doctest::Approx(0.2));     // waypoint di [mrad]
+  CHECK(x[12] == doctest::Approx(0.01));   // time to burn [ks]
+  CHECK(x[13] == doctest::Approx(1.0));    // bias [mrad]
+  CHECK(x[16] == doctest::Approx(5.0));
+  CHECK(x[18] == doctest::Approx(-1.0));
+  CHECK(x[21] == doctest::Approx(-0.98));
+  CHECK(x[23] == doctest::Approx(2.0));    // days to the end
+  CHECK(x[25] == doctest::Approx(1.5));
+  CHECK(std::string(nn_feature_name(23)) == "t_to_end_days");
+  CHECK(std::string(nn_feature_name(kNnFeatures)).empty());
+  in.have_last_achieved = false;
+  REQUIRE(nn_features(in, x) == Status::kOk);
+  CHECK(x[20] == 0.0);
+  in.mass_kg = 12.0;
+  in.estimate.a = std::nan("");
+  CHECK(nn_features(in, x) == Status::kNonFinite);
+}
+
+TEST_CASE("NnCorrector: shipped blobs load, no heap in a 30-day closed loop, the cap holds") {
+  for (const char* cell : {"lstm", "gru"}) {
+    CAPTURE(cell);
+    const std::vector<std::uint8_t> blob = shipped_blob(cell);
+    REQUIRE_MESSAGE(!blob.empty(), "shipped model missing: ground/data/models/", cell);
+    auto nn = std::make_unique<NnCorrector>();
+    auto f = std::make_unique<FlightSoftware>();
+    long allocs = cubecorr_test::count_allocations([&] {
+      REQUIRE(nn->init(blob.data(), blob.size(), NnCorrectorConfig{}) == Status::kOk);
+    });
+    CHECK(allocs == 0);
+    CHECK(std::string(nn->name()) == cell);
+    int commands = 0;
+    allocs = cubecorr_test::count_allocations([&] {
+      REQUIRE(start(f.get(), nn.get()) == Status::kOk);
+      commands = run_events(f.get());
+    });
+    CHECK(allocs == 0);
+    CHECK(commands > 8);
+    CHECK(f->counters().corrector_failures == 0);
+    CHECK(nn->network().counters().steps == static_cast<std::uint32_t>(commands));
+    CHECK(f->counters().dv_corrections_mps > 0.0);
+
+    // A coast decision neither steps the network nor changes the plan.
+    Plan plan{};
+    plan.n_arcs = 1;
+    plan.arcs[0].dv_rtn_mps = Vec3(0.0, 1.0, 0.0);
+    DecisionInput in{};
+    in.plan = &plan;
+    in.planned = mean(750.0, 98.4, 30.0, 10.0);
+    in.estimate = in.planned;
+    in.arc_index = 0;
+    Adjustment adj{};
+    const std::uint32_t steps = nn->network().counters().steps;
+    REQUIRE(nn->decide(in, &adj) == Status::kOk);
+    CHECK(nn->network().counters().steps == steps);
+    CHECK(adj.dv_correction_rtn_mps.norm() == 0.0);
+    // An estimate far outside the training data: the correction stays within the cap.
+    in.before_arc = true;
+    in.estimate.a += 5.0e5;
+    REQUIRE(nn->decide(in, &adj) == Status::kOk);
+    CHECK(adj.dv_correction_rtn_mps.norm() <= 1.0 + 0.5 + 1e-12);
+  }
+}
+
+TEST_CASE("NnCorrector: a corrupted blob or a network of the wrong shape is refused") {
+  std::vector<std::uint8_t> blob = shipped_blob("lstm");
+  REQUIRE(!blob.empty());
+  auto nn = std::make_unique<NnCorrector>();
+  blob[200] ^= 0x10;
+  CHECK(nn->init(blob.data(), blob.size(), NnCorrectorConfig{}) == Status::kNnBlobBadCrc);
+  CHECK(nn->init(blob.data(), 10, NnCorrectorConfig{}) == Status::kNnBlobTruncated);
+  NnCorrectorConfig bad;
+  bad.cap_abs_mps = -1.0;
+  blob[200] ^= 0x10;
+  CHECK(nn->init(blob.data(), blob.size(), bad) == Status::kFswBadConfig);
+  DecisionInput in{};
+  Adjustment adj{};
+  Plan plan{};
+  in.plan = &plan;
+  CHECK(nn->decide(in, &adj) == Status::kNnNotLoaded);
+}

@@ -1,0 +1,116 @@
+"""The learning pipeline end to end on a tiny configuration (docs/learning.md): cubecorr dataset
+(4 oracle episodes of the 3-day J2-J6 mission), train (1 epoch, 1 x 8 LSTM, 2 folds), export, and
+the lstm / lstm-float correctors flying the result. Checks that every file is written and loads,
+not accuracy. Plus the clear errors for a corrupted or truncated dataset, model dir and blob.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from flight import _core
+from flight.errors import InputError
+from flight.inference import load_network
+from ground.cli import main
+from ground.dataset import load_dataset
+from ground.export import ort_session
+from ground.learned import make_learned_corrector
+from ground.simulation import SimulationSettings, simulate
+from ground.train import load_checkpoint
+from tests.scenarios import SHORT_J2J6_MISSION
+
+
+@pytest.fixture(scope="module")
+def pipeline(tmp_path_factory):
+    root = tmp_path_factory.mktemp("learn")
+    scen = root / "short.toml"
+    scen.write_text(SHORT_J2J6_MISSION)
+    ds, models = root / "ds", root / "models"
+    assert main(["dataset", str(ds), "--scenario", str(scen), "--episodes", "4", "--workers",
+                 "1", "--json"]) == 0
+    assert main(["train", str(ds), "--out", str(models), "--arch", "lstm", "--epochs", "1",
+                 "--layers", "1", "--hidden", "8", "--folds", "2", "--json"]) == 0
+    assert main(["export", str(models / "lstm"), "--json"]) == 0
+    return {"root": root, "scenario": scen, "ds": ds, "models": models}
+
+
+def test_every_file_loads(pipeline):
+    ds = load_dataset(pipeline["ds"])
+    assert len(ds.x) == 4 and all(x.shape[1] == _core.NN_FEATURES for x in ds.x)
+    assert all(len(x) == len(y) and y.shape[1] == 4 for x, y in zip(ds.x, ds.y, strict=True))
+    d = pipeline["models"] / "lstm"
+    _, cfg, _ = load_checkpoint(d)
+    assert cfg.hidden == 8 and cfg.epochs == 1
+    metrics = json.loads((d / "metrics.json").read_text())
+    assert len(metrics["folds"]) == 2 and np.isfinite(metrics["cv_val_loss_mean"])
+    assert (d / "training_curve.png").stat().st_size > 1000
+    ort_session(d / "model.onnx")
+    net = load_network((d / "flight.blob").read_bytes())
+    assert net.info.input_size == _core.NN_FEATURES and net.info.output_size == 4
+    export = json.loads((d / "export.json").read_text())
+    assert export["onnx_vs_torch_max_abs"] <= 1e-5
+
+
+def test_the_exported_model_flies(pipeline, tmp_path):
+    import tomllib
+
+    from ground.scenario import scenario_from_dict
+
+    sc = scenario_from_dict(tomllib.loads(SHORT_J2J6_MISSION))
+    st = SimulationSettings(model_dir=str(pipeline["models"]))
+    fixed = simulate(sc, "lstm", seed=2, alpha_deg=3.0, settings=st)
+    flt = simulate(sc, "lstm-float", seed=2, alpha_deg=3.0, settings=st)
+    assert fixed.fsw_counters["corrector_failures"] == flt.fsw_counters["corrector_failures"] == 0
+    assert fixed.fsw_counters["dv_corrections_mps"] > 0.0
+    assert np.isfinite(fixed.miss_distance_m) and np.isfinite(flt.miss_distance_m)
+
+
+def test_corrupted_or_truncated_dataset_is_refused(pipeline, tmp_path):
+    bad = tmp_path / "ds"
+    shutil.copytree(pipeline["ds"], bad)
+    data = (bad / "dataset.parquet").read_bytes()
+    (bad / "dataset.parquet").write_bytes(data[: len(data) // 2])
+    with pytest.raises(InputError, match="corrupt or truncated"):
+        load_dataset(bad)
+    (bad / "dataset.parquet").write_bytes(data)
+    man = json.loads((bad / "dataset.json").read_text())
+    (bad / "dataset.json").write_text(json.dumps({**man, "rows": man["rows"] + 1}))
+    with pytest.raises(InputError, match="manifest says"):
+        load_dataset(bad)
+    (bad / "normalization.json").unlink()
+    with pytest.raises(InputError, match=r"normalization\.json is missing"):
+        load_dataset(bad)
+    assert main(["train", str(bad), "--out", str(tmp_path / "m"), "--epochs", "1"]) == 2
+
+
+def test_corrupted_model_dir_is_refused(pipeline, tmp_path):
+    bad = tmp_path / "lstm"
+    shutil.copytree(pipeline["models"] / "lstm", bad)
+    ck = (bad / "model.pt").read_bytes()
+    (bad / "model.pt").write_bytes(ck[: len(ck) // 3])
+    with pytest.raises(InputError, match=r"model\.pt is corrupt or truncated"):
+        load_checkpoint(bad)
+    assert main(["export", str(bad)]) == 2
+    (bad / "model.pt").unlink()
+    with pytest.raises(InputError, match=r"model\.pt is missing"):
+        load_checkpoint(bad)
+    with pytest.raises(InputError, match="the gru blob holds a lstm network"):
+        make_learned_corrector("gru", bad)
+    (bad / "flight.blob").unlink()
+    with pytest.raises(InputError, match=r"no flight\.blob for the lstm corrector"):
+        make_learned_corrector("lstm", bad)
+
+
+def test_corrupted_blob_is_refused(pipeline, tmp_path):
+    blob = bytearray((pipeline["models"] / "lstm" / "flight.blob").read_bytes())
+    blob[100] ^= 0x40
+    (tmp_path / "flight.blob").write_bytes(bytes(blob))
+    with pytest.raises(InputError, match="CRC"):
+        make_learned_corrector("lstm", tmp_path)
+    (tmp_path / "flight.blob").write_bytes(bytes(blob[:200]))
+    with pytest.raises(InputError, match="NnCorrector"):
+        make_learned_corrector("lstm", tmp_path)
