@@ -1,9 +1,10 @@
 """The closed loop (ground/simulation.py, C++ fsw_tick.hpp): truth model <-> flight software.
 
 Measured when the tests were written (x86-64, 2-core machine; docs/closed-loop.md):
-- zero-error, J2-J6 gravity only, open-loop: 340.2 m miss (RTN -55, 320, -102 m), the planner
-  test's 341 m (tests/test_planner_truth.py flies constant accelerations, this loop constant
-  thrust with mass depletion and Tsiolkovsky durations); dv used = planned = 37.883 m/s.
+- zero-error, J2-J6 gravity only, open-loop: 142.9 m miss (RTN -20, 117, -80 m), the planner
+  test's 144 m (tests/test_planner_truth.py flies constant accelerations, this loop constant
+  thrust with mass depletion and Tsiolkovsky durations); dv used = planned = 34.867 m/s (the
+  planner's hybrid sequence; with the paper's node sequence it was 340.2 m and 37.883 m/s).
 - alpha = 10 deg, J2-J6 only, seeds 1-3: open-loop misses by thousands of km, feedback by km.
 """
 
@@ -20,7 +21,7 @@ from flight.errors import InputError
 from ground.frames import rtn_matrix
 from ground.run_kinds import RUN_KINDS
 from ground.scenario import load_scenario
-from ground.simulation import simulate, with_alpha
+from ground.simulation import SimulationSettings, simulate, with_alpha
 from ground.slot import distance_to_orbit
 
 
@@ -41,9 +42,9 @@ def test_zero_error_open_loop_reproduces_the_planner_truth_result(zero_error_ope
     print(f"open-loop zero error: miss {r.miss_distance_m:.1f} m, RTN "
           f"{np.round(r.miss_rtn_m, 1)}, dv {r.dv_used_mps:.4f}/{r.dv_planned_mps:.4f} m/s, "
           f"{r.wall_s:.2f} s")
-    assert r.miss_distance_m < 1000.0  # measured 340.2 m (planner test: 341 m)
+    assert r.miss_distance_m < 1000.0  # measured 142.9 m (planner test: 144 m)
     # Same figure as the planner's own truth test to within 20 m: the same physics.
-    assert abs(r.miss_distance_m - 341.0) < 20.0
+    assert abs(r.miss_distance_m - 144.0) < 20.0
     # The tick commanded exactly the plan, and the truth achieved it (rocket equation).
     assert r.dv_commanded_mps == pytest.approx(r.dv_planned_mps, rel=1e-12)
     assert r.dv_used_mps == pytest.approx(r.dv_planned_mps, rel=1e-9)
@@ -122,3 +123,37 @@ def test_bad_alpha_is_refused(j2j6_only, alpha):
 def test_unknown_controllers_are_refused(j2j6_only):
     with pytest.raises(InputError, match="must be one of"):
         simulate(j2j6_only, "pid")
+
+
+def test_a_run_below_the_altitude_floor_ends_with_status_reentry(j2j6_only):
+    # A floor of 740 km: the plan's first arcs lower the orbit to the 726 km transfer orbit.
+    r = simulate(j2j6_only, "open-loop", seed=1, alpha_deg=0.0,
+                 settings=SimulationSettings(altitude_floor_m=740e3))
+    assert r.status == "reentry"
+    assert 0.0 < r.end_t_s < 2.0 * 86400.0
+    assert np.linalg.norm(r.final_r_eci_m) - _core.R_EARTH < 740e3
+    assert r.as_dict()["status"] == "reentry"
+    ok = simulate(j2j6_only, "open-loop", seed=1, alpha_deg=0.0,
+                  settings=SimulationSettings(altitude_floor_m=700e3))
+    assert ok.status == "ok" and ok.end_t_s == j2j6_only.window_s
+
+
+def test_the_terminal_trim_closes_the_alpha_20_deg_miss_full_force_model():
+    # The issue's accuracy target (mean miss <= 1 km at alpha = 20 deg, full force model) is
+    # measured over 100 runs in docs/closed-loop.md; this pins it on two fixed seeds. Without
+    # the trim reserve feedback ends ~100 km off (the late M3/M4 arcs' execution errors).
+    sc = load_scenario(None)
+    rows = []
+    for seed in (1, 2):
+        trim = simulate(sc, "feedback", seed=seed, alpha_deg=20.0)
+        plain = simulate(sc, "feedback", seed=seed, alpha_deg=20.0,
+                         settings=SimulationSettings(trim_reserve_s=0.0))
+        rows.append((trim.miss_distance_m, plain.miss_distance_m))
+        print(f"seed {seed}: trim {trim.miss_distance_m:.0f} m ({trim.fsw_counters['trims']} "
+              f"trims, {trim.fsw_counters['dv_trims_mps']:.2f} m/s), no trim "
+              f"{plain.miss_distance_m / 1e3:.1f} km; dv {trim.dv_used_mps:.2f} / "
+              f"{plain.dv_used_mps:.2f} m/s")
+        assert trim.fsw_counters["trims"] > 0
+        assert plain.fsw_counters["trims"] == 0
+    assert np.mean([t for t, _ in rows]) < 1000.0
+    assert all(t < 0.05 * p for t, p in rows)
