@@ -114,8 +114,11 @@ if(CUBECORR_BUILD_FUZZ)
     COMMENT "libFuzzer target fuzz_packets (clang, ASan + UBSan)")
   add_custom_target(fuzz_packets ALL DEPENDS ${_fuzz_bin})
   if(CUBECORR_BUILD_TESTS)
+    # New inputs go to the first directory (in the build tree); the seed corpus is read only.
+    file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/fuzz/corpus)
     add_test(NAME fuzz_packets_smoke
              COMMAND ${_fuzz_bin} -runs=200000 -max_total_time=10 -seed=1 -max_len=4096
+                     ${CMAKE_CURRENT_BINARY_DIR}/fuzz/corpus
                      ${CMAKE_CURRENT_SOURCE_DIR}/core_cpp/fuzz/corpus)
   endif()
 endif()

@@ -115,7 +115,9 @@ def test_thruster_failure_is_survived_and_reported(scenario, fault_free):
     assert _finite(res.simulation)
     assert res.thruster_failures_injected == 1
     assert res.housekeeping["thruster_failures"] == 1
-    assert res.simulation.arcs_flown == fault_free.simulation.arcs_flown - 1
+    # The FSW commanded one arc more than the truth flew (the failed one).
+    assert res.simulation.fsw_counters["commands"] == res.simulation.arcs_flown + 1
+    assert fault_free.simulation.fsw_counters["commands"] == fault_free.simulation.arcs_flown
     assert res.simulation.miss_distance_m != fault_free.simulation.miss_distance_m
 
 

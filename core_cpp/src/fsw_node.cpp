@@ -159,6 +159,12 @@ HousekeepingPayload FswNode::housekeeping() const noexcept {
   hk.dv_commanded_mps = c.dv_commanded_mps;
   hk.dv_corrections_mps = c.dv_corrections_mps;
   hk.last_predicted_miss_m = c.last_predicted_miss_m;
+  hk.trim_decisions = c.trim_decisions;
+  hk.trims = c.trims;
+  hk.dv_trims_mps = c.dv_trims_mps;
+  hk.burns_clipped = c.burns_clipped;
+  hk.burns_refused = c.burns_refused;
+  hk.ekf_reset_failures = c.ekf_reset_failures;
   const HilCounters& h = counters_;
   hk.rx_datagrams = h.rx_datagrams;
   hk.rx_accepted = h.rx_accepted;
@@ -354,7 +360,7 @@ Status FswNode::on_load_config(const SpacePacketView& p) noexcept {
   if (!ok(s)) return s;
   // +inf is meaningful for the NIS gate (no gating); NaN never is.
   if (!all_finite(c, true) || c.corrector > 1 || c.pl_mode > 1 || c.compensate_bias > 1 ||
-      c.second_order_reference > 1) {
+      c.second_order_reference > 1 || c.have_target_e_center > 1) {
     return Status::kTcBadValue;
   }
   FswConfig cfg;
@@ -392,6 +398,14 @@ Status FswNode::on_load_config(const SpacePacketView& p) noexcept {
   cfg.gate_reset_count = c.gate_reset_count;
   cfg.averaging_interval_s = c.averaging_interval_s;
   cfg.phase_fit_min_span_s = c.phase_fit_min_span_s;
+  cfg.trim_reserve_s = c.trim_reserve_s;
+  cfg.trim_interval_s = c.trim_interval_s;
+  cfg.trim_end_margin_s = c.trim_end_margin_s;
+  cfg.trim_min_dv_mps = c.trim_min_dv_mps;
+  cfg.dry_mass_kg = c.dry_mass_kg;
+  cfg.have_target_e_center = c.have_target_e_center != 0;
+  cfg.target_e_center_ex = c.target_e_center_ex;
+  cfg.target_e_center_ey = c.target_e_center_ey;
   Corrector* corrector = &open_loop_;
   if (c.corrector == 1) {
     FeedbackConfig fb;
@@ -400,6 +414,9 @@ Status FswNode::on_load_config(const SpacePacketView& p) noexcept {
     fb.cap_fraction = c.fb_cap_fraction;
     fb.cap_abs_mps = c.fb_cap_abs_mps;
     fb.deadband_m = c.fb_deadband_m;
+    fb.trim_damping = c.fb_trim_damping;
+    fb.trim_max_dv_mps = c.fb_trim_max_dv_mps;
+    fb.trim_horizon_s = c.fb_trim_horizon_s;
     s = feedback_.init(fb);
     if (!ok(s)) return s;
     corrector = &feedback_;

@@ -2,6 +2,7 @@
 #include "cubecorr/fsw_tick.hpp"
 
 #include <cmath>
+#include <initializer_list>
 #include <limits>
 
 #include "cubecorr/arc_estimate.hpp"
@@ -55,6 +56,14 @@ Status FlightSoftware::init(const FswConfig& cfg, Corrector* const corrector) no
                     std::isfinite(cfg.target_e_center_ey) && finite_nonneg(cfg.dry_mass_kg) &&
                     cfg.dry_mass_kg < cfg.planner.mass_kg;
   if (!good) return Status::kFswBadConfig;
+  // Durations become int64 ns in the event arithmetic: beyond kFswMaxDurationS it would
+  // overflow (undefined behaviour, found by the HIL packet fuzzer, docs/hil.md).
+  for (const double d : {cfg.decision_lead_s, cfg.max_timing_shift_s, cfg.coast_decision_interval_s,
+                         cfg.min_replan_window_s, cfg.min_replan_interval_s,
+                         cfg.averaging_interval_s, cfg.phase_fit_min_span_s, cfg.trim_reserve_s,
+                         cfg.trim_interval_s, cfg.trim_end_margin_s}) {
+    if (!(std::fabs(d) <= kFswMaxDurationS)) return Status::kFswBadConfig;
+  }
   Status s = check_ekf_config(cfg.ekf);
   if (!ok(s)) return s;
   s = ekf_.init(cfg.ekf);

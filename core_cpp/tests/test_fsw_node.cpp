@@ -120,6 +120,15 @@ LoadConfigPayload default_config() {
   p.gate_reset_count = c.gate_reset_count;
   p.averaging_interval_s = c.averaging_interval_s;
   p.phase_fit_min_span_s = c.phase_fit_min_span_s;
+  p.fb_trim_damping = fb.trim_damping;
+  p.fb_trim_max_dv_mps = fb.trim_max_dv_mps;
+  p.fb_trim_horizon_s = fb.trim_horizon_s;
+  p.trim_reserve_s = c.trim_reserve_s;
+  p.trim_interval_s = c.trim_interval_s;
+  p.trim_end_margin_s = c.trim_end_margin_s;
+  p.trim_min_dv_mps = c.trim_min_dv_mps;
+  p.dry_mass_kg = c.dry_mass_kg;
+  p.have_target_e_center = 0;
   return p;
 }
 
@@ -337,6 +346,14 @@ TEST_CASE("fsw node: hostile telecommands are rejected, counted, reported; the m
   CHECK(send(w.packet(apid::kTcSetMode, mode(FswMode::kStandby))).status() ==
         Status::kTcModeRefused);
   CHECK(g_node.mode() == FswMode::kSafe);
+  // A finite but absurd duration (a fuzzer finding: int64 ns overflow in the event arithmetic)
+  // is refused by FlightSoftware::init, which leaves the node unconfigured.
+  badc = default_config();
+  badc.decision_lead_s = 1e300;
+  CHECK(send(w.packet(apid::kTcLoadConfig, badc)).status() == Status::kFswBadConfig);
+  CHECK_FALSE(g_node.configured());
+  CHECK(send(w.packet(apid::kTcLoadTarget, default_target())).status() ==
+        Status::kTcModeRefused);
 }
 
 TEST_CASE("fsw node: CRC errors, duplicates, reordering and retransmissions") {

@@ -31,7 +31,8 @@ _NS = 1_000_000_000
 _FSW_COUNTERS = ("ticks", "ticks_rejected", "fixes_offered", "fixes_accepted", "fixes_rejected",
                  "decisions", "coast_decisions", "corrector_failures", "estimate_failures",
                  "commands", "replans", "replan_failures", "ekf_reseeds", "dv_commanded_mps",
-                 "dv_corrections_mps", "last_predicted_miss_m")
+                 "dv_corrections_mps", "last_predicted_miss_m", "trim_decisions", "trims",
+                 "dv_trims_mps", "burns_clipped", "burns_refused", "ekf_reset_failures")
 
 
 class FswRejectedError(InputError):
@@ -82,6 +83,13 @@ def config_fields(cfg: _core.FswConfig, corrector: _core.Corrector) -> dict:
         "gate_reset_count": cfg.gate_reset_count,
         "averaging_interval_s": cfg.averaging_interval_s,
         "phase_fit_min_span_s": cfg.phase_fit_min_span_s,
+        "fb_trim_damping": fb.trim_damping, "fb_trim_max_dv_mps": fb.trim_max_dv_mps,
+        "fb_trim_horizon_s": fb.trim_horizon_s, "trim_reserve_s": cfg.trim_reserve_s,
+        "trim_interval_s": cfg.trim_interval_s, "trim_end_margin_s": cfg.trim_end_margin_s,
+        "trim_min_dv_mps": cfg.trim_min_dv_mps, "dry_mass_kg": cfg.dry_mass_kg,
+        "have_target_e_center": int(cfg.have_target_e_center),
+        "target_e_center_ex": cfg.target_e_center_ex,
+        "target_e_center_ey": cfg.target_e_center_ey,
     }
 
 

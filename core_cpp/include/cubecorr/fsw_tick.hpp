@@ -55,6 +55,9 @@ inline constexpr int kFswMaxReplans = 16;        // re-plans per start()
 inline constexpr int kFswBiasIter = 4;           // bias pre-rotation: error ~ b^(n+1), b << 1
 inline constexpr int kFswTargetIter = 4;         // first-order target a from its drift a
 inline constexpr std::int64_t kNsPerS = 1000000000;
+// Longest duration a configuration field may hold [s] (kFswBadConfig beyond): 1e9 s is 31.7
+// years, and int64 ns overflow near 9.2e9 s.
+inline constexpr double kFswMaxDurationS = 1.0e9;
 // Fewest samples of the coast-averaged a error before a decision uses the average (10 x 60 s).
 inline constexpr int kFswMinAvgSamples = 10;
 inline constexpr int kFswTrimManeuver = 4;       // ThrustCommand::maneuver of a trim arc

@@ -149,6 +149,9 @@ struct HousekeepingPayload {
       fixes_rejected{0}, decisions{0}, coast_decisions{0}, corrector_failures{0},
       estimate_failures{0}, commands{0}, replans{0}, replan_failures{0}, ekf_reseeds{0};
   double dv_commanded_mps{0.0}, dv_corrections_mps{0.0}, last_predicted_miss_m{0.0};
+  std::uint32_t trim_decisions{0}, trims{0};
+  double dv_trims_mps{0.0};
+  std::uint32_t burns_clipped{0}, burns_refused{0}, ekf_reset_failures{0};
   // HilCounters (fsw_node.hpp)
   std::uint32_t rx_datagrams{0}, rx_accepted{0}, rx_malformed{0}, rx_crc_errors{0},
       rx_unknown_apid{0}, rx_bad_payload{0}, seq_duplicates{0}, seq_out_of_order{0},
@@ -201,6 +204,12 @@ void visit(V& v, P& p, HousekeepingPayload*) {
   v.f64("dv_commanded_mps", p.dv_commanded_mps);
   v.f64("dv_corrections_mps", p.dv_corrections_mps);
   v.f64("last_predicted_miss_m", p.last_predicted_miss_m);
+  v.u32("trim_decisions", p.trim_decisions);
+  v.u32("trims", p.trims);
+  v.f64("dv_trims_mps", p.dv_trims_mps);
+  v.u32("burns_clipped", p.burns_clipped);
+  v.u32("burns_refused", p.burns_refused);
+  v.u32("ekf_reset_failures", p.ekf_reset_failures);
   v.u32("rx_datagrams", p.rx_datagrams);
   v.u32("rx_accepted", p.rx_accepted);
   v.u32("rx_malformed", p.rx_malformed);
@@ -244,6 +253,12 @@ struct LoadConfigPayload {
   double impulse_pointing_var_rad2{0.0}, arc_execution_sigma_rad{0.0};
   std::int32_t gate_reset_count{0};
   double averaging_interval_s{0.0}, phase_fit_min_span_s{0.0};
+  // Terminal trim and propellant (fsw_tick.hpp, corrector.hpp).
+  double fb_trim_damping{0.0}, fb_trim_max_dv_mps{0.0}, fb_trim_horizon_s{0.0};
+  double trim_reserve_s{0.0}, trim_interval_s{0.0}, trim_end_margin_s{0.0},
+      trim_min_dv_mps{0.0}, dry_mass_kg{0.0};
+  std::uint8_t have_target_e_center{0};
+  double target_e_center_ex{0.0}, target_e_center_ey{0.0};
 };
 template <class V, class P>
 void visit(V& v, P& p, LoadConfigPayload*) {
@@ -287,6 +302,17 @@ void visit(V& v, P& p, LoadConfigPayload*) {
   v.i32("gate_reset_count", p.gate_reset_count);
   v.f64("averaging_interval_s", p.averaging_interval_s);
   v.f64("phase_fit_min_span_s", p.phase_fit_min_span_s);
+  v.f64("fb_trim_damping", p.fb_trim_damping);
+  v.f64("fb_trim_max_dv_mps", p.fb_trim_max_dv_mps);
+  v.f64("fb_trim_horizon_s", p.fb_trim_horizon_s);
+  v.f64("trim_reserve_s", p.trim_reserve_s);
+  v.f64("trim_interval_s", p.trim_interval_s);
+  v.f64("trim_end_margin_s", p.trim_end_margin_s);
+  v.f64("trim_min_dv_mps", p.trim_min_dv_mps);
+  v.f64("dry_mass_kg", p.dry_mass_kg);
+  v.u8("have_target_e_center", p.have_target_e_center);
+  v.f64("target_e_center_ex", p.target_e_center_ex);
+  v.f64("target_e_center_ey", p.target_e_center_ey);
 }
 
 // Load target: the plan request (mean elements of the spacecraft and of the target slot at the
