@@ -64,6 +64,9 @@ Status FlightSoftware::init(const FswConfig& cfg, Corrector* const corrector) no
                          cfg.trim_interval_s, cfg.trim_end_margin_s}) {
     if (!(std::fabs(d) <= kFswMaxDurationS)) return Status::kFswBadConfig;
   }
+  // The EKF chunk (kEkfMaxSubsteps steps of h_max_s) must be at least 1 ns: a vanishing step
+  // made it 0 and the chunk count a division by zero (fuzzer finding).
+  if (!(cfg.ekf.h_max_s >= kFswMinEkfStepS)) return Status::kFswBadConfig;
   Status s = check_ekf_config(cfg.ekf);
   if (!ok(s)) return s;
   s = ekf_.init(cfg.ekf);

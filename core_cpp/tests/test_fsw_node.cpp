@@ -351,6 +351,9 @@ TEST_CASE("fsw node: hostile telecommands are rejected, counted, reported; the m
   badc = default_config();
   badc.decision_lead_s = 1e300;
   CHECK(send(w.packet(apid::kTcLoadConfig, badc)).status() == Status::kFswBadConfig);
+  badc = default_config();
+  badc.ekf_h_max_s = 1e-15;  // another finding: a zero EKF chunk, a division by zero
+  CHECK(send(w.packet(apid::kTcLoadConfig, badc)).status() == Status::kFswBadConfig);
   CHECK_FALSE(g_node.configured());
   CHECK(send(w.packet(apid::kTcLoadTarget, default_target())).status() ==
         Status::kTcModeRefused);

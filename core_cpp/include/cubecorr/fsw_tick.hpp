@@ -58,6 +58,8 @@ inline constexpr std::int64_t kNsPerS = 1000000000;
 // Longest duration a configuration field may hold [s] (kFswBadConfig beyond): 1e9 s is 31.7
 // years, and int64 ns overflow near 9.2e9 s.
 inline constexpr double kFswMaxDurationS = 1.0e9;
+// Smallest EKF step h_max_s the tick accepts [s] (kFswBadConfig below).
+inline constexpr double kFswMinEkfStepS = 1.0e-3;
 // Fewest samples of the coast-averaged a error before a decision uses the average (10 x 60 s).
 inline constexpr int kFswMinAvgSamples = 10;
 inline constexpr int kFswTrimManeuver = 4;       // ThrustCommand::maneuver of a trim arc
