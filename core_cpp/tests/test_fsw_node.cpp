@@ -342,6 +342,9 @@ TEST_CASE("fsw node: hostile telecommands are rejected, counted, reported; the m
   bad = default_target();
   bad.target[5] = 1e90;
   CHECK(send(w.packet(apid::kTcLoadTarget, bad)).status() == Status::kPlanBadAngle);
+  bad = default_target();
+  bad.window_s = 1e180;  // another finding: the window's revolution count overflowed an int
+  CHECK(send(w.packet(apid::kTcLoadTarget, bad)).status() == Status::kPlanBadWindow);
   CHECK_FALSE(g_node.plan_valid());
   CHECK(send(w.packet(apid::kTcSetMode, mode(FswMode::kStandby))).status() ==
         Status::kTcModeRefused);
