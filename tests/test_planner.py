@@ -117,7 +117,7 @@ def test_thruster_mode_and_plane_change_are_validated():
         (mean(750.0, 98.40, 50.0, 60.0), 2.0, "cos i_t", True),
         (mean(750.0, 98.40, 32.0, 60.0), 5.0, "arcs", True),
         (None, 1.0, "perigee", True),
-        (TARGET, 0.0, "window must be finite, > 0 s and <= kPlanMaxWindowS", False),
+        (TARGET, 0.0, "window must be finite and > 0 s (and at most kPlanMaxWindowS", False),
         (mean(750.0, 98.40, 30.5, math.nan), 30.0, "finite", False),
     ],
 )
