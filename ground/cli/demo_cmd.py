@@ -9,13 +9,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from flight.errors import InputError
-
-
-def _float_arg(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from err
+from ground.cli.argtypes import float_arg
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -33,7 +27,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="reduced run: sweep of 2 alphas x 1 run (open-loop, feedback), few "
                    "timing samples, no peers, callgrind or PIL")
     p.add_argument("--out", default="out/demo", help="output directory (default %(default)s)")
-    p.add_argument("--alpha", type=_float_arg, default=10.0,
+    p.add_argument("--alpha", type=float_arg, default=10.0,
                    help="pointing error sigma of the single missions [deg] (default 10)")
     p.add_argument("--seed", type=int, default=1, help="base seed (default 1)")
     p.add_argument("--workers", type=int, default=2,

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from flight.errors import InputError
 from ground.cli import simulate_cmd
+from ground.cli.argtypes import float_arg
 from ground.hil.faults import PRESETS, parse_faults
 from ground.hil.runner import HilSettings, run_hil
 from ground.scenario import load_scenario
@@ -33,7 +34,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controller", default=None,
                    help=f"corrector: {', '.join(CONTROLLERS)} (default: the scenario's)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: [run] seed)")
-    p.add_argument("--alpha", type=simulate_cmd._float_arg, default=None,
+    p.add_argument("--alpha", type=float_arg, default=None,
                    help="pointing error sigma [deg], 0..90 (default: the scenario's)")
     p.add_argument("--faults", default="none",
                    help="fault spec: key=value items loss, corrupt, duplicate, reorder, "

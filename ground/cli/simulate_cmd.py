@@ -7,19 +7,13 @@ import math
 import sys
 
 from flight.errors import InputError
+from ground.cli.argtypes import float_arg
 from ground.scenario import load_scenario
 from ground.simulation import CONTROLLERS, LATER_CONTROLLERS, SimulationSettings, simulate
 from ground.units import KM
 
 #: Progress bar for runs longer than this many simulated days.
 PROGRESS_MIN_DAYS = 1.0
-
-
-def _float_arg(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from err
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -36,7 +30,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help=f"corrector: {', '.join(CONTROLLERS)} (default: the scenario's "
                    "[controller] name)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: [run] seed)")
-    p.add_argument("--alpha", type=_float_arg, default=None,
+    p.add_argument("--alpha", type=float_arg, default=None,
                    help="pointing error sigma [deg], 0..90 (default: the scenario's "
                    "errors.pointing_sigma_deg)")
     p.add_argument("--model-dir", default="",

@@ -7,10 +7,7 @@
 // It prints every output (the doubles as their IEEE bit patterns), CRC-32s of the final h and c
 // state, and SysTick counts per function, then returns 0 (the startup exits via semihosting).
 //
-// Counting: SysTick on the processor clock (CSR = 5) is a 24-bit down counter; with QEMU's
-// -icount shift=0 one guest instruction is 1 ns of virtual time and the board's 25 MHz SysTick
-// ticks once per 40 instructions (../../../../shared/DESIGN.md). Every timed region here is far
-// below 2^24 ticks, so one wrap is resolved by the modulo.
+// Counting and stack painting: pil_timing.hpp, shared with the float-core runner pil_core.cpp.
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
@@ -20,45 +17,17 @@
 #include "cubecorr/lstm_fixed.hpp"
 #include "cubecorr/status.hpp"
 #include "pil_golden.h"
-
-extern "C" std::uint32_t _sstack, _estack;
+#include "pil_timing.hpp"
 
 namespace {
 
 using cubecorr::nn::FixedRnn;
-
-volatile std::uint32_t* const kSystCsr = reinterpret_cast<volatile std::uint32_t*>(0xE000E010u);
-volatile std::uint32_t* const kSystRvr = reinterpret_cast<volatile std::uint32_t*>(0xE000E014u);
-volatile std::uint32_t* const kSystCvr = reinterpret_cast<volatile std::uint32_t*>(0xE000E018u);
-constexpr std::uint32_t kStackPaint = 0xA5C3A5C3u;
-
-void systick_start() {
-  *kSystRvr = 0x00FFFFFFu;
-  *kSystCvr = 0u;
-  *kSystCsr = 5u;  // ENABLE | CLKSOURCE = processor clock, no interrupt
-}
-inline std::uint32_t now() { return *kSystCvr; }
-inline std::uint32_t elapsed(std::uint32_t t0, std::uint32_t t1) {
-  return (t0 - t1) & 0x00FFFFFFu;  // down counter
-}
-
-struct Timing {
-  std::uint32_t reps{0};
-  std::uint64_t total{0};
-  std::uint32_t min{0xFFFFFFFFu};
-  std::uint32_t max{0};
-  void add(std::uint32_t t) {
-    ++reps;
-    total += t;
-    if (t < min) min = t;
-    if (t > max) max = t;
-  }
-  void print(const char* cs, const char* fn) const {
-    std::printf("PIL time %s %s reps=%lu ticks_total=%lu ticks_min=%lu ticks_max=%lu\n", cs, fn,
-                static_cast<unsigned long>(reps), static_cast<unsigned long>(total),
-                static_cast<unsigned long>(min), static_cast<unsigned long>(max));
-  }
-};
+using pil::elapsed;
+using pil::now;
+using pil::paint_stack;
+using pil::stack_used;
+using pil::systick_start;
+using pil::Timing;
 
 // Every network lives in the same statically placed object (~0.4 MB: weights in the kernels'
 // layout plus state). A plain `static FixedRnn` would land in .data, with a 0.4 MB initialiser
@@ -85,21 +54,6 @@ void print_state(const char* cs, const char* pass, const FixedRnn& n) {
   std::printf("PIL state %s %s h_crc=%08lx c_crc=%08lx\n", cs, pass,
               static_cast<unsigned long>(state_crc(n, false)),
               static_cast<unsigned long>(state_crc(n, true)));
-}
-
-void paint_stack() {
-  std::uint32_t here;
-  const auto limit = reinterpret_cast<std::uintptr_t>(&here) - 256;  // below the live frame
-  for (std::uint32_t* p = &_sstack; reinterpret_cast<std::uintptr_t>(p) < limit; ++p) {
-    *p = kStackPaint;
-  }
-}
-
-std::uint32_t stack_used() {
-  const std::uint32_t* p = &_sstack;
-  while (p < &_estack && *p == kStackPaint) ++p;
-  return static_cast<std::uint32_t>(reinterpret_cast<std::uintptr_t>(&_estack) -
-                                    reinterpret_cast<std::uintptr_t>(p));
 }
 
 int run_case(const pil::Case& cs) {
