@@ -99,18 +99,46 @@ if(CUBECORR_BUILD_FUZZ)
   if(NOT CUBECORR_CLANGXX)
     message(FATAL_ERROR "CUBECORR_BUILD_FUZZ needs clang++ (apt-get install clang)")
   endif()
-  set(_fuzz_bin ${CMAKE_CURRENT_BINARY_DIR}/fuzz/fuzz_packets)
+  set(_fuzz_dir ${CMAKE_CURRENT_BINARY_DIR}/fuzz)
+  set(_fuzz_bin ${_fuzz_dir}/fuzz_packets)
   set(_fuzz_src ${CMAKE_CURRENT_SOURCE_DIR}/core_cpp/fuzz/fuzz_packets.cpp)
+  get_target_property(_fuzz_eigen_inc Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
+  list(TRANSFORM _fuzz_eigen_inc PREPEND -I)
+  set(_fuzz_flags -std=c++17 -O2 -g -fno-omit-frame-pointer -ffp-contract=off -fno-exceptions
+      -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+      -I${CMAKE_CURRENT_SOURCE_DIR}/core_cpp/include ${_fuzz_eigen_inc})
+  # Comparison tracing (-fsanitize-coverage=trace-cmp, part of -fsanitize=fuzzer) lets the
+  # fuzzer solve the packet code's magic values: APIDs, lengths, sequence counts, CRCs, mode
+  # and flag bytes. In the numerical core (EKF, planner, gravity) it only traces loop counters
+  # and floating-point branches no mutation can steer, and it was 64 % of the fuzzer's CPU
+  # (perf, docs/hil.md "Fuzzing"). Those files keep edge coverage, ASan and UBSan.
+  set(_fuzz_cmp_traced fsw_node space_packet crc16 sequence_check mode_manager status
+      flight_blob crc32)
+  set(_fuzz_objs)
+  foreach(_src ${_fuzz_src} ${CUBECORR_CORE_SOURCES})
+    get_filename_component(_name ${_src} NAME_WE)
+    set(_obj ${_fuzz_dir}/obj/${_name}.o)
+    set(_cov)
+    if(NOT _name STREQUAL "fuzz_packets")
+      list(FIND _fuzz_cmp_traced ${_name} _traced)
+      if(_traced EQUAL -1)
+        set(_cov -fno-sanitize-coverage=trace-cmp)
+      endif()
+    endif()
+    add_custom_command(
+      OUTPUT ${_obj}
+      COMMAND ${CMAKE_COMMAND} -E make_directory ${_fuzz_dir}/obj
+      COMMAND ${CUBECORR_CLANGXX} ${_fuzz_flags} ${_cov} -MD -MF ${_obj}.d -c ${_src} -o ${_obj}
+      DEPENDS ${_src}
+      DEPFILE ${_obj}.d
+      COMMAND_EXPAND_LISTS
+      VERBATIM)
+    list(APPEND _fuzz_objs ${_obj})
+  endforeach()
   add_custom_command(
     OUTPUT ${_fuzz_bin}
-    COMMAND ${CMAKE_COMMAND} -E make_directory ${CMAKE_CURRENT_BINARY_DIR}/fuzz
-    COMMAND ${CUBECORR_CLANGXX} -std=c++17 -O2 -g -fno-omit-frame-pointer -ffp-contract=off
-            -fno-exceptions -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined
-            -I${CMAKE_CURRENT_SOURCE_DIR}/core_cpp/include
-            "-I$<JOIN:$<TARGET_PROPERTY:Eigen3::Eigen,INTERFACE_INCLUDE_DIRECTORIES>,;-I>"
-            ${_fuzz_src} ${CUBECORR_CORE_SOURCES} -o ${_fuzz_bin}
-    DEPENDS ${_fuzz_src} ${CUBECORR_CORE_SOURCES}
-    COMMAND_EXPAND_LISTS
+    COMMAND ${CUBECORR_CLANGXX} -fsanitize=fuzzer,address,undefined ${_fuzz_objs} -o ${_fuzz_bin}
+    DEPENDS ${_fuzz_objs}
     COMMENT "libFuzzer target fuzz_packets (clang, ASan + UBSan)")
   add_custom_target(fuzz_packets ALL DEPENDS ${_fuzz_bin})
   if(CUBECORR_BUILD_TESTS)
