@@ -628,13 +628,16 @@ class NumpyEkfModel:
         return x, phi
 
 
-def numpy_model_difference(model: NumpyEkfModel, cfg, x0: np.ndarray) -> float:
-    """Max relative difference of the NumPy f and F against the C++ ones (also thrusting)."""
+def numpy_model_difference(model: NumpyEkfModel, cfg, x0: np.ndarray, dt_s: float = EKF_DT_S,
+                           u_thrust: np.ndarray | None = None) -> float:
+    """Max relative difference of the NumPy f and F against the C++ ones, coasting and
+    thrusting (``u_thrust`` [m/s^2, RTN], default 4.2e-3 m/s^2 along-track), over ``dt_s``."""
+    u1 = np.array([0.0, 4.2e-3, 0.0]) if u_thrust is None else np.asarray(u_thrust, float)
     worst = 0.0
-    for uk in (np.zeros(3), np.array([0.0, 4.2e-3, 0.0]), np.array([1e-3, 0.0, 3e-3])):
+    for uk in (np.zeros(3), u1, np.array([1e-3, 0.0, 3e-3])):
         x = x0 + np.array([0.0] * 6 + [0.04, -0.02, 0.3])
-        xn, fn = model.propagate(x, EKF_DT_S, uk)
-        xc, fc = _core.ekf_propagate(x, EKF_DT_S, uk, cfg)
+        xn, fn = model.propagate(x, dt_s, uk)
+        xc, fc = _core.ekf_propagate(x, dt_s, uk, cfg)
         worst = max(worst, float(np.max(np.abs(xn - xc) / np.abs(xc))),
                     float(np.linalg.norm(fn - fc) / np.linalg.norm(fc)))
     return worst

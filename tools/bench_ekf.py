@@ -40,7 +40,7 @@ from flight.ekf import (
     ekf_process_noise,
     make_ekf,
 )
-from ground.bench import NumpyEkfModel
+from ground.bench import NumpyEkfModel, numpy_model_difference
 
 NS = 1_000_000_000
 DT = 10.0
@@ -62,18 +62,6 @@ def scenario(n: int, cfg):
     p0 = np.diag([100.0] * 3 + [0.01] * 3 + [math.radians(3.0) ** 2] * 2 + [0.25])
     t = np.arange(1, n + 1, dtype=np.int64) * 10 * NS
     return x0, p0, t, u, meas
-
-
-def check_numpy_model(model: NumpyEkfModel, cfg, x0, u) -> float:
-    """Max relative difference of the NumPy f and F against the C++ ones (thrusting state)."""
-    worst = 0.0
-    for uk in (np.zeros(3), u[0], np.array([1e-3, 0.0, 3e-3])):
-        x = x0 + np.array([0.0] * 6 + [0.04, -0.02, 0.3])
-        xn, fn = model.propagate(x, DT, uk)
-        xc, fc = _core.ekf_propagate(x, DT, uk, cfg)
-        worst = max(worst, float(np.max(np.abs(xn - xc) / np.abs(xc))),
-                    float(np.linalg.norm(fn - fc) / np.linalg.norm(fc)))
-    return worst
 
 
 def bench_filterpy(cfg, x0, p0, u, meas, model: NumpyEkfModel | None = None) -> list[int]:
@@ -142,7 +130,7 @@ def main() -> None:
     cpp_py_us = statistics.median(bench_cpp_python(settings, x0, p0, t, u, meas)) / 1e3
     fp_us = statistics.median(bench_filterpy(cfg, x0, p0, u, meas)) / 1e3
     model = NumpyEkfModel(cfg)
-    model_diff = check_numpy_model(model, cfg, x0, u)
+    model_diff = numpy_model_difference(model, cfg, x0, dt_s=DT, u_thrust=u[0])
     if not model_diff < 1e-10:
         raise SystemExit(f"NumPy model disagrees with the C++ model: {model_diff:.2e}")
     fpn_us = statistics.median(bench_filterpy(cfg, x0, p0, u, meas, model)) / 1e3

@@ -25,14 +25,7 @@ std::array<double, 6> qns_fields(const T& q) {
 
 template <typename T>
 T qns_from(const std::array<double, 6>& v) {
-  T q;
-  q.a = v[0];
-  q.ex = v[1];
-  q.ey = v[2];
-  q.i = v[3];
-  q.raan = v[4];
-  q.u = v[5];
-  return q;
+  return qns_from_array<T>(v.data());
 }
 
 template <typename T>

@@ -6,6 +6,7 @@
 #include <limits>
 
 #include "cubecorr/crc32.hpp"
+#include "cubecorr/elements.hpp"
 #include "cubecorr/flight_blob.hpp"
 
 namespace cubecorr {
@@ -50,17 +51,6 @@ int slot_of(const std::uint16_t a) {
     case apid::kTcShutdown: return 8;
     default: return -1;
   }
-}
-
-MeanElements elements_from(const double* e) {
-  MeanElements m;
-  m.a = e[0];
-  m.ex = e[1];
-  m.ey = e[2];
-  m.i = e[3];
-  m.raan = e[4];
-  m.u = e[5];
-  return m;
 }
 
 Vec3 vec3(const double* v) { return Vec3(v[0], v[1], v[2]); }
@@ -435,8 +425,8 @@ Status FswNode::on_load_target(const SpacePacketView& p) noexcept {
   if (!ok(s)) return s;
   if (!all_finite(t, false) || !(t.window_s > 0.0) || t.t0_ns < 0) return Status::kTcBadValue;
   PlanRequest req;
-  req.initial = elements_from(t.initial);
-  req.target = elements_from(t.target);
+  req.initial = qns_from_array<MeanElements>(t.initial);
+  req.target = qns_from_array<MeanElements>(t.target);
   req.window_s = t.window_s;
   EkfVec x0;
   EkfMat p0;

@@ -48,6 +48,20 @@ struct MeanElements {
   double u{0.0};     // mean argument of latitude argp + M [rad]
 };
 
+// QNS-like elements (QnsElements, MeanElements) from six doubles in the order a, ex, ey, i,
+// raan, u: the layout of packets (hil_packets.hpp) and of the bindings' to_array/from_array.
+template <typename Elements>
+constexpr Elements qns_from_array(const double* v) {
+  Elements q;
+  q.a = v[0];
+  q.ex = v[1];
+  q.ey = v[2];
+  q.i = v[3];
+  q.raan = v[4];
+  q.u = v[5];
+  return q;
+}
+
 // Eccentricity below which cartesian_to_classical reports a circular orbit (e = 0, argp = 0):
 // about 50 ulp, the rounding noise of the eccentricity vector of an exactly circular state.
 inline constexpr double kCircularEccentricity = 1e-14;
