@@ -76,3 +76,46 @@ def test_bitexact_paper_size_full_range_inputs(cell, steps):
     assert a.dtype == np.int32
     assert np.array_equal(a, a_ref)
     assert np.unique(a[:, 0]).size > steps // 2  # the outputs are not stuck
+
+
+@pytest.mark.parametrize("cell", ["lstm", "gru"])
+def test_bitexact_short_shifts_partial_blocks(cell):
+    """Both forms of the SIMD kernel's rescale (lstm_fixed.cpp): a layer whose shifts are all
+    >= 33 takes the 32-bit form, any shorter shift the 64-bit one. The random networks above
+    have shifts >= 34 everywhere; here some rows of layer 0 get shifts 16..32 (huge terms that
+    saturate the pre-activations too), layer 1 keeps the 32-bit form, and hidden = 40 leaves a
+    partial 8-block group and partial 32-lane cell vectors. State carried, both kernels."""
+    blob, model = _model(cell, 40, 2, seed=5)
+    rng = np.random.default_rng(6)
+    lay = model.layers[0]
+    rows = rng.choice(lay.shift_x.size, lay.shift_x.size // 4, replace=False)
+    lay.shift_x[rows] = rng.integers(16, 33, rows.size)
+    lay.shift_h[rows[::2]] = rng.integers(16, 33, rows[::2].size)
+    assert lay.shift_x.min() < 33 and model.layers[1].shift_x.min() >= 33
+    blob = write_fixed_blob(model)
+    xs = rng.normal(0.0, 0.8, (2_000, N_FEATURES))
+    r = ref.FixedRnnRef(read_fixed_blob(blob))
+    y_ref = r.run(xs)
+    for kernel in KERNELS:
+        net = FixedNetwork(blob)
+        net._core.kernel = kernel
+        assert np.array_equal(net.run(xs), y_ref), kernel
+        s = net.state()
+        assert np.array_equal(s.h_raw, r.h) and np.array_equal(s.c_raw, r.c)
+
+
+@pytest.mark.parametrize("cell", ["lstm", "gru"])
+def test_bitexact_shipped_models(cell):
+    """The shipped trained blobs (layer 0 has shifts of 32: the 64-bit rescale form there, the
+    32-bit one below) on their calibration episodes, concatenated with the state carried."""
+    from ground.learned import model_path
+
+    blob = model_path(cell).read_bytes()
+    cal = np.load(model_path(cell, name="calibration.npz"))
+    xs = np.concatenate([cal[k] for k in sorted(cal.files) if k.startswith("x")])
+    r = ref.FixedRnnRef(read_fixed_blob(blob))
+    y_ref = r.run(xs)
+    for kernel in KERNELS:
+        net = FixedNetwork(blob)
+        net._core.kernel = kernel
+        assert np.array_equal(net.run(xs), y_ref), kernel

@@ -36,17 +36,18 @@ bool finite_all(const double* x, const std::size_t n) {
 #ifndef CUBECORR_NN_ARM_DSP
 // Portable kernel, blocked layout (lstm_fixed.hpp). Per row the int32 sum is exact:
 // |sum| <= 127 * 32768 * kMaxHiddenPad < 2^29, so no overflow and any order gives the same value.
-void matvec_portable(const std::int8_t* w, const int blocks, const int pairs,
+void matvec_portable(const std::int8_t* w, const int blocks, const int quads,
                      const std::int16_t* x, const std::int32_t* m, const std::uint8_t* sh,
                      std::int64_t* out) {
   for (int b = 0; b < blocks; ++b) {
     std::int32_t acc[kRowBlock] = {};
-    const std::int8_t* blk = w + static_cast<std::size_t>(b) * pairs * 2 * kRowBlock;
-    for (int p = 0; p < pairs; ++p) {
-      const std::int32_t x0 = x[2 * p];
-      const std::int32_t x1 = x[2 * p + 1];
-      const std::int8_t* wp = blk + static_cast<std::size_t>(p) * 2 * kRowBlock;
-      for (int r = 0; r < kRowBlock; ++r) acc[r] += wp[2 * r] * x0 + wp[2 * r + 1] * x1;
+    for (int q = 0; q < quads; ++q) {
+      const std::int16_t* xq = x + kColQuad * q;
+      const std::int8_t* wq = w + block_quad_offset(b, q, blocks, quads);
+      for (int r = 0; r < kRowBlock; ++r) {
+        const std::int8_t* wr = wq + kColQuad * r;
+        acc[r] += wr[0] * xq[0] + wr[1] * xq[1] + wr[2] * xq[2] + wr[3] * xq[3];
+      }
     }
     for (int r = 0; r < kRowBlock; ++r) {
       const int row = b * kRowBlock + r;
@@ -160,78 +161,256 @@ inline std::int32_t pre_q12_dsp(const std::int64_t v) {
 
 #if defined(__x86_64__) && defined(__GNUC__)
 #define CUBECORR_NN_AVX512 1
-// Host-only AVX-512 VNNI kernel (Intel SDM vol. 2: VPDPWSSD multiplies int16 pairs and adds both
-// products to an int32 lane, i.e. one SMLAD per lane). For column pair p and a group of four
-// 16-row blocks: broadcast the pair (x[2p], x[2p+1]) as one int32 (a load-port broadcast), sign-
-// extend each block's 32 int8 weights to int16 (VPMOVSXBW), VPDPWSSD into that block's 16 row
-// accumulators. The four blocks' accumulators are independent chains, which hides VPDPWSSD's
-// latency, and one broadcast serves four multiplies. The rescale runs on 8 int64 lanes: VPMULDQ
-// (int32 x int32 -> int64, exact), + 2^(sh-1), VPSRAVQ by sh -- the integers of rescale().
-#define CUBECORR_NN_VNNI_TARGET __attribute__((target("avx512f,avx512bw,avx512vnni")))
+// Host-only AVX-512 VNNI kernel. VPDPBUSD (Intel SDM vol. 2) multiplies, in each int32 lane,
+// four unsigned bytes of its first source with four signed bytes of its second and adds the
+// four products to the lane, without saturation. The weights are signed bytes already; each
+// int16 input is split exactly into two unsigned bytes,
+//   x = 256 (xh - 128) + xl,  xl = x & 255,  xh = (x >> 8) + 128   (both in [0, 255]),
+// so for a row with weights w:  sum w x = 256 (sum w xh - 128 sum w) + sum w xl.
+// The hi accumulator starts at -128 sum w (per row, from load()), the lo one at 0, and the row
+// sum is (hi << 8) + lo. Every partial sum is an exact integer far inside int32
+// (|sum w xh| <= 128 * 255 * kMaxHiddenPad < 2^22), and (hi << 8) + lo is the exact dot
+// product (|.| < 2^29), so the integers are those of matvec_portable.
+// Why bytes: VPDPBUSD issues on two ports (p0, p5 on this Xeon; measured 2 per cycle) and needs
+// no widening, where VPDPWSSD needs a VPMOVSXBW (port 5) per 32 weights: 0.5 instead of 1
+// cycle per 32 multiply-accumulates. Eight 16-row blocks run side by side (16 accumulator
+// chains for VPDPBUSD's 5-cycle latency), each quad of inputs broadcast once for all eight.
+// The rescale runs on 8 int64 lanes: VPMULDQ (int32 x int32 -> int64, exact), + 2^(sh-1),
+// VPSRAVQ by sh -- the integers of rescale().
+#define CUBECORR_NN_VNNI_TARGET \
+  __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl,avx512vnni")))
 
 CUBECORR_NN_VNNI_TARGET inline void rescale_store_avx512(const __m512i acc, const std::int32_t* m,
-                                                         const std::uint8_t* sh,
+                                                         const std::int64_t* rnd,
+                                                         const std::int64_t* sh,
                                                          std::int64_t* out) {
-  const __m512i one = _mm512_set1_epi64(1);
   const __m512i mult = _mm512_loadu_si512(m);
-  for (int half = 0; half < 2; ++half) {
-    const __m256i acc8 = half == 0 ? _mm512_castsi512_si256(acc) : _mm512_extracti64x4_epi64(acc, 1);
-    const __m256i m8 = half == 0 ? _mm512_castsi512_si256(mult) : _mm512_extracti64x4_epi64(mult, 1);
-    const __m512i prod = _mm512_mul_epi32(_mm512_cvtepi32_epi64(acc8), _mm512_cvtepi32_epi64(m8));
-    const __m512i s = _mm512_cvtepu8_epi64(
-        _mm_loadl_epi64(reinterpret_cast<const __m128i*>(sh + 8 * half)));
-    const __m512i rnd = _mm512_sllv_epi64(one, _mm512_sub_epi64(s, one));
-    _mm512_storeu_si512(out + 8 * half, _mm512_srav_epi64(_mm512_add_epi64(prod, rnd), s));
+  // Even and odd int32 lanes: VPMULDQ reads the low half of each int64 lane.
+  const __m512i pe = _mm512_mul_epi32(acc, mult);
+  const __m512i po = _mm512_mul_epi32(_mm512_srli_epi64(acc, 32), _mm512_srli_epi64(mult, 32));
+  // Rows 0..7 and 8..15 in order: interleave the even/odd products back.
+  const __m512i lo_idx = _mm512_set_epi64(11, 3, 10, 2, 9, 1, 8, 0);
+  const __m512i hi_idx = _mm512_set_epi64(15, 7, 14, 6, 13, 5, 12, 4);
+  const __m512i p0 = _mm512_permutex2var_epi64(pe, lo_idx, po);
+  const __m512i p1 = _mm512_permutex2var_epi64(pe, hi_idx, po);
+  _mm512_storeu_si512(out, _mm512_srav_epi64(_mm512_add_epi64(p0, _mm512_loadu_si512(rnd)),
+                                             _mm512_loadu_si512(sh)));
+  _mm512_storeu_si512(out + 8, _mm512_srav_epi64(_mm512_add_epi64(p1, _mm512_loadu_si512(rnd + 8)),
+                                                 _mm512_loadu_si512(sh + 8)));
+}
+
+// The input split into its low and high bytes (see above), one byte per column, padded
+// columns included (x = 0 there: xl = 0, xh = 128, against zero weights).
+CUBECORR_NN_VNNI_TARGET inline void split_bytes(const std::int16_t* x, const int cols,
+                                                std::uint8_t* xl, std::uint8_t* xh) {
+  for (int c = 0; c < cols; c += 32) {
+    const __mmask32 k = cols - c >= 32 ? ~__mmask32{0} : (__mmask32{1} << (cols - c)) - 1;
+    const __m512i v = _mm512_maskz_loadu_epi16(k, x + c);
+    _mm256_mask_storeu_epi8(xl + c, k, _mm512_cvtepi16_epi8(v));
+    // (x >> 8) + 128 as a byte is the high byte with its sign bit flipped.
+    _mm256_mask_storeu_epi8(xh + c, k,
+                            _mm256_xor_si256(_mm512_cvtepi16_epi8(_mm512_srli_epi16(v, 8)),
+                                             _mm256_set1_epi8(static_cast<char>(0x80))));
   }
 }
 
-CUBECORR_NN_VNNI_TARGET inline __m512i pair_broadcast(const std::int16_t* x) {
+CUBECORR_NN_VNNI_TARGET inline __m512i quad_broadcast(const std::uint8_t* p) {
   std::int32_t v;
-  std::memcpy(&v, x, sizeof v);  // (x[2p], x[2p+1]) as one int32, little-endian lanes
+  std::memcpy(&v, p, sizeof v);  // four consecutive columns' bytes as one int32 lane
   return _mm512_set1_epi32(v);
 }
 
-CUBECORR_NN_VNNI_TARGET inline __m512i block_weights(const std::int8_t* p) {
-  return _mm512_cvtepi8_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p)));
+// One full group: 8 blocks (128 rows), their quads interleaved (lstm_fixed.hpp), so quad q of
+// block g is at w + (8 q + g) 64. Written in assembly because GCC 12 copies all sixteen
+// accumulators between registers (and one to the stack) on every iteration of the intrinsic
+// version, which halved its speed. Per quad: two broadcasts (low and high input bytes), eight
+// 64-byte weight loads, sixteen VPDPBUSD into independent accumulators.
+// One full group: 8 blocks (128 rows) whose quads are interleaved (lstm_fixed.hpp), quad q of
+// block g at w + (8 q + g) 64. acc[16 g + r] = the exact dot product of row r of block g, from
+// hi_init (see above). In assembly because GCC 12 copies all sixteen accumulators between
+// registers (and one to the stack) on every iteration of the intrinsic version, which halved
+// its speed. Per quad: two broadcasts (the inputs' low and high bytes), eight 64-byte weight
+// loads, sixteen VPDPBUSD into independent accumulators (zmm16-23 low, zmm24-31 high). The
+// prefetch runs 2 KiB (4 quads) ahead of the loads (measured ~5 % faster than the hardware
+// prefetchers alone).
+CUBECORR_NN_VNNI_TARGET inline void dot_group8(const std::int8_t* w, const int quads,
+                                               const std::uint8_t* xl, const std::uint8_t* xh,
+                                               const std::int32_t* hi_init, std::int32_t* acc) {
+  long n = quads;
+  const std::int8_t* wp = w;
+  const std::uint8_t* pl = xl;
+  const std::uint8_t* ph = xh;
+  __asm__ volatile(
+      "vpxord %%zmm16, %%zmm16, %%zmm16\n\t"
+      "vmovdqu64 0(%[hi]), %%zmm24\n\t"
+      "vpxord %%zmm17, %%zmm17, %%zmm17\n\t"
+      "vmovdqu64 64(%[hi]), %%zmm25\n\t"
+      "vpxord %%zmm18, %%zmm18, %%zmm18\n\t"
+      "vmovdqu64 128(%[hi]), %%zmm26\n\t"
+      "vpxord %%zmm19, %%zmm19, %%zmm19\n\t"
+      "vmovdqu64 192(%[hi]), %%zmm27\n\t"
+      "vpxord %%zmm20, %%zmm20, %%zmm20\n\t"
+      "vmovdqu64 256(%[hi]), %%zmm28\n\t"
+      "vpxord %%zmm21, %%zmm21, %%zmm21\n\t"
+      "vmovdqu64 320(%[hi]), %%zmm29\n\t"
+      "vpxord %%zmm22, %%zmm22, %%zmm22\n\t"
+      "vmovdqu64 384(%[hi]), %%zmm30\n\t"
+      "vpxord %%zmm23, %%zmm23, %%zmm23\n\t"
+      "vmovdqu64 448(%[hi]), %%zmm31\n\t"
+      "1:\n\t"
+      "vpbroadcastd (%[pl]), %%zmm0\n\t"
+      "vpbroadcastd (%[ph]), %%zmm1\n\t"
+      "prefetcht0 2048(%[wp])\n\t"
+      "vmovdqu64 0(%[wp]), %%zmm2\n\t"
+      "vpdpbusd %%zmm2, %%zmm0, %%zmm16\n\t"
+      "vpdpbusd %%zmm2, %%zmm1, %%zmm24\n\t"
+      "prefetcht0 2112(%[wp])\n\t"
+      "vmovdqu64 64(%[wp]), %%zmm3\n\t"
+      "vpdpbusd %%zmm3, %%zmm0, %%zmm17\n\t"
+      "vpdpbusd %%zmm3, %%zmm1, %%zmm25\n\t"
+      "prefetcht0 2176(%[wp])\n\t"
+      "vmovdqu64 128(%[wp]), %%zmm2\n\t"
+      "vpdpbusd %%zmm2, %%zmm0, %%zmm18\n\t"
+      "vpdpbusd %%zmm2, %%zmm1, %%zmm26\n\t"
+      "prefetcht0 2240(%[wp])\n\t"
+      "vmovdqu64 192(%[wp]), %%zmm3\n\t"
+      "vpdpbusd %%zmm3, %%zmm0, %%zmm19\n\t"
+      "vpdpbusd %%zmm3, %%zmm1, %%zmm27\n\t"
+      "prefetcht0 2304(%[wp])\n\t"
+      "vmovdqu64 256(%[wp]), %%zmm2\n\t"
+      "vpdpbusd %%zmm2, %%zmm0, %%zmm20\n\t"
+      "vpdpbusd %%zmm2, %%zmm1, %%zmm28\n\t"
+      "prefetcht0 2368(%[wp])\n\t"
+      "vmovdqu64 320(%[wp]), %%zmm3\n\t"
+      "vpdpbusd %%zmm3, %%zmm0, %%zmm21\n\t"
+      "vpdpbusd %%zmm3, %%zmm1, %%zmm29\n\t"
+      "prefetcht0 2432(%[wp])\n\t"
+      "vmovdqu64 384(%[wp]), %%zmm2\n\t"
+      "vpdpbusd %%zmm2, %%zmm0, %%zmm22\n\t"
+      "vpdpbusd %%zmm2, %%zmm1, %%zmm30\n\t"
+      "prefetcht0 2496(%[wp])\n\t"
+      "vmovdqu64 448(%[wp]), %%zmm3\n\t"
+      "vpdpbusd %%zmm3, %%zmm0, %%zmm23\n\t"
+      "vpdpbusd %%zmm3, %%zmm1, %%zmm31\n\t"
+      "add $512, %[wp]\n\t"
+      "add $4, %[pl]\n\t"
+      "add $4, %[ph]\n\t"
+      "dec %[n]\n\t"
+      "jnz 1b\n\t"
+      "vpslld $8, %%zmm24, %%zmm24\n\t"
+      "vpaddd %%zmm16, %%zmm24, %%zmm24\n\t"
+      "vmovdqu64 %%zmm24, 0(%[acc])\n\t"
+      "vpslld $8, %%zmm25, %%zmm25\n\t"
+      "vpaddd %%zmm17, %%zmm25, %%zmm25\n\t"
+      "vmovdqu64 %%zmm25, 64(%[acc])\n\t"
+      "vpslld $8, %%zmm26, %%zmm26\n\t"
+      "vpaddd %%zmm18, %%zmm26, %%zmm26\n\t"
+      "vmovdqu64 %%zmm26, 128(%[acc])\n\t"
+      "vpslld $8, %%zmm27, %%zmm27\n\t"
+      "vpaddd %%zmm19, %%zmm27, %%zmm27\n\t"
+      "vmovdqu64 %%zmm27, 192(%[acc])\n\t"
+      "vpslld $8, %%zmm28, %%zmm28\n\t"
+      "vpaddd %%zmm20, %%zmm28, %%zmm28\n\t"
+      "vmovdqu64 %%zmm28, 256(%[acc])\n\t"
+      "vpslld $8, %%zmm29, %%zmm29\n\t"
+      "vpaddd %%zmm21, %%zmm29, %%zmm29\n\t"
+      "vmovdqu64 %%zmm29, 320(%[acc])\n\t"
+      "vpslld $8, %%zmm30, %%zmm30\n\t"
+      "vpaddd %%zmm22, %%zmm30, %%zmm30\n\t"
+      "vmovdqu64 %%zmm30, 384(%[acc])\n\t"
+      "vpslld $8, %%zmm31, %%zmm31\n\t"
+      "vpaddd %%zmm23, %%zmm31, %%zmm31\n\t"
+      "vmovdqu64 %%zmm31, 448(%[acc])\n\t"
+      : [wp] "+r"(wp), [pl] "+r"(pl), [ph] "+r"(ph), [n] "+r"(n)
+      : [hi] "r"(hi_init), [acc] "r"(acc)
+      : "cc", "memory", "xmm0", "xmm1", "xmm2", "xmm3", "xmm16", "xmm17", "xmm18", "xmm19",
+        "xmm20", "xmm21", "xmm22", "xmm23", "xmm24", "xmm25", "xmm26", "xmm27", "xmm28", "xmm29",
+        "xmm30", "xmm31");
+}
+
+// acc[r] = sum_c W[r, c] x[c] for every row of the matrix's blocks (exact int32).
+CUBECORR_NN_VNNI_TARGET void dot_rows_avx512(const std::int8_t* w, const int blocks,
+                                             const int quads, const std::int16_t* x,
+                                             const std::int32_t* hi_init, std::int32_t* acc) {
+  alignas(64) std::uint8_t xl[kMaxInputPad > kMaxHiddenPad ? kMaxInputPad : kMaxHiddenPad];
+  alignas(64) std::uint8_t xh[sizeof xl];
+  split_bytes(x, kColQuad * quads, xl, xh);
+  constexpr int kQuadBytes = kColQuad * kRowBlock;
+  for (int g0 = 0; g0 < blocks; g0 += kBlockGroup) {
+    const int gsize = blocks - g0 < kBlockGroup ? blocks - g0 : kBlockGroup;
+    const std::int8_t* wg = w + block_quad_offset(g0, 0, blocks, quads);
+    const int r0 = g0 * kRowBlock;
+    if (gsize == kBlockGroup) {
+      dot_group8(wg, quads, xl, xh, hi_init + r0, acc + r0);
+      continue;
+    }
+    for (int g = 0; g < gsize; ++g) {  // the last, partial group: one block at a time
+      __m512i lo = _mm512_setzero_si512();
+      __m512i hi = _mm512_loadu_si512(hi_init + r0 + g * kRowBlock);
+      for (int q = 0; q < quads; ++q) {
+        const __m512i wv = _mm512_loadu_si512(wg + (q * gsize + g) * kQuadBytes);
+        lo = _mm512_dpbusd_epi32(lo, quad_broadcast(xl + kColQuad * q), wv);
+        hi = _mm512_dpbusd_epi32(hi, quad_broadcast(xh + kColQuad * q), wv);
+      }
+      _mm512_storeu_si512(acc + r0 + g * kRowBlock, _mm512_add_epi32(_mm512_slli_epi32(hi, 8), lo));
+    }
+  }
 }
 
 CUBECORR_NN_VNNI_TARGET void matvec_avx512(const std::int8_t* w, const int blocks,
-                                           const int pairs, const std::int16_t* x,
-                                           const std::int32_t* m, const std::uint8_t* sh,
-                                           std::int64_t* out) {
-  const std::size_t bstride = static_cast<std::size_t>(pairs) * 2 * kRowBlock;  // bytes/block
-  int b = 0;
-  for (; b + 4 <= blocks; b += 4) {
-    const std::int8_t* w0 = w + static_cast<std::size_t>(b) * bstride;
-    __m512i a0 = _mm512_setzero_si512();
-    __m512i a1 = _mm512_setzero_si512();
-    __m512i a2 = _mm512_setzero_si512();
-    __m512i a3 = _mm512_setzero_si512();
-    for (int p = 0; p < pairs; ++p) {
-      const __m512i xv = pair_broadcast(x + 2 * p);
-      const std::int8_t* wp = w0 + static_cast<std::size_t>(p) * 2 * kRowBlock;
-      a0 = _mm512_dpwssd_epi32(a0, block_weights(wp), xv);
-      a1 = _mm512_dpwssd_epi32(a1, block_weights(wp + bstride), xv);
-      a2 = _mm512_dpwssd_epi32(a2, block_weights(wp + 2 * bstride), xv);
-      a3 = _mm512_dpwssd_epi32(a3, block_weights(wp + 3 * bstride), xv);
-    }
-    const int r0 = b * kRowBlock;
-    rescale_store_avx512(a0, m + r0, sh + r0, out + r0);
-    rescale_store_avx512(a1, m + r0 + 16, sh + r0 + 16, out + r0 + 16);
-    rescale_store_avx512(a2, m + r0 + 32, sh + r0 + 32, out + r0 + 32);
-    rescale_store_avx512(a3, m + r0 + 48, sh + r0 + 48, out + r0 + 48);
+                                           const int quads, const std::int16_t* x,
+                                           const std::int32_t* hi_init, const std::int32_t* m,
+                                           const std::int64_t* rnd, const std::int64_t* sh,
+                                           std::int32_t* acc, std::int64_t* out) {
+  dot_rows_avx512(w, blocks, quads, x, hi_init, acc);
+  for (int r0 = 0; r0 < blocks * kRowBlock; r0 += kRowBlock) {
+    rescale_store_avx512(_mm512_load_si512(acc + r0), m + r0, rnd + r0, sh + r0, out + r0);
   }
-  for (; b < blocks; ++b) {  // remaining blocks one at a time
-    const std::int8_t* w0 = w + static_cast<std::size_t>(b) * bstride;
-    __m512i a0 = _mm512_setzero_si512();
-    __m512i a1 = _mm512_setzero_si512();
-    for (int p = 0; p < pairs; p += 2) {  // pairs is even (kColAlign = 8)
-      const std::int8_t* wp = w0 + static_cast<std::size_t>(p) * 2 * kRowBlock;
-      a0 = _mm512_dpwssd_epi32(a0, block_weights(wp), pair_broadcast(x + 2 * p));
-      a1 = _mm512_dpwssd_epi32(a1, block_weights(wp + 2 * kRowBlock), pair_broadcast(x + 2 * p + 2));
-    }
-    const int r0 = b * kRowBlock;
-    rescale_store_avx512(_mm512_add_epi32(a0, a1), m + r0, sh + r0, out + r0);
+}
+
+// The Q3.12 pre-activations of rows 0 .. rows-1 straight from the two matvecs' exact sums, for
+// a layer whose shifts are all >= 33 (FixedRnn::simd32_), on 16 int32 lanes:
+//   t = rescale_hi(a, m, sh) = ((a m >> 32) + 2^(sh-33)) >> (sh-32), equal to rescale() for
+//   sh >= 33 (rescale_split in fixed_point.hpp), |t| <= 2^27 + 1 for |a| < 2^29, m < 2^31;
+//   pre = sat16((tx + th + b' + 2^7) >> 8) with b' = b clamped to [-2^29, 2^29]: while
+//   |b| <= 2^29 nothing changes; beyond, |tx + th| <= 2^28 + 2 leaves the true and the clamped
+//   sum beyond +-(2^28 - 2) (2^20 - 1 > 32767 after the shift), so both saturate to the same
+//   end. |sum| < 2^30 + 2^8: int32 throughout. VPMULDQ multiplies the even int32 lanes (and,
+//   after a 32-bit shift, the odd ones) into int64; the high halves are put back in row order
+//   by one blend, and VPSRAVD shifts each row by its own amount.
+CUBECORR_NN_VNNI_TARGET inline __m512i rescale_hi16(const std::int32_t* acc, const std::int32_t* m,
+                                                    const std::int32_t* rnd, const std::int32_t* sh) {
+  const __m512i a = _mm512_loadu_si512(acc);
+  const __m512i mv = _mm512_loadu_si512(m);
+  const __m512i pe = _mm512_mul_epi32(a, mv);
+  const __m512i po = _mm512_mul_epi32(_mm512_srli_epi64(a, 32), _mm512_srli_epi64(mv, 32));
+  const __m512i hi = _mm512_mask_blend_epi32(0xAAAA, _mm512_srli_epi64(pe, 32), po);
+  return _mm512_srav_epi32(_mm512_add_epi32(hi, _mm512_loadu_si512(rnd)), _mm512_loadu_si512(sh));
+}
+
+CUBECORR_NN_VNNI_TARGET void pre_fused_avx512(const std::int32_t* ax, const std::int32_t* ah,
+                                              const std::int32_t* mx, const std::int32_t* rx,
+                                              const std::int32_t* sx, const std::int32_t* mh,
+                                              const std::int32_t* rh, const std::int32_t* shh,
+                                              const std::int32_t* b, const int rows,
+                                              std::int16_t* pre) {
+  const __m512i half = _mm512_set1_epi32(1 << (kSumToPre - 1));
+  for (int r = 0; r < rows; r += kRowBlock) {
+    const __m512i v = _mm512_add_epi32(
+        _mm512_add_epi32(rescale_hi16(ax + r, mx + r, rx + r, sx + r),
+                         rescale_hi16(ah + r, mh + r, rh + r, shh + r)),
+        _mm512_add_epi32(_mm512_loadu_si512(b + r), half));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(pre + r),
+                        _mm512_cvtsepi32_epi16(_mm512_srai_epi32(v, kSumToPre)));
+  }
+}
+
+// rescale() of rows 0 .. rows-1 of exact sums into int64 (the general path).
+CUBECORR_NN_VNNI_TARGET void rescale_rows_avx512(const std::int32_t* acc, const int rows,
+                                                 const std::int32_t* m, const std::int64_t* rnd,
+                                                 const std::int64_t* sh, std::int64_t* out) {
+  for (int r = 0; r < rows; r += kRowBlock) {
+    rescale_store_avx512(_mm512_loadu_si512(acc + r), m + r, rnd + r, sh + r, out + r);
   }
 }
 
@@ -244,10 +423,9 @@ bool cpu_has_avx512_vnni() { return false; }
 #endif
 
 // ---- element-wise gate arithmetic --------------------------------------------------------------
-// Written as plain loops over int32/int64 arrays so that the host build can compile the same
-// source a second time for AVX-512 (table lookups become VPGATHERDD); both instantiations give
-// the same integers, which are those of fixed_point.hpp (the tests compare them with the scalar
-// helpers through the NumPy reference).
+// Plain loops over int32/int64 arrays: the portable path, and the definition the AVX-512 code
+// below reproduces (LSTM cells, GRU r/z; the GRU candidate is this source compiled for AVX-512).
+// The integers are those of fixed_point.hpp (the tests compare them with the NumPy reference).
 #if defined(__GNUC__)
 #define CUBECORR_NN_INLINE inline __attribute__((always_inline))
 #else
@@ -365,19 +543,120 @@ void lstm_cells_dsp(const std::int32_t* __restrict pre, const int hid, const int
 #endif
 
 #ifdef CUBECORR_NN_AVX512
-#define CUBECORR_NN_AVX512_TARGET \
-  __attribute__((target("avx512f,avx512bw,avx512vl,avx512dq,prefer-vector-width=512")))
-CUBECORR_NN_AVX512_TARGET void lstm_cells_avx512(const std::int64_t* tx, const std::int64_t* th,
-                                                 const std::int64_t* b, const int hid,
-                                                 const int cf, std::int16_t* c,
+// ---- element-wise gate arithmetic, AVX-512 ------------------------------------------------------
+// The integers of lstm_cells_body / gru_*_body on 32 int16 lanes (Q3.12 pre-activations, Q0.15
+// gates, int16 cell), each step an exact identity with the scalar rule:
+// - table lookup: u = x + 32768 (the bits of x with bit 15 flipped), k = u >> 8, t = u & 255;
+//   T[k] and D[k] = T[k+1] - T[k] come from 256-entry int16 tables held in 8 registers each,
+//   picked by VPERMI2W (bits 0-5 of k) and two mask blends (bits 6, 7). The interpolation
+//   ((D t + 128) >> 8) is VPMULHRSW(D, t << 7): VPMULHRSW gives ((a b >> 14) + 1) >> 1 =
+//   (a b + 2^14) >> 15 (Intel SDM), and (D t 2^7 + 2^14) >> 15 = (D t + 2^7) >> 8 (t 2^7 <=
+//   32640 fits int16).
+// - round_shift(a b, 15) with a >= 0 is VPMULHRSW(a, b) (the one overflow, -32768 * -32768,
+//   needs a < 0): f c, o tanh, and cell_to_q12's rounding right shift by d in 1..3 as
+//   VPMULHRSW(c, 2^(15-d)).
+// - round_shift(i g, s) for s in 16..30 from the exact product hi 2^16 + lo (VPMULHW, VPMULLW):
+//   s = 16: hi + (lo >> 15, logical); s >= 17: (hi + 2^(s-17)) >> (s-16) (lo / 2^16 < 1 cannot
+//   carry into the floor, the same argument as rescale_split).
+// - clamp16 of a sum of two int16 values: VPADDSW; of an int64: VPMOVSQW.
+#define CUBECORR_NN_AVX512_TARGET __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl")))
+
+// Rescaled sums (units 2^-20) -> saturated Q3.12, rows 0 .. rows-1: sat16(round_shift(tx + th +
+// b, 8)) on 8 int64 lanes (|tx + th + b| < 2^48, no overflow).
+CUBECORR_NN_AVX512_TARGET void pre_q12_avx512(const std::int64_t* tx, const std::int64_t* th,
+                                              const std::int64_t* b, const int rows,
+                                              std::int16_t* pre) {
+  const __m512i half = _mm512_set1_epi64(std::int64_t{1} << (kSumToPre - 1));
+  for (int r = 0; r < rows; r += 8) {
+    const __mmask8 k = rows - r >= 8 ? __mmask8{0xff} : static_cast<__mmask8>((1u << (rows - r)) - 1);
+    const __m512i v = _mm512_add_epi64(
+        _mm512_add_epi64(_mm512_maskz_loadu_epi64(k, tx + r), _mm512_maskz_loadu_epi64(k, th + r)),
+        _mm512_add_epi64(_mm512_maskz_loadu_epi64(k, b + r), half));
+    _mm512_mask_cvtsepi64_storeu_epi16(pre + r, k, _mm512_srai_epi64(v, kSumToPre));
+  }
+}
+
+CUBECORR_NN_AVX512_TARGET inline __m512i lut_pick(const std::int16_t* t, const __m512i k,
+                                                  const __mmask32 b6, const __mmask32 b7) {
+  const __m512i q0 = _mm512_permutex2var_epi16(_mm512_load_si512(t), k, _mm512_load_si512(t + 32));
+  const __m512i q1 =
+      _mm512_permutex2var_epi16(_mm512_load_si512(t + 64), k, _mm512_load_si512(t + 96));
+  const __m512i q2 =
+      _mm512_permutex2var_epi16(_mm512_load_si512(t + 128), k, _mm512_load_si512(t + 160));
+  const __m512i q3 =
+      _mm512_permutex2var_epi16(_mm512_load_si512(t + 192), k, _mm512_load_si512(t + 224));
+  return _mm512_mask_blend_epi16(b7, _mm512_mask_blend_epi16(b6, q0, q1),
+                                 _mm512_mask_blend_epi16(b6, q2, q3));
+}
+
+// table_lookup() on 32 Q3.12 lanes; lut = T[0..255] then D[0..255] (FixedRnn::load).
+CUBECORR_NN_AVX512_TARGET inline __m512i lookup32(const std::int16_t* lut, const __m512i x) {
+  const __m512i u = _mm512_xor_si512(x, _mm512_set1_epi16(static_cast<short>(0x8000)));
+  const __m512i k = _mm512_srli_epi16(u, 8);
+  const __m512i t7 = _mm512_and_si512(_mm512_slli_epi16(u, 7), _mm512_set1_epi16(0x7f80));
+  const __mmask32 b7 = _mm512_movepi16_mask(u);
+  const __mmask32 b6 = _mm512_movepi16_mask(_mm512_slli_epi16(u, 1));
+  const __m512i y0 = lut_pick(lut, k, b6, b7);
+  const __m512i dy = lut_pick(lut + kTableIntervals, k, b6, b7);
+  return _mm512_add_epi16(y0, _mm512_mulhrs_epi16(dy, t7));
+}
+
+// LSTM cells from the Q3.12 pre-activations (rows i, f, g, o at 0, hid, 2 hid, 3 hid).
+CUBECORR_NN_AVX512_TARGET void lstm_cells_avx512(const std::int16_t* pre, const int hid,
+                                                 const int cf, const std::int16_t* sig_lut,
+                                                 const std::int16_t* tanh_lut, std::int16_t* c,
                                                  std::int16_t* h) {
-  lstm_cells_body(tx, th, b, hid, cf, c, h);
+  const int sc = 2 * kQ15Frac - cf;  // i g: Q0.30 -> 2^-cf, in [15, 30]
+  const __m512i ig_half = _mm512_set1_epi16(sc >= 17 ? static_cast<short>(1 << (sc - 17)) : 0);
+  const __m128i ig_shift = _mm_cvtsi32_si128(sc >= 17 ? sc - 16 : 0);
+  const int up = cf < kPreFrac ? kPreFrac - cf : 0;  // cell -> Q3.12 (cell_to_q12)
+  const int dn = cf > kPreFrac ? cf - kPreFrac : 0;
+  const __m512i dn_mul = _mm512_set1_epi16(static_cast<short>(1 << (15 - (dn > 0 ? dn : 1))));
+  const __m512i up_hi = _mm512_set1_epi16(static_cast<short>(kInt16Max >> up));
+  const __m512i up_lo = _mm512_set1_epi16(static_cast<short>(kInt16Min >> up));
+  const __m128i up_shift = _mm_cvtsi32_si128(up);
+  for (int k = 0; k < hid; k += 32) {
+    const __mmask32 m = hid - k >= 32 ? ~__mmask32{0} : (__mmask32{1} << (hid - k)) - 1;
+    const __m512i i = lookup32(sig_lut, _mm512_maskz_loadu_epi16(m, pre + k));
+    const __m512i f = lookup32(sig_lut, _mm512_maskz_loadu_epi16(m, pre + hid + k));
+    const __m512i g = lookup32(tanh_lut, _mm512_maskz_loadu_epi16(m, pre + 2 * hid + k));
+    const __m512i o = lookup32(sig_lut, _mm512_maskz_loadu_epi16(m, pre + 3 * hid + k));
+    const __m512i fc = _mm512_mulhrs_epi16(f, _mm512_maskz_loadu_epi16(m, c + k));
+    __m512i ig;
+    if (sc == 15) {
+      ig = _mm512_mulhrs_epi16(i, g);
+    } else if (sc == 16) {
+      ig = _mm512_add_epi16(_mm512_mulhi_epi16(i, g), _mm512_srli_epi16(_mm512_mullo_epi16(i, g), 15));
+    } else {
+      ig = _mm512_sra_epi16(_mm512_add_epi16(_mm512_mulhi_epi16(i, g), ig_half), ig_shift);
+    }
+    const __m512i cn = _mm512_adds_epi16(fc, ig);
+    _mm512_mask_storeu_epi16(c + k, m, cn);
+    __m512i cq = cn;
+    if (dn > 0) {
+      cq = _mm512_mulhrs_epi16(cn, dn_mul);
+    } else if (up > 0) {
+      cq = _mm512_sll_epi16(cn, up_shift);
+      cq = _mm512_mask_mov_epi16(cq, _mm512_cmpgt_epi16_mask(cn, up_hi), _mm512_set1_epi16(kInt16Max));
+      cq = _mm512_mask_mov_epi16(cq, _mm512_cmplt_epi16_mask(cn, up_lo),
+                                 _mm512_set1_epi16(static_cast<short>(kInt16Min)));
+    }
+    _mm512_mask_storeu_epi16(h + k, m, _mm512_mulhrs_epi16(o, lookup32(tanh_lut, cq)));
+  }
 }
-CUBECORR_NN_AVX512_TARGET void gru_rz_avx512(const std::int64_t* tx, const std::int64_t* th,
-                                             const std::int64_t* b, const int rows,
-                                             std::int32_t* g) {
-  gru_rz_body(tx, th, b, rows, g);
+
+// sigmoid of rows 0 .. rows-1 of Q3.12 pre-activations -> int32 gates (GRU r, z).
+CUBECORR_NN_AVX512_TARGET void sigmoid_rows_avx512(const std::int16_t* pre, const int rows,
+                                                   const std::int16_t* sig_lut, std::int32_t* g) {
+  for (int r = 0; r < rows; r += 32) {
+    const __mmask32 m = rows - r >= 32 ? ~__mmask32{0} : (__mmask32{1} << (rows - r)) - 1;
+    const __m512i y = lookup32(sig_lut, _mm512_maskz_loadu_epi16(m, pre + r));
+    _mm512_mask_storeu_epi32(g + r, static_cast<__mmask16>(m), _mm512_cvtepi16_epi32(_mm512_castsi512_si256(y)));
+    _mm512_mask_storeu_epi32(g + r + 16, static_cast<__mmask16>(m >> 16),
+                             _mm512_cvtepi16_epi32(_mm512_extracti64x4_epi64(y, 1)));
+  }
 }
+
 CUBECORR_NN_AVX512_TARGET void gru_n_avx512(const std::int64_t* tx, const std::int64_t* th,
                                             const std::int32_t* bx, const std::int32_t* bh,
                                             const std::int32_t* rg, const std::int32_t* zg,
@@ -399,6 +678,7 @@ void FixedRnn::set_kernel(const NnKernel k) {
 
 bool FixedRnn::place(Mat* m, std::size_t* off, const int rows, const int cols) {
   m->off = *off;
+  m->id = n_mats_++;
   m->rows = rows;
   m->pairs = pad_to(cols, kColAlign) / 2;
   m->blocks = pad_to(rows, kRowBlock) / kRowBlock;
@@ -406,7 +686,7 @@ bool FixedRnn::place(Mat* m, std::size_t* off, const int rows, const int cols) {
   return *off <= kFixedArenaBytes;
 }
 
-std::size_t FixedRnn::arena_index(const int r, const int c, const int pairs) {
+std::size_t FixedRnn::arena_index(const int r, const int c, const int pairs, const int blocks) {
   const auto blk = static_cast<std::size_t>(r / kRowBlock);
   const auto cols = static_cast<std::size_t>(2 * pairs);
 #ifdef CUBECORR_NN_ARM_DSP
@@ -420,19 +700,25 @@ std::size_t FixedRnn::arena_index(const int r, const int c, const int pairs) {
          static_cast<std::size_t>(pos);
 #else
   (void)cols;
-  return ((blk * pairs + static_cast<std::size_t>(c / 2)) * kRowBlock +
-          static_cast<std::size_t>(r % kRowBlock)) *
-             2 +
-         static_cast<std::size_t>(c % 2);
+  return block_quad_offset(static_cast<int>(blk), c / kColQuad, blocks, pairs / 2) +
+         static_cast<std::size_t>(r % kRowBlock) * kColQuad + static_cast<std::size_t>(c % kColQuad);
 #endif
 }
 
 void FixedRnn::read_matrix(BlobReader* rd, const Mat& m, const int cols) {
   // Row-major int8 in the blob -> blocked layout (lstm_fixed.hpp).
   for (int r = 0; r < m.rows; ++r) {
+    std::int32_t sum = 0;
     for (int c = 0; c < cols; ++c) {
-      arena_[m.off + arena_index(r, c, m.pairs)] = rd->i8();
+      const std::int8_t v = rd->i8();
+      arena_[m.off + arena_index(r, c, m.pairs, m.blocks)] = v;
+      sum += v;
     }
+#ifndef CUBECORR_NN_ARM_DSP
+    wsum_[m.id][r] = -128 * sum;  // |.| <= 128 * 128 * kMaxHiddenPad (matvec_avx512)
+#else
+    (void)sum;
+#endif
   }
 }
 
@@ -448,6 +734,7 @@ Status FixedRnn::load(const std::uint8_t* blob, const std::size_t n) {
   const bool gru = h.cell == CellType::kGru;
   rows_ = h.gates() * hid;
   std::size_t off = 0;
+  n_mats_ = 0;
   bool fits = true;
   for (int l = 0; l < h.layers; ++l) {
     Layer& L = layers_[l];
@@ -465,6 +752,15 @@ Status FixedRnn::load(const std::uint8_t* blob, const std::size_t n) {
   std::memset(shift_h_, kMaxShift, sizeof shift_h_);
   std::memset(x0_, 0, sizeof x0_);
   std::memset(rh_, 0, sizeof rh_);
+#ifndef CUBECORR_NN_ARM_DSP
+  std::memset(wsum_, 0, sizeof wsum_);
+  for (int k = 0; k < kTableIntervals; ++k) {
+    sig_lut_[k] = static_cast<std::int16_t>(kSigmoidTable[k]);
+    sig_lut_[kTableIntervals + k] = static_cast<std::int16_t>(kSigmoidTable[k + 1] - kSigmoidTable[k]);
+    tanh_lut_[k] = static_cast<std::int16_t>(kTanhTable[k]);
+    tanh_lut_[kTableIntervals + k] = static_cast<std::int16_t>(kTanhTable[k + 1] - kTanhTable[k]);
+  }
+#endif
 
   BlobReader rd(blob + kBlobHeaderSize, n - kBlobHeaderSize - kBlobCrcSize);
   bool good = true;
@@ -490,6 +786,32 @@ Status FixedRnn::load(const std::uint8_t* blob, const std::size_t n) {
     for (int r = 0; r < rows_; ++r) {
       bias_sum_[l][r] = static_cast<std::int64_t>(bias_x_[l][r]) + bias_h_[l][r];
     }
+#ifndef CUBECORR_NN_ARM_DSP
+    for (int r = 0; r < kRowArray; ++r) {  // padded rows too: m = 0, sh = kMaxShift -> 0
+      // Clamped only so that the shifts below are defined; an out-of-range shift fails the
+      // validation that follows.
+      const auto valid = [](const int v) { return v < kMinShift ? kMinShift : (v > kMaxShift ? kMaxShift : v); };
+      const int sx = valid(shift_x_[l][r]);
+      const int shh = valid(shift_h_[l][r]);
+      sh64_x_[l][r] = sx;
+      rnd_x_[l][r] = std::int64_t{1} << (sx - 1);
+      sh64_h_[l][r] = shh;
+      rnd_h_[l][r] = std::int64_t{1} << (shh - 1);
+      // The 32-bit form (pre_fused_avx512), used when every shift of the layer is >= 33.
+      sh32_x_[l][r] = sx >= 33 ? sx - 32 : 1;
+      rnd32_x_[l][r] = sx >= 33 ? std::int32_t{1} << (sx - 33) : 0;
+      sh32_h_[l][r] = shh >= 33 ? shh - 32 : 1;
+      rnd32_h_[l][r] = shh >= 33 ? std::int32_t{1} << (shh - 33) : 0;
+    }
+    simd32_[l] = true;
+    constexpr std::int64_t kClamp = std::int64_t{1} << 29;
+    for (int r = 0; r < rows_; ++r) {
+      simd32_[l] = simd32_[l] && shift_x_[l][r] >= 33 && shift_h_[l][r] >= 33;
+      const std::int64_t bs = bias_sum_[l][r];
+      bias_clamp_[l][r] =
+          static_cast<std::int32_t>(bs > kClamp ? kClamp : (bs < -kClamp ? -kClamp : bs));
+    }
+#endif
 #ifdef CUBECORR_NN_ARM_DSP
     fast32_[l] = true;
     for (int r = 0; r < rows_; ++r) {
@@ -580,21 +902,42 @@ Status FixedRnn::run(const double* xs, const std::size_t steps, const std::size_
   return run_sequence(*this, xs, steps, nx, ys, ny);
 }
 
-void FixedRnn::matvec(const Mat& mat, const std::int16_t* x, const std::int32_t* m,
-                      const std::uint8_t* sh, std::int64_t* out) const {
+void FixedRnn::matvec(const Mat& mat, const std::int16_t* x, const int l, const bool hpart,
+                      const int row0, std::int64_t* out) const {
   const std::int8_t* w = arena_ + mat.off;
+  const std::int32_t* m = (hpart ? mult_h_[l] : mult_x_[l]) + row0;
+  const std::uint8_t* sh = (hpart ? shift_h_[l] : shift_x_[l]) + row0;
 #ifdef CUBECORR_NN_ARM_DSP
   matvec_dsp(w, mat.blocks, mat.pairs, x, m, sh, out);
 #else
 #ifdef CUBECORR_NN_AVX512
   if (kernel_ == NnKernel::kAvx512Vnni) {
-    matvec_avx512(w, mat.blocks, mat.pairs, x, m, sh, out);
+    matvec_avx512(w, mat.blocks, mat.pairs / 2, x, wsum_[mat.id], m,
+                  (hpart ? rnd_h_[l] : rnd_x_[l]) + row0, (hpart ? sh64_h_[l] : sh64_x_[l]) + row0,
+                  acc_, out);
     return;
   }
 #endif
-  matvec_portable(w, mat.blocks, mat.pairs, x, m, sh, out);
+  matvec_portable(w, mat.blocks, mat.pairs / 2, x, m, sh, out);
 #endif
 }
+
+#ifdef CUBECORR_NN_AVX512
+void FixedRnn::pre_simd(const int l, const std::int16_t* x, const int rows) {
+  const Layer& L = layers_[l];
+  // W x into accw_ (all gate rows, kept: the GRU's n rows use it), R h into acc_.
+  dot_rows_avx512(arena_ + L.w.off, L.w.blocks, L.w.pairs / 2, x, wsum_[L.w.id], accw_);
+  dot_rows_avx512(arena_ + L.ra.off, L.ra.blocks, L.ra.pairs / 2, h_[l], wsum_[L.ra.id], acc_);
+  if (simd32_[l]) {
+    pre_fused_avx512(accw_, acc_, mult_x_[l], rnd32_x_[l], sh32_x_[l], mult_h_[l], rnd32_h_[l],
+                     sh32_h_[l], bias_clamp_[l], rows, pre16_);
+    return;
+  }
+  rescale_rows_avx512(accw_, rows, mult_x_[l], rnd_x_[l], sh64_x_[l], tx_);
+  rescale_rows_avx512(acc_, rows, mult_h_[l], rnd_h_[l], sh64_h_[l], th_);
+  pre_q12_avx512(tx_, th_, bias_sum_[l], rows, pre16_);
+}
+#endif
 
 void FixedRnn::layer_lstm(const int l, const std::int16_t* x) {
   const Layer& L = layers_[l];
@@ -647,16 +990,17 @@ void FixedRnn::layer_lstm(const int l, const std::int16_t* x) {
     return;
   }
 #endif
-  matvec(L.w, x, mult_x_[l], shift_x_[l], tx_);
-  matvec(L.ra, h_[l], mult_h_[l], shift_h_[l], th_);
   const int hid = hdr_.hidden_size;
   const int cf = hdr_.cell_frac[l];
 #ifdef CUBECORR_NN_AVX512
   if (kernel_ == NnKernel::kAvx512Vnni) {
-    lstm_cells_avx512(tx_, th_, bias_sum_[l], hid, cf, c_[l], h_[l]);
+    pre_simd(l, x, rows_);
+    lstm_cells_avx512(pre16_, hid, cf, sig_lut_, tanh_lut_, c_[l], h_[l]);
     return;
   }
 #endif
+  matvec(L.w, x, l, false, 0, tx_);
+  matvec(L.ra, h_[l], l, true, 0, th_);
   lstm_cells_portable(tx_, th_, bias_sum_[l], hid, cf, c_[l], h_[l]);
 }
 
@@ -666,18 +1010,26 @@ void FixedRnn::layer_gru(const int l, const std::int16_t* x) {
   const bool lbr = hdr_.linear_before_reset;
   const int n0 = 2 * hid;  // first n row
   const bool simd = kernel_ == NnKernel::kAvx512Vnni;
-  matvec(L.w, x, mult_x_[l], shift_x_[l], tx_);
   // r and z rows see h; the n rows see h (linear_before_reset) or r .* h (below). The n-row
   // matrix runs after the r/z one: its output overwrites the r/z block padding past row 2 hid.
-  matvec(L.ra, h_[l], mult_h_[l], shift_h_[l], th_);
-  if (lbr) matvec(L.rb, h_[l], mult_h_[l] + n0, shift_h_[l] + n0, th_ + n0);
 #ifdef CUBECORR_NN_AVX512
   if (simd) {
-    gru_rz_avx512(tx_, th_, bias_sum_[l], n0, gate_);
+    // r, z rows: Q3.12 straight from the sums; the n rows' W terms as int64 (tx_).
+    pre_simd(l, x, n0);
+    sigmoid_rows_avx512(pre16_, n0, sig_lut_, gate_);
+    rescale_rows_avx512(accw_ + n0, hid, mult_x_[l] + n0, rnd_x_[l] + n0, sh64_x_[l] + n0,
+                        tx_ + n0);
+    if (lbr) matvec(L.rb, h_[l], l, true, n0, th_ + n0);
   } else {
+    matvec(L.w, x, l, false, 0, tx_);
+    matvec(L.ra, h_[l], l, true, 0, th_);
+    if (lbr) matvec(L.rb, h_[l], l, true, n0, th_ + n0);
     gru_rz_portable(tx_, th_, bias_sum_[l], n0, gate_);
   }
 #else
+  matvec(L.w, x, l, false, 0, tx_);
+  matvec(L.ra, h_[l], l, true, 0, th_);
+  if (lbr) matvec(L.rb, h_[l], l, true, n0, th_ + n0);
   gru_rz_portable(tx_, th_, bias_sum_[l], n0, gate_);
 #endif
   const std::int32_t* rg = gate_;        // r, Q0.15
@@ -686,7 +1038,7 @@ void FixedRnn::layer_gru(const int l, const std::int16_t* x) {
     for (int k = 0; k < hid; ++k) {
       rh_[k] = mul_q15(static_cast<std::int16_t>(rg[k]), h_[l][k]);
     }
-    matvec(L.rb, rh_, mult_h_[l] + n0, shift_h_[l] + n0, th_ + n0);
+    matvec(L.rb, rh_, l, true, n0, th_ + n0);
   }
 #ifdef CUBECORR_NN_AVX512
   if (simd) {

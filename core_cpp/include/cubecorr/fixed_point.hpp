@@ -89,7 +89,8 @@ constexpr std::int16_t cell_to_q12(const std::int16_t c, const int cell_frac) {
 // Same scheme as CMSIS-NN's s16 activations (arm_nn_activation_s16: 256-entry table, linear
 // interpolation on the low 8 bits). The tables are literals, so no libm runs on board and the
 // result cannot depend on a libm; tests regenerate them from the formula above.
-// Stored as int32 (values within int16) so that SIMD builds can gather them (VPGATHERDD).
+// Stored as int32 (values within int16); the host SIMD kernel keeps int16 copies (T and the
+// differences T[k+1] - T[k]) for its VPERMI2W lookups (lstm_fixed.cpp).
 inline constexpr int kTableIntervals = 256;
 extern const std::int32_t kSigmoidTable[kTableIntervals + 1];
 extern const std::int32_t kTanhTable[kTableIntervals + 1];

@@ -41,13 +41,26 @@
 namespace cubecorr::nn {
 
 // Weight storage layout (built by load() from the blob's row-major matrices): rows in blocks of
-// kRowBlock, columns padded to kColAlign with zeros and taken in pairs; block b holds, for each
-// column pair p, the 2 x kRowBlock int8 values (row r, columns 2p and 2p+1) of its rows:
-//   byte ((b * pairs + p) * kRowBlock + r % kRowBlock) * 2 + c % 2   for element (r, c = 2p + e).
-// This is the interleaving of CMSIS-NN's s16 kernels (pairs of columns feed one dual 16-bit MAC,
-// SMLAD on Cortex-M / VPDPWSSD on x86): the matvec then needs no horizontal reductions.
+// kRowBlock, columns padded to kColAlign with zeros and taken in quads. One quad of a block,
+// the 4 x kRowBlock int8 values (row r, columns 4q .. 4q+3, row-major inside), is 64 bytes:
+// the 16 int32 lanes of one VPDPBUSD on x86 (4 byte products per lane), so the matvec needs no
+// horizontal reductions (the interleaving idea of CMSIS-NN's kernels, for quads). The blocks
+// go in groups of kBlockGroup (the last group may be smaller), and inside a group the quads
+// are interleaved: quad q of all the group's blocks, then quad q + 1, so the kernel reads one
+// sequential stream with 8 blocks side by side. Element (r, c) of a matrix with `blocks`
+// blocks and `quads` quads is at block_quad_offset(r / 16, c / 4) + (r % 16) * 4 + c % 4.
+// Armv7E-M builds use their own layout (lstm_fixed.cpp, matvec_dsp).
 inline constexpr int kRowBlock = 16;
-inline constexpr int kColAlign = 8;  // 4 column pairs per unrolled iteration
+inline constexpr int kColQuad = 4;
+inline constexpr int kBlockGroup = 8;
+inline constexpr std::size_t block_quad_offset(const int b, const int q, const int blocks,
+                                               const int quads) {
+  const int g0 = b / kBlockGroup * kBlockGroup;  // first block of b's group
+  const int gsize = blocks - g0 < kBlockGroup ? blocks - g0 : kBlockGroup;
+  return (static_cast<std::size_t>(g0) * quads + static_cast<std::size_t>(q) * gsize + (b - g0)) *
+         (kColQuad * kRowBlock);
+}
+inline constexpr int kColAlign = 8;  // 2 quads (the DSP kernel: 8 columns per iteration)
 constexpr int pad_to(const int n, const int a) { return (n + a - 1) / a * a; }
 
 inline constexpr int kMaxInputPad = pad_to(kMaxInput, kColAlign);
@@ -127,6 +140,7 @@ class FixedRnn {
     int rows{0};         // logical rows
     int pairs{0};        // padded columns / 2
     int blocks{0};       // ceil(rows / kRowBlock)
+    int id{0};           // index of its per-row weight sums (wsum_)
   };
   struct Layer {
     Mat w;   // all gate rows x layer input
@@ -138,18 +152,23 @@ class FixedRnn {
   void read_matrix(BlobReader* rd, const Mat& m, int cols);
   // Byte offset of element (r, c) inside a matrix with `pairs` column pairs (the layout above,
   // or the DSP one on Armv7E-M).
-  static std::size_t arena_index(int r, int c, int pairs);
+  static std::size_t arena_index(int r, int c, int pairs, int blocks);
   void advance(const std::int16_t* xq, std::int32_t* yq);  // one step on validated input
   void layer_lstm(int l, const std::int16_t* x);
   void layer_gru(int l, const std::int16_t* x);
-  // out[r] = rescale(sum_c W[r,c] x[c], m[r], sh[r]) for every row of the matrix's blocks.
-  void matvec(const Mat& mat, const std::int16_t* x, const std::int32_t* m,
-              const std::uint8_t* sh, std::int64_t* out) const;
+  // out[r] = rescale(sum_c W[r,c] x[c], m[r], sh[r]) for every row of the matrix's blocks;
+  // hpart: the multipliers of R (else W); row0: the matrix's first gate row.
+  void matvec(const Mat& mat, const std::int16_t* x, int l, bool hpart, int row0,
+              std::int64_t* out) const;
+  // Host SIMD: the Q3.12 pre-activations of gate rows 0 .. rows-1 of layer l into pre16_
+  // (W x and R_a h; W x is left in accw_).
+  void pre_simd(int l, const std::int16_t* x, int rows);
 
   bool loaded_{false};
   NnKernel kernel_{NnKernel::kPortable};
   BlobHeader hdr_{};
   int rows_{0};  // gates x hidden
+  int n_mats_{0};  // matrices placed so far (Mat::id)
   Layer layers_[kMaxLayers]{};
 
   alignas(64) std::int8_t arena_[kFixedArenaBytes]{};
@@ -174,6 +193,31 @@ class FixedRnn {
   alignas(64) std::int64_t tx_[kRowArray]{};
   alignas(64) std::int64_t th_[kRowArray]{};
   std::int32_t gate_[kMaxGateRows]{};  // GRU r, z (Q0.15)
+#ifndef CUBECORR_NN_ARM_DSP
+  // Host SIMD kernel (lstm_fixed.cpp, matvec_avx512): per matrix row -128 x (sum of its int8
+  // weights), the start of the high-byte accumulator; per gate row the rescale's rounding
+  // constant 2^(sh-1) and shift as int64 lanes; Q3.12 pre-activations; the sigmoid and tanh
+  // tables as int16 T[0..255] then D[k] = T[k+1] - T[k] (VPERMI2W lookups).
+  static constexpr int kMats = 3 * kMaxLayers;
+  alignas(64) std::int32_t wsum_[kMats][kRowArray]{};
+  alignas(64) std::int64_t rnd_x_[kMaxLayers][kRowArray]{};
+  alignas(64) std::int64_t rnd_h_[kMaxLayers][kRowArray]{};
+  alignas(64) std::int64_t sh64_x_[kMaxLayers][kRowArray]{};
+  alignas(64) std::int64_t sh64_h_[kMaxLayers][kRowArray]{};
+  alignas(64) std::int16_t pre16_[kRowArray]{};
+  alignas(64) mutable std::int32_t acc_[kRowArray]{};  // matvec scratch: exact row sums
+  alignas(64) std::int32_t accw_[kRowArray]{};         // the same for W x (pre_simd)
+  // pre_fused_avx512's 32-bit rescale (every shift of the layer >= 33: simd32_), and the
+  // summed biases clamped to +-2^29 (exact there, see lstm_fixed.cpp).
+  bool simd32_[kMaxLayers]{};
+  alignas(64) std::int32_t rnd32_x_[kMaxLayers][kRowArray]{};
+  alignas(64) std::int32_t sh32_x_[kMaxLayers][kRowArray]{};
+  alignas(64) std::int32_t rnd32_h_[kMaxLayers][kRowArray]{};
+  alignas(64) std::int32_t sh32_h_[kMaxLayers][kRowArray]{};
+  alignas(64) std::int32_t bias_clamp_[kMaxLayers][kRowArray]{};
+  alignas(64) std::int16_t sig_lut_[2 * kTableIntervals]{};
+  alignas(64) std::int16_t tanh_lut_[2 * kTableIntervals]{};
+#endif
 #ifdef CUBECORR_NN_ARM_DSP
   std::int32_t pre_[kRowArray]{};  // LSTM: Q3.12 pre-activations (fused epilogue)
   // Per layer: every multiplier shift >= 33, so each rescaled term fits 30 bits and the LSTM
