@@ -657,11 +657,51 @@ CUBECORR_NN_AVX512_TARGET void sigmoid_rows_avx512(const std::int16_t* pre, cons
   }
 }
 
-CUBECORR_NN_AVX512_TARGET void gru_n_avx512(const std::int64_t* tx, const std::int64_t* th,
-                                            const std::int32_t* bx, const std::int32_t* bh,
-                                            const std::int32_t* rg, const std::int32_t* zg,
-                                            const int hid, const bool lbr, std::int16_t* h) {
-  gru_n_body(tx, th, bx, bh, rg, zg, hid, lbr, h);
+// GRU candidate pre-activation with linear_before_reset = 1 (arrays offset to the n rows):
+// sat16(round_shift(tx + bx + round_shift((th + bh) r, 15), 8)) on 8 int64 lanes; the product
+// (< 2^61) is exact in VPMULLQ's low 64 bits.
+CUBECORR_NN_AVX512_TARGET void gru_pre_n_avx512(const std::int64_t* tx, const std::int64_t* th,
+                                                const std::int32_t* bx, const std::int32_t* bh,
+                                                const std::int32_t* rg, const int hid,
+                                                std::int16_t* pre) {
+  const __m512i half15 = _mm512_set1_epi64(kHalfQ15);
+  const __m512i half8 = _mm512_set1_epi64(std::int64_t{1} << (kSumToPre - 1));
+  for (int k = 0; k < hid; k += 8) {
+    const __mmask8 m = hid - k >= 8 ? __mmask8{0xff} : static_cast<__mmask8>((1u << (hid - k)) - 1);
+    const auto wide = [m](const std::int32_t* p) CUBECORR_NN_AVX512_TARGET {
+      return _mm512_cvtepi32_epi64(_mm256_maskz_loadu_epi32(m, p));
+    };
+    const __m512i hb = _mm512_add_epi64(_mm512_maskz_loadu_epi64(m, th + k), wide(bh + k));
+    const __m512i rh = _mm512_srai_epi64(_mm512_add_epi64(_mm512_mullo_epi64(hb, wide(rg + k)), half15),
+                                         kQ15Frac);
+    const __m512i sum = _mm512_add_epi64(_mm512_add_epi64(_mm512_maskz_loadu_epi64(m, tx + k), wide(bx + k)),
+                                         _mm512_add_epi64(rh, half8));
+    _mm512_mask_cvtsepi64_storeu_epi16(pre + k, m, _mm512_srai_epi64(sum, kSumToPre));
+  }
+}
+
+// GRU state update from the candidate pre-activations: n = tanh(pre), h' = sat16(n +
+// round_shift(z (h - n), 15)) on int32 lanes (|z (h - n)| + 2^14 <= 32767 * 65535 + 2^14 < 2^31).
+CUBECORR_NN_AVX512_TARGET void gru_update_avx512(const std::int16_t* pre, const std::int32_t* zg,
+                                                 const int hid, const std::int16_t* tanh_lut,
+                                                 std::int16_t* h) {
+  const __m512i half15 = _mm512_set1_epi32(kHalfQ15);
+  for (int k = 0; k < hid; k += 32) {
+    const __mmask32 m = hid - k >= 32 ? ~__mmask32{0} : (__mmask32{1} << (hid - k)) - 1;
+    const __m512i n16 = lookup32(tanh_lut, _mm512_maskz_loadu_epi16(m, pre + k));
+    for (int part = 0; part < 2; ++part) {
+      const auto mp = static_cast<__mmask16>(m >> (16 * part));
+      const int k0 = k + 16 * part;
+      const __m512i n = _mm512_cvtepi16_epi32(part == 0 ? _mm512_castsi512_si256(n16)
+                                                        : _mm512_extracti64x4_epi64(n16, 1));
+      const __m512i hv = _mm512_cvtepi16_epi32(_mm256_maskz_loadu_epi16(mp, h + k0));
+      const __m512i z = _mm512_maskz_loadu_epi32(mp, zg + k0);
+      const __m512i v = _mm512_add_epi32(
+          n, _mm512_srai_epi32(_mm512_add_epi32(_mm512_mullo_epi32(z, _mm512_sub_epi32(hv, n)), half15),
+                               kQ15Frac));
+      _mm256_mask_storeu_epi16(h + k0, mp, _mm512_cvtsepi32_epi16(v));
+    }
+  }
 }
 #endif
 
@@ -1042,7 +1082,12 @@ void FixedRnn::layer_gru(const int l, const std::int16_t* x) {
   }
 #ifdef CUBECORR_NN_AVX512
   if (simd) {
-    gru_n_avx512(tx_ + n0, th_ + n0, bias_x_[l] + n0, bias_h_[l] + n0, rg, zg, hid, lbr, h_[l]);
+    if (lbr) {
+      gru_pre_n_avx512(tx_ + n0, th_ + n0, bias_x_[l] + n0, bias_h_[l] + n0, rg, hid, pre16_ + n0);
+    } else {
+      pre_q12_avx512(tx_ + n0, th_ + n0, bias_sum_[l] + n0, hid, pre16_ + n0);
+    }
+    gru_update_avx512(pre16_ + n0, zg, hid, tanh_lut_, h_[l]);
     return;
   }
 #endif
