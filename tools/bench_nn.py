@@ -3,7 +3,10 @@
 Four figures in one run, same weights, same inputs (smooth synthetic features):
 
 - ``C++ fixed``: FixedRnn (int8 weights, Q0.15 state), ``time_steps(n)`` runs n steps in one
-  native loop (steady_clock inside the call, no Python between steps); median over repeats;
+  native loop (steady_clock inside the call, no Python between steps); the median over blocks
+  of ``--block`` steps (a few hundred microseconds each, so that, like ONNX Runtime's per-call
+  median below, a block the scheduler interrupts on the shared machine is an outlier and not
+  part of every figure);
 - ``C++ float``: FloatRnn (float32, Eigen), the same way;
 - ``ONNX Runtime``: the exported one-step ONNX (explicit state in/out), 1 intra-op thread,
   sequential execution, one ``run`` per step with the state fed back; median per call;
@@ -11,13 +14,15 @@ Four figures in one run, same weights, same inputs (smooth synthetic features):
 
 Then the floor of a fixed-point step on this CPU:
 
-- compute: MACs per step / (int16 MAC lanes per vector x FMA-class ports x clock), with the
-  vector width the host kernel uses (AVX-512: 32 int16 lanes per VPDPWSSD) and 1 VPDPWSSD per
-  cycle (VPMOVSXBW, the int8 -> int16 widening each one needs, issues on one port);
+- compute: MACs per step / (int16 MACs per instruction x instructions per cycle x clock), for
+  the host kernel's instruction: VPDPBUSD, 16 int32 lanes x 4 byte products; an int16 x int8
+  MAC takes two byte products (the input's low and high byte), so 32 MACs per instruction,
+  and 2 per cycle (it issues on ports 0 and 5 of this Xeon: measured 0.5 cycles each with
+  independent accumulators, 5 cycles latency);
 - memory: weight bytes streamed per step / the measured read bandwidth of a buffer that size
   (it lives in L2); the floor is the larger of the two.
 
-Usage: python tools/bench_nn.py [--cell lstm|gru] [--steps N] [--repeats R] [--json]
+Usage: python tools/bench_nn.py [--cell lstm|gru] [--steps N] [--block B] [--json]
 """
 
 from __future__ import annotations
@@ -43,8 +48,8 @@ from ground.nn_synthetic import N_FEATURES, N_OUTPUTS, feature_sequences
 from ground.quantize import quantize
 
 HIDDEN, LAYERS = 128, 3  # paper Table 1
-INT16_LANES_512 = 32  # int16 lanes of one 512-bit vector (one VPDPWSSD: 32 MACs)
-MAC_INSTR_PER_CYCLE = 1.0  # VPMOVSXBW + VPDPWSSD per 32 MACs; the widening holds one port
+MACS_PER_INSTR = 32  # one 512-bit VPDPBUSD: 64 byte products = 32 int16 x int8 MACs
+MAC_INSTR_PER_CYCLE = 2.0  # VPDPBUSD on ports 0 and 5 (no widening instruction needed)
 
 
 class _Net(torch.nn.Module):
@@ -73,7 +78,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cell", choices=["lstm", "gru"], default="lstm")
     ap.add_argument("--steps", type=int, default=20_000)
-    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--block", type=int, default=50, help="steps per timed block (C++ engines)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
@@ -98,9 +103,10 @@ def main() -> None:
     flt = FloatNetwork(write_float_blob(weights))
 
     res: dict[str, float] = {}
+    blocks = max(args.steps // args.block, 1)
     for name, eng in (("cpp_fixed", fixed), ("cpp_float", flt)):
         eng.time_steps(2000, xs)  # warm-up
-        per = [eng.time_steps(args.steps, xs) / args.steps for _ in range(args.repeats)]
+        per = [eng.time_steps(args.block, xs) / args.block for _ in range(blocks)]
         res[name] = statistics.median(per)
 
     so = ort.SessionOptions()
@@ -140,12 +146,14 @@ def main() -> None:
 
     macs = macs_per_step(args.cell)
     weight_bytes = macs  # one int8 weight per MAC
-    clock_s, _ = _core._nn_bench_clock(200_000_000)
-    clock_hz = 4.0 * 200_000_000 / clock_s  # 4-cycle dependent imul + add chain
-    bw_s, _ = _core._nn_bench_stream(weight_bytes, 20_000)
+    # The probes, like the engines, as medians of short runs (~0.1 ms each).
+    n_clock = 100_000
+    clock_s = statistics.median(_core._nn_bench_clock(n_clock)[0] for _ in range(1000))
+    clock_hz = 4.0 * n_clock / clock_s  # 4-cycle dependent imul + add chain
+    bw_s = statistics.median(_core._nn_bench_stream(weight_bytes, 20)[0] for _ in range(1000))
     bandwidth = weight_bytes / bw_s
     kernel = fixed._core.kernel
-    lanes = INT16_LANES_512 if kernel == "avx512_vnni" else 1
+    lanes = MACS_PER_INSTR if kernel == "avx512_vnni" else 1
     compute_floor = macs / (lanes * MAC_INSTR_PER_CYCLE * clock_hz)
     memory_floor = weight_bytes / bandwidth
     floor = max(compute_floor, memory_floor)
