@@ -1,21 +1,33 @@
 """Fixed point against float for the paper-sized network (issue 8): max |y_fixed - y_float| per
 output <= 1 % of that output's range over 2,000-step sequences.
 
-Closed-loop episodes and a trained network do not exist yet (Closed loop and Learning issues),
-so this uses the stand-ins of ground/nn_synthetic.py: 3 x 128 networks with PyTorch's default
-initialisation, and smooth synthetic sequences shaped like the DESIGN feature vector. The
-quantiser is calibrated on 16 held-out sequences from the same generator (no input clamps
-during the evaluation, asserted), so the comparison measures quantisation error alone. Mean
-and max are printed (pytest -s) and recorded in docs/inference.md.
+Two kinds of input:
+
+- Closed-loop episodes (the issue's test): the shipped trained models (ground/data/models) on
+  recorded feature sequences (tests/data, tools/record_nn_sequences.py), fixed point (the
+  flight blob, C++) against the float model of record (model.onnx in ONNX Runtime), 2,000
+  consecutive steps with the state carried. One episode has only 21-26 decisions (the network
+  decides once per arc), so a sequence is consecutive episodes, the state carried across their
+  boundaries (as onboard over a long mission). The episodes are flown by the learned corrector
+  itself (its float model in the loop, the dataset's conditions with seed 1).
+- Synthetic stand-ins (ground/nn_synthetic.py): 3 x 128 networks with PyTorch's default
+  initialisation on smooth sequences shaped like the DESIGN feature vector, calibrated on 16
+  held-out sequences from the same generator (no input clamps during the evaluation,
+  asserted), so that comparison measures quantisation error alone.
+
+Mean and max are printed (pytest -s) and recorded in docs/inference.md.
 """
 
 import functools
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from flight.inference import FixedNetwork, FloatNetwork
+from ground.export import OnnxStepper, ort_session
 from ground.flight_blob import write_fixed_blob, write_float_blob
+from ground.learned import SHIPPED_MODELS
 from ground.nn_synthetic import N_FEATURES, N_OUTPUTS, feature_sequences, random_weights
 from ground.quantize import quantize
 
@@ -75,3 +87,62 @@ def test_fixed_error_does_not_regress(cell):
     worst, clamped = worst_relative_error(cell)
     assert clamped == 0
     assert worst.max() <= MEASURED_WORST[cell]
+
+
+# ---- closed-loop episodes ---------------------------------------------------------------------
+DATA = Path(__file__).parent / "data"
+
+
+@functools.cache
+def closed_loop_errors(cell: str, flown_by: str) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """Max and mean |y_fixed - y_float| / range per output over the recorded sequence of
+    episodes flown by ``flown_by`` ("oracle", or the cell's own corrector), the number of
+    clamped inputs and of steps."""
+    rec = np.load(DATA / f"nn_closed_loop_{flown_by}.npz")
+    xs = rec["features"].astype(np.float64)
+    d = SHIPPED_MODELS / cell
+    fixed = FixedNetwork((d / "flight.blob").read_bytes())
+    y_fx = fixed.run(xs)
+    y_fl = OnnxStepper(ort_session(d / "model.onnx")).run(xs)
+    span = np.ptp(y_fl, axis=0)
+    err = np.abs(y_fx - y_fl)
+    rel_max, rel_mean = err.max(axis=0) / span, err.mean(axis=0) / span
+    print(f"{cell} on {len(xs)} steps ({len(rec['episode_start'])} episodes flown by {flown_by}): "
+          f"range {np.round(span, 3)}  max/range % {np.round(100 * rel_max, 3)}  "
+          f"mean/range % {np.round(100 * rel_mean, 3)}  "
+          f"inputs clamped {fixed.counters['inputs_clamped']}")
+    return rel_max, rel_mean, fixed.counters["inputs_clamped"], len(xs)
+
+
+# Issue 8's target is missed on the episodes the learned correctors fly themselves: there the
+# features leave the training distribution (du_mrad up to ~150x, di_mrad ~12x the range of the
+# calibration episodes; tools/record_nn_sequences.py), 2,900 (LSTM) and 4,607 (GRU) of the
+# 54,000 inputs clamp at the calibrated int16 ranges, and the max error is 60-125 % (LSTM) and
+# 54-77 % (GRU) of the output ranges, mean 9-38 % / 13-21 %. Recalibrating the input ranges on
+# such episodes (other seeds) removes most clamps but leaves 8-16 % max (the int16 step of a
+# 150x wider range is too coarse for the network, float64 with only the inputs quantised
+# already gives 1.5-3.9 %) and raises the error on the in-distribution episodes from < 1 % to
+# 6-25 %, so the shipped blob keeps its calibration (docs/inference.md). Strict xfail: the day
+# it passes the marker has to go.
+LEARNED_MISS = pytest.mark.xfail(strict=True, raises=AssertionError,
+                                 reason="issue 8 open: fixed vs float 54-125 % of range on "
+                                 "episodes flown by the learned corrector (inputs out of the "
+                                 "calibrated ranges)")
+#: What the shipped blobs give there today (max over the outputs), held so that it cannot
+#: get worse behind the marker.
+LEARNED_WORST = {"lstm": 1.30, "gru": 0.80}
+
+
+@pytest.mark.parametrize("cell", [pytest.param("lstm", marks=LEARNED_MISS),
+                                  pytest.param("gru", marks=LEARNED_MISS)])
+def test_closed_loop_learned_episodes_within_one_percent(cell):
+    rel_max, _, _, steps = closed_loop_errors(cell, cell)
+    assert steps >= STEPS
+    assert np.all(rel_max <= 0.01), f"max error / range per output: {rel_max}"
+
+
+@pytest.mark.parametrize("cell", ["lstm", "gru"])
+def test_closed_loop_learned_episodes_do_not_regress(cell):
+    rel_max, _, clamped, steps = closed_loop_errors(cell, cell)
+    assert steps >= STEPS and clamped > 0
+    assert rel_max.max() <= LEARNED_WORST[cell]

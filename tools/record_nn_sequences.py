@@ -1,0 +1,149 @@
+"""Record the learned corrector's feature sequences over closed-loop episodes (issue 8's
+fixed-vs-float test data, tests/data/nn_closed_loop_<cell>.npz).
+
+Each episode flies the shipped default scenario with the conditions of ``cubecorr dataset``
+drawn from (seed, k) (ground/dataset.py ``episode_params``; seed 1 by default, so none of the
+episodes is a training episode of the shipped models, which used seed 0), with the float model
+of the cell (``model.onnx`` in ONNX Runtime, the ``lstm-float`` corrector's code path,
+ground/onnx_corrector.py) in the loop. Every decision the network makes gives one row: the
+feature vector ``flight._core.nn_features`` offered it, i.e. what the onboard network sees.
+
+An episode has about 26 decisions (one per arc: the network decides only before arcs), so one
+episode is far shorter than the issue's 2,000 steps. The file holds consecutive episodes until
+there are at least ``--steps`` rows; the test feeds them as one sequence with the state
+carried across the episode boundaries (consecutive steps of the network, as onboard over a
+long mission), and keeps the boundaries (``episode_start``) for the record.
+
+The oracle-flown sequence (the closed loop the networks were trained on) comes from a
+``cubecorr dataset`` campaign store instead, whose ``oracle_episode`` runs keep their features:
+``--from-campaign DB`` reads the finished episodes in order (the oracle costs about 1 s per
+decision on this machine, so the store may hold fewer than --steps rows; all are kept).
+
+Usage: python tools/record_nn_sequences.py --cell lstm|gru [--steps 2000] [--seed 1] [--out F]
+       python tools/record_nn_sequences.py --from-campaign DB [--steps 2000] [--out F]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from flight import _core
+from ground.dataset import DatasetConfig, episode_params
+from ground.learned import ONNX_NAME, model_path
+from ground.onnx_corrector import OnnxCorrector
+
+DATA_DIR = Path(__file__).resolve().parents[1] / "tests" / "data"
+
+
+class RecordingCorrector(OnnxCorrector):
+    """The float ONNX corrector, keeping every feature vector it stepped the network on."""
+
+    def __init__(self, onnx_path: Path) -> None:
+        super().__init__(onnx_path)
+        self.features: list[np.ndarray] = []
+
+    def decide(self, inp: _core.DecisionInput) -> _core.Adjustment | None:
+        if inp.before_arc and inp.arc_index >= 0:
+            self.features.append(np.asarray(_core.nn_features(inp), dtype=np.float64))
+        return super().decide(inp)
+
+
+def record_episode(params: dict, onnx_path: Path) -> np.ndarray:
+    """One closed-loop episode (the conditions of ground/dataset.py episode_run, the float
+    model of the cell in the loop) -> its (T, n_features) feature rows."""
+    import math
+    from dataclasses import replace
+
+    from ground.run_kinds import _shift_altitude as shift_altitude
+    from ground.scenario import scenario_from_dict
+    from ground.simulation import simulate
+
+    sc = scenario_from_dict(params["scenario"], "<record scenario>")
+    sc = shift_altitude(sc, float(params["alt_km"]))
+    sp = sc.spacecraft
+    sc = replace(sc, spacecraft=replace(sp, cd=sp.cd * params["cd_scale"],
+                                        cr=sp.cr * params["cr_scale"]),
+                 errors=replace(sc.errors,
+                                misalignment_rad=math.radians(params["misalignment_deg"]),
+                                magnitude_sigma=params["magnitude_sigma"]),
+                 gnss=replace(sc.gnss, pos_sigma_m=params["gnss_pos_sigma_m"],
+                              vel_sigma_mps=params["gnss_vel_sigma_mps"]))
+    rec = RecordingCorrector(onnx_path)
+
+    def factory(cfg: _core.FswConfig, _corrector: _core.Corrector) -> _core.FlightSoftware:
+        return _core.FlightSoftware(cfg, rec)
+
+    simulate(sc, "lstm-float", seed=int(params["seed"]), alpha_deg=params["alpha_deg"],
+             fsw_factory=factory)
+    if rec.python_error:
+        raise RuntimeError(f"recording corrector failed: {rec.python_error}")
+    return np.stack(rec.features)
+
+
+def from_campaign(db: Path, steps: int) -> tuple[list[np.ndarray], int]:
+    """Finished oracle episodes of a ``cubecorr dataset`` store, in run order, until ``steps``
+    rows; and the dataset seed."""
+    import json
+    import sqlite3
+
+    con = sqlite3.connect(db)
+    rows: list[np.ndarray] = []
+    seed = -1
+    for params, result in con.execute(
+            "SELECT params_json, result_json FROM runs WHERE result_json IS NOT NULL "
+            "ORDER BY run_index"):
+        res = json.loads(result)
+        seed = int(json.loads(params)["seed"]) // 100_003
+        rows.append(np.asarray(res["features"], np.float64))
+        if sum(len(r) for r in rows) >= steps:
+            break
+    return rows, seed
+
+
+def save(out: Path, rows: list[np.ndarray], seed: int, flown_by: str) -> None:
+    starts = np.cumsum([0] + [len(r) for r in rows[:-1]]).astype(np.int32)
+    np.savez_compressed(out, features=np.concatenate(rows).astype(np.float32),
+                        episode_start=starts, seed=np.int64(seed), episodes=np.int64(len(rows)),
+                        flown_by=np.str_(flown_by))
+    print(f"{out}: {sum(len(r) for r in rows)} rows from {len(rows)} episodes flown by "
+          f"{flown_by} (seed {seed})")
+
+
+def main() -> None:
+    import tomllib
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cell", choices=["lstm", "gru"])
+    ap.add_argument("--from-campaign", type=Path, default=None)
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args()
+    if args.from_campaign is not None:
+        rows, seed = from_campaign(args.from_campaign, args.steps)
+        save(args.out or DATA_DIR / "nn_closed_loop_oracle.npz", rows, seed, "oracle")
+        return
+    if args.cell is None:
+        ap.error("--cell or --from-campaign is required")
+    root = Path(__file__).resolve().parents[1]
+    doc = tomllib.loads((root / "ground" / "data" / "default_scenario.toml").read_text())
+    cfg = DatasetConfig(seed=args.seed)
+    onnx_path = model_path(args.cell, "", ONNX_NAME)
+    rows: list[np.ndarray] = []
+    n = 0
+    with tqdm(total=args.steps, file=sys.stderr, desc=f"{args.cell} decisions") as bar:
+        while n < args.steps:
+            xs = record_episode(episode_params(cfg, len(rows), doc), onnx_path)
+            rows.append(xs)
+            n += len(xs)
+            bar.update(len(xs))
+    save(args.out or DATA_DIR / f"nn_closed_loop_{args.cell}.npz", rows, args.seed, args.cell)
+
+
+if __name__ == "__main__":
+    main()
