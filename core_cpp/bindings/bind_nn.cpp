@@ -324,15 +324,21 @@ void bind_nn(py::module_& m) {
       "_nn_bench_stream",
       [](const long bytes, const long reps) {
         if (bytes < 64 || reps < 1) throw InputError("_nn_bench_stream: bytes >= 64, reps >= 1");
-        std::vector<std::uint64_t> buf(static_cast<std::size_t>(bytes) / 8, 1);
+        // 64-byte aligned like the weight arena: a vector's 16-byte alignment makes every
+        // 64-byte load straddle two cache lines (measured: half the bandwidth for some sizes).
+        const std::size_t words = static_cast<std::size_t>(bytes) / 8;
+        std::vector<std::uint64_t> store(words + 8, 1);
+        void* p = store.data();
+        std::size_t space = store.size() * sizeof(std::uint64_t);
+        auto* buf = static_cast<std::uint64_t*>(std::align(64, words * 8, p, space));
         std::uint64_t sink = 0;
         double elapsed = 0.0;
         {
           py::gil_scoped_release release;
           const auto t0 = std::chrono::steady_clock::now();
           for (long r = 0; r < reps; ++r) {
-            sink += stream_sum(buf.data(), buf.size());
-            buf[static_cast<std::size_t>(r) % buf.size()] = sink & 1;  // keeps passes distinct
+            sink += stream_sum(buf, words);
+            buf[static_cast<std::size_t>(r) % words] = sink & 1;  // keeps passes distinct
           }
           elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         }
