@@ -8,8 +8,11 @@ Two kinds of input:
   flight blob, C++) against the float model of record (model.onnx in ONNX Runtime), 2,000
   consecutive steps with the state carried. One episode has only 21-26 decisions (the network
   decides once per arc), so a sequence is consecutive episodes, the state carried across their
-  boundaries (as onboard over a long mission). The episodes are flown by the learned corrector
-  itself (its float model in the loop, the dataset's conditions with seed 1).
+  boundaries (as onboard over a long mission). The episodes are flown (a) by the oracle, i.e.
+  the closed loop the networks were trained on (the dataset's conditions, seed 3, none of them
+  a training episode; the oracle costs ~1 s per decision here, so this sequence is shorter than
+  2,000 steps, see ORACLE_STEPS), and (b) by the learned corrector itself (its float model in
+  the loop, the dataset's conditions with seed 1, 2,000 steps).
 - Synthetic stand-ins (ground/nn_synthetic.py): 3 x 128 networks with PyTorch's default
   initialisation on smooth sequences shaped like the DESIGN feature vector, calibrated on 16
   held-out sequences from the same generator (no input clamps during the evaluation,
@@ -131,6 +134,33 @@ LEARNED_MISS = pytest.mark.xfail(strict=True, raises=AssertionError,
 #: What the shipped blobs give there today (max over the outputs), held so that it cannot
 #: get worse behind the marker.
 LEARNED_WORST = {"lstm": 1.30, "gru": 0.80}
+
+# The oracle-flown episodes (the training distribution) miss too, for the same reason: the
+# blobs' input ranges come from 5 calibration episodes, and other episodes' features leave them
+# (wp_draan_mrad 3.2x, clamped on most steps; docs/inference.md has the figures and the
+# recalibration that brings the GRU to ~1 %).
+ORACLE_MISS = pytest.mark.xfail(strict=True, raises=AssertionError,
+                                reason="issue 8 open: fixed vs float far above 1 % of range on "
+                                "oracle-flown episodes (inputs outside the 5-episode "
+                                "calibration)")
+#: Recorded: 1,008 decisions of 42 episodes (tests/data/nn_closed_loop_oracle.npz).
+ORACLE_STEPS = 1000
+ORACLE_WORST = {"lstm": 1.05, "gru": 0.70}
+
+
+@pytest.mark.parametrize("cell", [pytest.param("lstm", marks=ORACLE_MISS),
+                                  pytest.param("gru", marks=ORACLE_MISS)])
+def test_closed_loop_oracle_episodes_within_one_percent(cell):
+    rel_max, _, _, steps = closed_loop_errors(cell, "oracle")
+    assert steps >= ORACLE_STEPS
+    assert np.all(rel_max <= 0.01), f"max error / range per output: {rel_max}"
+
+
+@pytest.mark.parametrize("cell", ["lstm", "gru"])
+def test_closed_loop_oracle_episodes_do_not_regress(cell):
+    rel_max, _, clamped, steps = closed_loop_errors(cell, "oracle")
+    assert steps >= ORACLE_STEPS and clamped > 0
+    assert rel_max.max() <= ORACLE_WORST[cell]
 
 
 @pytest.mark.parametrize("cell", [pytest.param("lstm", marks=LEARNED_MISS),
