@@ -26,7 +26,8 @@
 // Head on the last layer's h: a[o] = sum_k Wo[o,k] h[k] + bo[o] (int32), ReLU optional,
 //   y[o] = double(a[o]) * double(scale_o[o]).
 //
-// Flight discipline: all storage is inside the object (no heap anywhere; ~350 KB, so place it in
+// Flight discipline: all storage is inside the object (no heap anywhere; ~420 KB on Armv7E-M,
+// ~520 KB on hosts, whose SIMD kernel keeps per-row constants and scratch, so place it in
 // static storage or allocate it once at init), no exceptions, no recursion, every loop bounded
 // by the kMax* capacities of flight_blob.hpp, which load() enforces.
 #pragma once
