@@ -32,6 +32,13 @@ target_compile_options(cubecorr_core PRIVATE ${CUBECORR_FLIGHT_FLAGS} -fno-excep
 # Eigen inside these sources into an eigen_assert failure in assert-enabled (Debug) builds; it
 # is a no-op under NDEBUG, so the proof of "no heap" is the allocation-counting tests.
 target_compile_definitions(cubecorr_core PRIVATE EIGEN_NO_MALLOC)
+# Bit-exact across builds: x86 Eigen vectorises reductions and products (SSE2/AVX packets add
+# in another order), so the host module parted from the scalar Cortex-M7 build at 1e-14. Off
+# everywhere. PUBLIC, because fixed-size Eigen members change size and alignment with it
+# (FlightSoftware: 102,496 B / align 16 vectorised, 102,488 B / align 8 not): every target
+# that shares Eigen types with the core (bindings, sim, tests, cubecorr-fsw) must agree.
+# Cost and measurements: docs/pil.md "Bit-exactness across builds".
+target_compile_definitions(cubecorr_core PUBLIC EIGEN_DONT_VECTORIZE)
 
 # Ground-only truth model (integrator, force models). Never linked into the FSW image.
 file(GLOB CUBECORR_SIM_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/core_cpp/sim/*.cpp)
