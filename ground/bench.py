@@ -251,23 +251,26 @@ class TickStream:
     p0: np.ndarray
 
 
-def make_flight_software(x0: np.ndarray, p0: np.ndarray) -> _core.FlightSoftware:
-    """FlightSoftware of the default scenario with the feedback corrector, started at t = 0."""
+def make_flight_software(x0: np.ndarray, p0: np.ndarray,
+                         controller: str = "feedback") -> _core.FlightSoftware:
+    """FlightSoftware of the default scenario with ``controller``'s corrector (as
+    ``cubecorr simulate`` builds it), started at t = 0."""
     from ground.scenario import load_scenario
     from ground.simulation import SimulationSettings, fsw_config, make_corrector
 
     sc = load_scenario(None)
     st = SimulationSettings()
-    corrector = make_corrector("feedback", st)
-    fsw = _core.FlightSoftware(fsw_config(sc, st, "feedback"), corrector)
+    corrector = make_corrector(controller, st)
+    fsw = _core.FlightSoftware(fsw_config(sc, st, controller), corrector)
     fsw.start(_core.PlanRequest(sc.initial.elements, sc.target.elements, sc.window_s),
               x0, p0, 0)
     return fsw  # the binding keeps the corrector alive (keep_alive)
 
 
-def tick_stream(n_ticks: int, seed: int = 1) -> TickStream:
+def tick_stream(n_ticks: int, seed: int = 1, controller: str = "feedback") -> TickStream:
     """Drive the default scenario as ground/simulation.py does (truth with burns, noisy GNSS
-    fixes every interval, event ticks at ``next_event_ns``) and record the first n ticks."""
+    fixes every interval, event ticks at ``next_event_ns``) and record the first n ticks.
+    Replay it into ``make_flight_software(..., controller)`` with the same controller."""
     from ground.scenario import load_scenario
     from ground.truth import TruthModel
 
@@ -282,7 +285,7 @@ def tick_stream(n_ticks: int, seed: int = 1) -> TickStream:
     x0[8] = 1.0
     sig_r, sig_v = max(gn.pos_sigma_m, 1e-3), max(gn.vel_sigma_mps, 1e-6)
     p0 = np.diag([sig_r**2] * 3 + [sig_v**2] * 3 + [math.radians(1.0) ** 2] * 2 + [0.25])
-    fsw = make_flight_software(x0, p0)
+    fsw = make_flight_software(x0, p0, controller)
     interval_ns = round(gn.interval_s * _NS)
     ts: list[int] = []
     zs: list[np.ndarray] = []

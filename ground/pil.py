@@ -147,6 +147,8 @@ class PilResult:
     raw_output: str = field(repr=False, default="")
     #: The float flight core's image (EKF), when it ran: ground.pil_core.CoreResult
     core: object | None = None
+    #: The planner + full-tick image, when it ran: ground.pil_fsw.FswResult
+    fsw: object | None = None
 
     @property
     def bit_exact(self) -> bool:
@@ -351,13 +353,15 @@ def compare(cases: list[GoldenCase], out: str) -> list[CaseResult]:
 def run_pil(specs: list[PilCaseSpec], build_dir: Path, profile: str = "stm32f7",
             timeout_s: float = 120.0, with_core: bool = False) -> PilResult:
     """The inference-core image on ``specs``; with ``with_core`` also the float core's image
-    (``ground.pil_core``, in ``build_dir / "core"``)."""
+    (``ground.pil_core``) and the planner + tick image (``ground.pil_fsw``), both in
+    ``build_dir / "core"`` (they share the objects of the EKF's sources)."""
     check_toolchain()
-    core = None
+    core = fsw = None
     if with_core:
-        from ground import pil_core
+        from ground import pil_core, pil_fsw
 
         core = pil_core.run_core_pil(build_dir / "core", timeout_s)
+        fsw = pil_fsw.run_fsw_pil(build_dir / "core", max(timeout_s, 300.0))
     cases = [golden(s) for s in specs]
     elf = build(cases, build_dir)
     out = run_qemu(elf, timeout_s)
@@ -368,7 +372,7 @@ def run_pil(specs: list[PilCaseSpec], build_dir: Path, profile: str = "stm32f7",
                      stack_bytes=_int_line(out, _STACK),
                      sizeof_fixed_rnn=_int_line(out, _SIZEOF), global_functions=glob,
                      sections=sections,
-                     profile=cpu_profiles.load(profile), raw_output=out, core=core)
+                     profile=cpu_profiles.load(profile), raw_output=out, core=core, fsw=fsw)
 
 
 def _time_us(instructions: float, p: CpuProfile) -> float:
@@ -386,7 +390,13 @@ def timed_functions(r: PilResult) -> dict[str, tuple[str, FunctionCount]]:
     if r.core is not None:
         for k, f in r.core.functions.items():
             out[k] = ("ekf_scenario", f)
+    if r.fsw is not None:
+        out.update({k: (FSW_CASE, f) for k, f in r.fsw.function_counts().items()})
     return out
+
+
+#: The case name of the planner + tick image's functions (JSON "case", the fixture's key).
+FSW_CASE = "fsw_scenario"
 
 
 @dataclass(frozen=True)
@@ -415,14 +425,46 @@ def verdicts(r: PilResult) -> list[Verdict]:
         n = None if f is None else f.instructions
         out.append(Verdict(fn_key, n, None if n is None else p.time_us(n), budget,
                            p.budget_instructions(fn_key), case))
+    # The other measured ticks (the worst ones) against the same tick budget: they are
+    # reported, pass or fail, never hidden (docs/pil.md "The full tick").
+    if "fsw_tick" in p.budgets_us:
+        for fn_key, (case, f) in timed.items():
+            if fn_key.startswith("fsw_tick_"):
+                out.append(Verdict(fn_key, f.instructions, p.time_us(f.instructions),
+                                   p.budgets_us["fsw_tick"], p.budget_instructions("fsw_tick"),
+                                   case))
     return out
 
 
-def memory_verdict(r: PilResult) -> str:
-    p = r.profile
-    ok = p.sram_bytes is None or r.ram_bytes <= p.sram_bytes
-    ok = ok and (p.flash_bytes is None or r.flash_bytes <= p.flash_bytes)
+def images(r: PilResult) -> dict[str, dict[str, int]]:
+    """Footprint of every image that ran: ``nn`` (the test networks), ``ekf``, ``fsw`` (the
+    flight configuration: planner, EKF, tick and the 3 x 128 LSTM corrector)."""
+    out = {"nn": {"flash_bytes": r.flash_bytes, "ram_bytes": r.ram_bytes,
+                  "stack_bytes": r.stack_bytes}}
+    for name, im in (("ekf", r.core), ("fsw", r.fsw)):
+        if im is not None:
+            out[name] = {"flash_bytes": im.flash_bytes, "ram_bytes": im.ram_bytes,
+                         "stack_bytes": im.stack_bytes}
+    if r.fsw is not None:
+        # Without the runner's fixed 32 KiB stack region and 8 KiB newlib heap reserve: the
+        # static data plus the measured stack high-water mark.
+        sec = r.fsw.sections
+        out["fsw"]["ram_min_bytes"] = (sec.get(".data", 0) + sec.get(".bss", 0)
+                                       + r.fsw.stack_bytes)
+    return out
+
+
+def image_verdict(p: CpuProfile, im: dict[str, int]) -> str:
+    ok = p.sram_bytes is None or im["ram_bytes"] <= p.sram_bytes
+    ok = ok and (p.flash_bytes is None or im["flash_bytes"] <= p.flash_bytes)
     return "pass" if ok else "fail"
+
+
+def memory_verdict(r: PilResult) -> str:
+    """pass when every image that ran fits the profile's SRAM and flash."""
+    ims = images(r)
+    return "pass" if all(image_verdict(r.profile, im) == "pass" for im in ims.values()) \
+        else "fail"
 
 
 def to_json(r: PilResult) -> dict:
@@ -457,6 +499,9 @@ def to_json(r: PilResult) -> dict:
                      "verdict": v.verdict} for v in vs],
         "not_measured": [v.function for v in vs if v.instructions is None],
         "float_core": None if r.core is None else core_json(r.core),
+        "fsw": None if r.fsw is None else r.fsw.as_json(p),
+        "images": {k: {**im, "verdict": image_verdict(p, im)} for k, im in images(r).items()},
+        "float_bit_exact": float_bit_exact(r),
         "lstm_step_budget_instructions": LSTM_STEP_BUDGET_INSTRUCTIONS,
         "cases": [{"name": c.name, "cell": c.cell, "layers": c.layers, "hidden": c.hidden,
                    "blob_bytes": c.blob_bytes, "steps": c.steps, "bit_exact": c.bit_exact,
@@ -465,9 +510,22 @@ def to_json(r: PilResult) -> dict:
     }
 
 
+def float_bit_exact(r: PilResult) -> dict[str, dict]:
+    """Per float function: target == host module (``flight._core``), bit for bit, or the
+    measured difference (docs/pil.md "Bit-exactness across builds")."""
+    out: dict[str, dict] = {}
+    if r.core is not None:
+        out["ekf_cycle"] = {"bit_exact": r.core.bit_exact,
+                            "identical_fraction": r.core.identical_fraction,
+                            "max_rel_diff": r.core.max_rel_diff}
+    if r.fsw is not None:
+        out.update(r.fsw.float_bit_exact())
+    return out
+
+
 def core_json(c) -> dict:
     """The float core's comparison (ground.pil_core.CoreResult) for the JSON."""
-    return {"bit_exact": c.bit_exact, "bit_exact_scalar_host": c.bit_exact_scalar_host,
+    return {"bit_exact": c.bit_exact,
             "identical_fraction": c.identical_fraction,
             "max_rel_diff": c.max_rel_diff, "rel_tolerance": c.rel_tolerance,
             "within_tolerance": c.within_tolerance, "libm_differs": c.libm_differs,
@@ -508,9 +566,8 @@ def render_table(r: PilResult) -> str:
                    f"cycles): {c.identical_fraction:.1%} of states/covariance bit-identical, "
                    f"max relative difference {c.max_rel_diff:.2e} (tolerance "
                    f"{c.rel_tolerance:.0e}: {'ok' if c.within_tolerance else 'EXCEEDED'})")
-        out.append("  why: Eigen vectorises on x86 (SSE2: another summation order). Target vs "
-                   "host build with EIGEN_DONT_VECTORIZE: "
-                   + ("bit-identical" if c.bit_exact_scalar_host else "DIFFERENT"))
+        out.append("  both builds: EIGEN_DONT_VECTORIZE, -ffp-contract=off; bit-identical to the "
+                   "host module: " + ("yes" if c.bit_exact else "NO"))
         out.append("  libm (newlib vs glibc) differs on "
                    + ", ".join(f"{k} {v:.0%}" for k, v in c.libm_differs.items())
                    + " of probe arguments")
@@ -519,6 +576,9 @@ def render_table(r: PilResult) -> str:
                        f"{f.ticks_max * 40:>11,}{_time_us(f.instructions, p):>11.1f}")
         out.append(f"  image: flash {c.flash_bytes:,} B, RAM {c.ram_bytes:,} B, stack "
                    f"high-water {c.stack_bytes:,} B")
+    if r.fsw is not None:
+        out.append("")
+        out.extend(r.fsw.render(p))
     out.append(f"\nbudgets, profile {p.name} (ground/data/cpu_profiles.toml):")
     out.append(f"  {'function':<18}{'instr':>11}{'est. us':>11}{'budget us':>12}"
                f"{'budget instr':>14}  verdict")
@@ -529,8 +589,9 @@ def render_table(r: PilResult) -> str:
                    f"{v.budget_instructions:>14,}  {v.verdict}")
     sram = "-" if p.sram_bytes is None else f"{p.sram_bytes // 1024} KB"
     flash = "-" if p.flash_bytes is None else f"{p.flash_bytes // 1024} KB"
-    out.append(f"  {'memory':<18}RAM {r.ram_bytes:,} B of {sram}, flash {r.flash_bytes:,} B "
-               f"of {flash}  {memory_verdict(r)}")
+    for name, im in images(r).items():
+        out.append(f"  {'memory ' + name:<18}RAM {im['ram_bytes']:,} B of {sram}, flash "
+                   f"{im['flash_bytes']:,} B of {flash}  {image_verdict(p, im)}")
     return "\n".join(out)
 
 
@@ -549,6 +610,8 @@ def counts(r: PilResult) -> dict[str, dict[str, int]]:
                     if k in RECORDED_FUNCTIONS} for c in r.cases}
     if r.core is not None:
         out["ekf_scenario"] = {k: f.instructions for k, f in r.core.functions.items()}
+    if r.fsw is not None:
+        out[FSW_CASE] = {k: f.instructions for k, f in r.fsw.function_counts().items()}
     return out
 
 
@@ -598,8 +661,9 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(to_json(r), indent=2))
     else:
         print(render_table(r))
-    core_ok = r.core is None or (r.core.within_tolerance and r.core.bit_exact_scalar_host)
-    return 0 if r.bit_exact and core_ok else 1
+    core_ok = r.core is None or r.core.within_tolerance
+    fsw_ok = r.fsw is None or r.fsw.within_tolerance
+    return 0 if r.bit_exact and core_ok and fsw_ok else 1
 
 
 if __name__ == "__main__":

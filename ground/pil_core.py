@@ -7,15 +7,14 @@ Same method as ``ground.pil`` (docs/pil.md): golden inputs from the host (the EK
 predict + update cycle and the final covariance as IEEE bit patterns, which are compared with
 the host's run of the same C++ code through ``flight._core``.
 
-Bit-exactness of float code: both builds use IEEE double with ``-ffp-contract=off``, so +, -,
-x, / and sqrt round identically. The host module is still not bit-identical to the target: on
-x86 Eigen vectorises its reductions and products with SSE2 (two doubles per packet), which adds
-in another order than the scalar Cortex-M7 build. Built with ``EIGEN_DONT_VECTORIZE`` (the
-runner's host build, Makefile target ``host-core``), the host gives exactly the target's bits.
-So the check is two-fold: target == scalar host build, bit for bit; target vs the shipped
-(vectorised) host module within ``EKF_REL_TOLERANCE``. libm is a second possible source
-(glibc on the host, newlib on the target): the probe counts how often their sin, cos and exp
-differ on arguments of the EKF's ranges; in this scenario no such difference reaches the state.
+Bit-exactness of float code: both builds use IEEE double with ``-ffp-contract=off`` and
+``EIGEN_DONT_VECTORIZE`` (CMakeLists.txt, PUBLIC on cubecorr_core, and the cross Makefile), so
++, -, x, / and sqrt round identically and Eigen adds in the same order on both machines; the
+target is compared with the shipped host module, bit for bit. (Before the project built without
+Eigen's SIMD, x86 Eigen's SSE2 reductions parted from the scalar target at 2e-14 relative.)
+libm is the other possible source (glibc on the host, newlib on the target): the probe counts
+how often their sin, cos and exp differ on arguments of the EKF's ranges; in this scenario no
+such difference reaches the state.
 """
 
 from __future__ import annotations
@@ -31,7 +30,8 @@ from ground import pil
 
 EKF_CYCLES = 30
 #: Largest relative difference target vs host accepted for the EKF (per state component,
-#: against max(|x|, 1)): a few ulps of libm difference per call, grown over the cycles.
+#: against max(|x|, 1)): a few ulps of libm difference per call, grown over the cycles. The
+#: test asks for bit-exactness; the tolerance is what `cubecorr pil` reports against.
 EKF_REL_TOLERANCE = 1e-12
 #: Arguments of the libm probe: the bias-angle and drag-exponent ranges of the EKF (sin and cos
 #: of a, exp(-8 |a|)), seeded.
@@ -54,8 +54,7 @@ class EkfGolden:
 
 @dataclass
 class CoreResult:
-    bit_exact: bool  #: target == the host module (flight._core, Eigen vectorised)
-    bit_exact_scalar_host: bool  #: target == the host build with EIGEN_DONT_VECTORIZE
+    bit_exact: bool  #: target == the host module (flight._core), every double
     libm_differs: dict[str, float]  #: function -> share of probe results not bit-identical
     identical_fraction: float  #: share of the compared doubles that are bit-identical
     max_rel_diff: float
@@ -135,16 +134,16 @@ inline constexpr int kProbeArgs = {len(PROBE_ARGS)};
     path.write_text(text)
 
 
-def build(g: EkfGolden, build_dir: Path) -> tuple[Path, Path]:
-    """The target image and the host's scalar reference build of the same runner."""
+def build(g: EkfGolden, build_dir: Path) -> Path:
+    """The target image."""
     build_dir.mkdir(parents=True, exist_ok=True)
     write_header(g, build_dir / "pil_core_golden.h")
-    proc = subprocess.run(["make", "-s", "-C", str(pil.TARGET_DIR), "core", "host-core",
+    proc = subprocess.run(["make", "-s", "-C", str(pil.TARGET_DIR), "core",
                            f"BUILD={build_dir.resolve()}", f"GOLDEN_DIR={build_dir.resolve()}",
                            "-j2"], capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         raise RuntimeError(f"cross build failed:\n{proc.stdout}\n{proc.stderr}")
-    return build_dir / "pil_core.elf", build_dir / "pil_core_host"
+    return build_dir / "pil_core.elf"
 
 
 def _values(out: str, tag: str, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
@@ -176,11 +175,6 @@ def compare(g: EkfGolden, out: str) -> tuple[bool, float, float, list[str]]:
     return bool(same.all()), float(same.mean()), float(rel.max()), bad
 
 
-def _state_bits(out: str) -> list[str]:
-    """Every printed state / covariance line, in order (the comparison of two runs)."""
-    return [ln.strip() for ln in out.splitlines() if ln.startswith(("PIL ekf_x ", "PIL ekf_p "))]
-
-
 def libm_probe(out: str) -> dict[str, float]:
     """Share of the target's (newlib) sin, cos, exp results that differ from glibc's."""
     host = {"sin": [math.sin(a) for a in PROBE_ARGS], "cos": [math.cos(a) for a in PROBE_ARGS],
@@ -198,19 +192,15 @@ def libm_probe(out: str) -> dict[str, float]:
 def run_core_pil(build_dir: Path, timeout_s: float = 120.0) -> CoreResult:
     pil.check_toolchain()
     g = golden_ekf()
-    elf, host_exe = build(g, build_dir)
+    elf = build(g, build_dir)
     out = pil.run_qemu(elf, timeout_s)
-    host_out = subprocess.run([str(host_exe)], capture_output=True, text=True, check=True,
-                              timeout=timeout_s).stdout
     flash, ram, _ = pil.footprint(elf)
     exact, frac, rel, bad = compare(g, out)
-    # The scalar host build: the same IEEE operations in the same order as the target.
-    scalar_exact = _state_bits(out) == _state_bits(host_out) and bool(_state_bits(out))
     funcs = {m[2]: pil.FunctionCount(int(m[3]), int(m[4]), int(m[5]), int(m[6]))
              for ln in out.splitlines() if (m := pil._TIME.match(ln.strip()))}
     stack = next((int(ln.split("=")[1]) for ln in out.splitlines()
                   if ln.startswith("PIL stack_bytes=")), -1)
-    return CoreResult(bit_exact=exact, bit_exact_scalar_host=scalar_exact,
+    return CoreResult(bit_exact=exact,
                       libm_differs=libm_probe(out), identical_fraction=frac,
                       max_rel_diff=rel, rel_tolerance=EKF_REL_TOLERANCE,
                       within_tolerance=not bad and rel <= EKF_REL_TOLERANCE, mismatches=bad,

@@ -171,23 +171,36 @@ def test_paper_lstm_step_meets_the_stm32f7_budget(all_cases):
 
 
 @pytest.fixture(scope="module")
-def core(toolchain, tmp_path_factory):
+def core_dir(toolchain, tmp_path_factory):
+    # One build directory for the EKF image and the planner + tick image: they share the
+    # objects of the EKF's sources, so the second build compiles only the rest.
+    return tmp_path_factory.mktemp("pil_core")
+
+
+@pytest.fixture(scope="module")
+def core(core_dir):
     from ground import pil_core
 
-    return pil_core.run_core_pil(tmp_path_factory.mktemp("pil_core"), timeout_s=120.0)
+    return pil_core.run_core_pil(core_dir, timeout_s=120.0)
+
+
+@pytest.fixture(scope="module")
+def fsw(core_dir, core):
+    from ground import pil_fsw
+
+    return pil_fsw.run_fsw_pil(core_dir, timeout_s=120.0)
 
 
 @pytest.mark.slow  # two Eigen-heavy builds of the EKF (target and host), ~45 s of CPU
 def test_float_core_ekf_on_the_target(core):
     from ground import pil_core
 
-    # Bit for bit against the host build of the same runner with Eigen's SIMD off: the same
-    # IEEE operations in the same order give the same bits on both machines...
-    assert core.bit_exact_scalar_host
-    # ...while the shipped host module (SSE2-vectorised Eigen) parts at round-off level.
+    # Bit for bit against the shipped host module: both builds have Eigen's SIMD off
+    # (EIGEN_DONT_VECTORIZE) and FP contraction off, so the same IEEE operations run in the
+    # same order on both machines (docs/pil.md "Bit-exactness across builds").
     assert not core.mismatches
-    assert core.max_rel_diff <= pil_core.EKF_REL_TOLERANCE and core.within_tolerance
-    assert 0.0 < core.identical_fraction <= 1.0
+    assert core.bit_exact and core.identical_fraction == 1.0 and core.max_rel_diff == 0.0
+    assert core.within_tolerance and pil_core.EKF_REL_TOLERANCE > 0.0
     f = core.functions["ekf_cycle"]
     assert f.reps == pil_core.EKF_CYCLES and f.instructions > 0
     assert f.instructions == pytest.approx(core.functions["ekf_predict"].instructions
@@ -198,3 +211,65 @@ def test_float_core_ekf_on_the_target(core):
     measured = {k: v.instructions for k, v in core.functions.items()}
     assert pil.regressions({"ekf_scenario": measured}, {"ekf_scenario": recorded}) == []
     assert 0 < core.stack_bytes < 32768 and core.ram_bytes < 512 * 1024
+
+
+def _recorded(case: str) -> dict[str, int]:
+    import json
+
+    return json.loads(pil.COUNTS_FIXTURE.read_text())["pil"][case]
+
+
+@pytest.mark.slow  # the planner and tick sources for the target (~1 min of CPU) + 1,500 ticks
+def test_planner_and_tick_on_the_target(fsw):
+    from ground import pil_fsw
+
+    # The target flew the host's schedule: the same plan integers, the same commands at the
+    # same nanoseconds, the same counters (9 LSTM decisions, 9 arcs, 2 refused gaps)...
+    assert fsw.same_decisions
+    assert fsw.sizes["flight_software"] > 0 and fsw.functions["plan_solve"].reps == 2
+    # ...with every tick's EKF state, the final covariance and every command (the LSTM's
+    # corrections included) equal to the host module's, bit for bit...
+    assert fsw.ticks_state.bit_exact and fsw.covariance.bit_exact and fsw.commands.bit_exact
+    assert fsw.commands.n == 9 * len(pil_fsw.CMD_FIELDS)
+    # ...while the plan parts in the last bits where newlib's sin, cos, atan2, hypot ... differ
+    # from glibc's: the trace finds such calls, and the plan stays within the tolerance.
+    assert fsw.plan.max_rel <= pil_fsw.FSW_REL_TOLERANCE and fsw.within_tolerance
+    plan_libm_differ = sum(v["differ"] for v in fsw.libm["plan"].values())
+    assert fsw.plan.bit_exact or plan_libm_differ > 0
+    print(f"\nPIL fsw: {fsw.float_bit_exact()}")
+    counts = {k: v.instructions for k, v in fsw.function_counts().items()}
+    recorded = _recorded(pil.FSW_CASE)
+    assert pil.regressions({pil.FSW_CASE: counts}, {pil.FSW_CASE: recorded}) == []
+    summary = fsw.tick_summary()
+    # Per-tick counts are each one SysTick reading: the classes are what the issue asks for.
+    assert summary["lstm_decision"]["ticks"] >= 6 and summary["fix"]["ticks"] > 1000
+    assert summary["lstm_decision"]["instructions"] > summary["fix"]["instructions"]
+    # The maximal gap: 63 or 64 chunks of 256 RK4 steps in one tick, far over any budget.
+    assert summary["max_gap"]["gap_s_max"] >= (pil_fsw.MAX_PREDICT_CHUNKS - 1) * fsw.chunk_s
+    assert summary["max_gap"]["instructions"] > 100 * summary["fix"]["instructions"]
+    assert summary["refused_gap"]["ticks"] >= 1
+
+
+def test_fsw_comparison_detects_a_changed_state_bit(fsw):
+    # The check itself can fail: flip the last bit of one state value the target and the host
+    # agree on, and exactly that value is counted as different.
+    from ground import pil_fsw
+
+    g = pil_fsw.golden_fsw()
+    out = fsw.raw_output
+    base = pil_fsw.compare(g, out)["ticks_state"]
+    assert base.identical == fsw.ticks_state.identical > 0
+    lines = out.splitlines()
+    for i, ln in enumerate(lines):
+        if ln.startswith("PIL x "):
+            words = ln.split()
+            k = int(words[2])
+            j = next((j for j in range(9) if int(words[3 + j], 16)
+                      == int(np.float64(g.x[k, j]).view(np.uint64))), None)
+            if j is not None:
+                at = i
+                break
+    words[3 + j] = f"{int(words[3 + j], 16) ^ 1:016x}"
+    bad = pil_fsw.compare(g, "\n".join([*lines[:at], " ".join(words), *lines[at + 1:]]))
+    assert bad["ticks_state"].identical == base.identical - 1
+    assert not bad["ticks_state"].bit_exact

@@ -13,16 +13,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "pil",
         help="cross-build the flight core for Cortex-M7, run it on qemu, count instructions",
-        description="Cross-compiles the fixed-point inference core with arm-none-eabi-gcc, runs "
-        "it on qemu-system-arm -M mps2-an500 with -icount shift=0, checks its outputs "
-        "bit for bit against the host and reports instructions per function, estimated time "
-        "on a CPU profile, and the flash/RAM footprint. Needs a source checkout.",
+        description="Cross-compiles the fixed-point inference core, the EKF, the planner and the "
+        "full flight-software tick (LSTM corrector) with arm-none-eabi-gcc, runs them on "
+        "qemu-system-arm -M mps2-an500 with -icount shift=0, checks their outputs bit for bit "
+        "against the host module and reports instructions per function (and per tick class), "
+        "estimated time on a CPU profile, and the flash/RAM footprint. Needs a source checkout.",
     )
     p.add_argument("--profile", choices=cpu_profiles.names(),
                    default=cpu_profiles.DEFAULT_PROFILE,
                    help="CPU budget profile from ground/data/cpu_profiles.toml (default stm32f7)")
     p.add_argument("--small-only", action="store_true",
-                   help="only the small (2 x 32) network cases, no EKF image")
+                   help="only the small (2 x 32) network cases, no EKF or planner + tick image")
     p.add_argument("--build-dir", type=Path, default=pil.ROOT / "build" / "pil",
                    help="where the generated vectors and the image go")
     p.add_argument("--timeout", type=float, default=300.0, help="qemu timeout [s]")

@@ -13,10 +13,13 @@ EIGEN_INC ?= /usr/include/eigen3
 
 ARCH := -mcpu=cortex-m7 -mthumb -mfpu=fpv5-d16 -mfloat-abi=hard
 OPT := -O2 -ffp-contract=off -ffunction-sections -fdata-sections
+DEPS := -MMD -MP  # header dependencies (.d next to each object), so header edits rebuild
 WARN := -Wall -Wextra
+# EIGEN_DONT_VECTORIZE as on the host (CMakeLists.txt, PUBLIC on cubecorr_core): the M7 has no
+# SIMD Eigen would use, and the same definition everywhere keeps one layout of the Eigen types.
 CXXFLAGS := $(ARCH) $(OPT) $(WARN) -std=c++17 -fno-exceptions -fno-rtti \
-  -fno-threadsafe-statics -DEIGEN_NO_MALLOC -I$(ROOT)/include -isystem $(EIGEN_INC) -I. \
-  -I$(GOLDEN_DIR)
+  -fno-threadsafe-statics -DEIGEN_NO_MALLOC -DEIGEN_DONT_VECTORIZE -I$(ROOT)/include \
+  -isystem $(EIGEN_INC) -I. -I$(GOLDEN_DIR) $(DEPS)
 CFLAGS := $(ARCH) $(OPT) $(WARN) -std=c11
 LDFLAGS := $(ARCH) --specs=nano.specs --specs=rdimon.specs -nostartfiles -T pil.ld \
   -Wl,--gc-sections
@@ -28,30 +31,40 @@ CORE_SRC := ekf elements mean_osc kepler atmosphere_exponential status
 CORE_OBJS := $(addprefix $(BUILD)/,$(addsuffix .o,$(CORE_SRC))) $(BUILD)/pil_core.o \
   $(BUILD)/startup.o
 
-# Host build of the float-core runner, with Eigen's SIMD off: x86 Eigen vectorises reductions
-# (SSE2, other summation order), which the scalar Cortex-M7 build does not (docs/pil.md).
-HOST_CXX ?= g++
-HOST_CXXFLAGS := -O2 -std=c++17 -ffp-contract=off -fno-exceptions -DEIGEN_DONT_VECTORIZE \
-  -DEIGEN_NO_MALLOC -I$(ROOT)/include -isystem $(EIGEN_INC) -I. -I$(GOLDEN_DIR)
+# The planner and the full tick with the LSTM corrector: every flight source (--gc-sections
+# drops what the tick does not reach, e.g. the HIL node's packet code).
+FSW_SRC := $(notdir $(basename $(wildcard $(ROOT)/src/*.cpp)))
+FSW_OBJS := $(addprefix $(BUILD)/,$(addsuffix .o,$(FSW_SRC))) $(BUILD)/pil_fsw.o \
+  $(BUILD)/startup.o
 
-.PHONY: all core host-core clean
+# The same objects linked once more with every non-exact libm call traced (libm_trace.c).
+LIBM_WRAPPED := sin cos atan asin acos exp log atan2 hypot pow
+TRACE_LDFLAGS := $(foreach f,$(LIBM_WRAPPED),-Wl,--wrap=$(f))
+
+.PHONY: all core fsw clean
 all: $(BUILD)/pil.elf
 core: $(BUILD)/pil_core.elf
-host-core: $(BUILD)/pil_core_host
+fsw: $(BUILD)/pil_fsw.elf $(BUILD)/pil_fsw_trace.elf
 
 $(BUILD):
 	mkdir -p $@
 
-$(BUILD)/%.o: $(ROOT)/src/%.cpp | $(BUILD)
+$(BUILD)/%.o: $(ROOT)/src/%.cpp Makefile | $(BUILD)
 	$(CXX) $(CXXFLAGS) -c $< -o $@
 
-$(BUILD)/pil_main.o: pil_main.cpp pil_case.hpp pil_timing.hpp $(GOLDEN_DIR)/pil_golden.h | $(BUILD)
+$(BUILD)/pil_main.o: pil_main.cpp Makefile pil_case.hpp pil_timing.hpp $(GOLDEN_DIR)/pil_golden.h | $(BUILD)
 	$(CXX) $(CXXFLAGS) -c $< -o $@
 
-$(BUILD)/pil_core.o: pil_core.cpp pil_timing.hpp $(GOLDEN_DIR)/pil_core_golden.h | $(BUILD)
+$(BUILD)/pil_core.o: pil_core.cpp Makefile pil_timing.hpp $(GOLDEN_DIR)/pil_core_golden.h | $(BUILD)
+	$(CXX) $(CXXFLAGS) -c $< -o $@
+
+$(BUILD)/pil_fsw.o: pil_fsw.cpp Makefile pil_timing.hpp $(GOLDEN_DIR)/pil_fsw_golden.h | $(BUILD)
 	$(CXX) $(CXXFLAGS) -c $< -o $@
 
 $(BUILD)/startup.o: startup.c | $(BUILD)
+	$(CC) $(CFLAGS) -c $< -o $@
+
+$(BUILD)/libm_trace.o: libm_trace.c Makefile | $(BUILD)
 	$(CC) $(CFLAGS) -c $< -o $@
 
 $(BUILD)/pil.elf: $(OBJS) pil.ld
@@ -62,10 +75,14 @@ $(BUILD)/pil_core.elf: $(CORE_OBJS) pil.ld
 	$(CXX) $(LDFLAGS) -Wl,-Map=$(BUILD)/pil_core.map $(CORE_OBJS) -o $@ -lm
 	$(SIZE) -A $@ > $(BUILD)/pil_core.size
 
-CORE_SRC_FILES := $(addprefix $(ROOT)/src/,$(addsuffix .cpp,$(CORE_SRC)))
-$(BUILD)/pil_core_host: pil_core.cpp pil_timing.hpp $(GOLDEN_DIR)/pil_core_golden.h \
-  $(CORE_SRC_FILES) | $(BUILD)
-	$(HOST_CXX) $(HOST_CXXFLAGS) pil_core.cpp $(CORE_SRC_FILES) -o $@
+$(BUILD)/pil_fsw.elf: $(FSW_OBJS) pil.ld
+	$(CXX) $(LDFLAGS) -Wl,-Map=$(BUILD)/pil_fsw.map $(FSW_OBJS) -o $@ -lm
+	$(SIZE) -A $@ > $(BUILD)/pil_fsw.size
+
+$(BUILD)/pil_fsw_trace.elf: $(FSW_OBJS) $(BUILD)/libm_trace.o pil.ld
+	$(CXX) $(LDFLAGS) $(TRACE_LDFLAGS) $(FSW_OBJS) $(BUILD)/libm_trace.o -o $@ -lm
 
 clean:
 	rm -rf $(BUILD)
+
+-include $(wildcard $(BUILD)/*.d)

@@ -3,8 +3,8 @@
 // EKF scenario made on the host (configuration, x0, P0, and per cycle the time, the commanded
 // thrust and the GNSS fix). The runner does the same predict + update_gnss cycles as the host
 // and prints every state and the final covariance as IEEE bit patterns, and the SysTick count
-// of each cycle (instructions = ticks x 40, pil_timing.hpp). The same file also builds for the
-// host (Makefile target host-core) as the scalar reference the target must equal bit for bit.
+// of each cycle (instructions = ticks x 40, pil_timing.hpp). ground/pil_core.py compares them
+// with the host module's run of the same cycles, bit for bit.
 #include <cmath>
 #include <cstdint>
 #include <cstdio>

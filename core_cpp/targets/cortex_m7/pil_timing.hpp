@@ -4,8 +4,8 @@
 // once per 40 instructions (../../../../shared/DESIGN.md). Every timed region is far below
 // 2^24 ticks, so one wrap is resolved by the modulo.
 //
-// A runner compiled for the host (the float core's reference build, ground/pil_core.py) gets
-// stubs: the same outputs, times and stack read 0.
+// Compiled for the host (a runner's outputs checked off the target), the timing and stack
+// functions are stubs that read 0.
 #pragma once
 
 #include <cstdint>
