@@ -85,6 +85,11 @@ class PilFacts:
     flash_bytes: int
     ram_bytes: int
     stack_bytes: int
+    #: The other tick classes against the tick budget (fsw_tick_after_arc, ..._max_gap):
+    #: function -> (instructions, verdict); the worst ticks are reported, never left out.
+    worst_ticks: dict[str, tuple[int, str]] = field(default_factory=dict)
+    #: The flight configuration's image (planner + tick + LSTM): (RAM bytes, verdict).
+    fsw_image: tuple[int, str] | None = None
 
 
 def pil_facts(build_dir: Path, timeout_s: float = 180.0) -> tuple[PilFacts | None, str]:
@@ -95,12 +100,18 @@ def pil_facts(build_dir: Path, timeout_s: float = 180.0) -> tuple[PilFacts | Non
         return None, f"not a source checkout ({pil.TARGET_DIR} missing)"
     try:
         specs = [c for c in (pil.PAPER, getattr(pil, "PAPER_GRU", None)) if c is not None]
-        res = pil.to_json(pil.run_pil(specs, build_dir, "stm32f7", timeout_s))
+        # with_core: the EKF image and the planner + tick image, for the ekf_cycle, plan_solve
+        # and fsw_tick rows (the build directory keeps their objects between runs).
+        res = pil.to_json(pil.run_pil(specs, build_dir, "stm32f7", timeout_s, with_core=True))
     except pil.ToolchainMissingError as err:
         return None, str(err)
+    worst = {k: (int(v["instructions"]), res["verdicts"][k]) for k, v in res["functions"].items()
+             if k.startswith("fsw_tick_") and k in res["verdicts"]}
+    im = (res.get("images") or {}).get("fsw")
     return PilFacts({k: int(v["instructions"]) for k, v in res["functions"].items()},
                     bool(res["bit_exact"]), int(res["flash_bytes"]), int(res["ram_bytes"]),
-                    int(res["stack_bytes"])), ""
+                    int(res["stack_bytes"]), worst,
+                    None if im is None else (int(im["ram_bytes"]), im["verdict"])), ""
 
 
 @dataclass

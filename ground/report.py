@@ -148,6 +148,14 @@ def timing_section(t: TimingStep, base: Path) -> str:
                      f"bit-exact with the host: **{'yes' if t.pil.bit_exact else 'NO'}**; flash "
                      f"{t.pil.flash_bytes:,d} B, RAM {t.pil.ram_bytes:,d} B, stack high-water "
                      f"{t.pil.stack_bytes:,d} B.")
+        if t.pil.worst_ticks:
+            parts.append("Other ticks against the same tick budget (docs/pil.md): " + "; ".join(
+                f"`{k}` {n:,d} instructions ({b.time_us(n):,.0f} us): **{v}**"
+                for k, (n, v) in t.pil.worst_ticks.items()) + ".")
+        if t.pil.fsw_image is not None:
+            parts.append(f"Flight image (planner, EKF, tick, 3 x 128 LSTM): RAM "
+                         f"{t.pil.fsw_image[0]:,d} B against {b.profile}: "
+                         f"**{t.pil.fsw_image[1]}**.")
     else:
         parts.append(f"PIL not run: {t.pil_note}.")
     if t.peers:
