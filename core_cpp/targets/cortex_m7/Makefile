@@ -31,9 +31,11 @@ CORE_SRC := ekf elements mean_osc kepler atmosphere_exponential status
 CORE_OBJS := $(addprefix $(BUILD)/,$(addsuffix .o,$(CORE_SRC))) $(BUILD)/pil_core.o \
   $(BUILD)/startup.o
 
-# The planner and the full tick with the LSTM corrector: every flight source (--gc-sections
-# drops what the tick does not reach, e.g. the HIL node's packet code).
-FSW_SRC := $(notdir $(basename $(wildcard $(ROOT)/src/*.cpp)))
+# The planner and the full tick with the LSTM corrector: every flight source but the HIL node's
+# packet code and the float network engine, which the tick never calls (left out to save their
+# compile time; --gc-sections would drop them anyway).
+FSW_UNUSED := fsw_node space_packet crc16 sequence_check mode_manager rnn_float
+FSW_SRC := $(filter-out $(FSW_UNUSED),$(notdir $(basename $(wildcard $(ROOT)/src/*.cpp))))
 FSW_OBJS := $(addprefix $(BUILD)/,$(addsuffix .o,$(FSW_SRC))) $(BUILD)/pil_fsw.o \
   $(BUILD)/startup.o
 
