@@ -113,6 +113,7 @@ if(CUBECORR_BUILD_FUZZ)
   list(TRANSFORM _fuzz_eigen_inc PREPEND -I)
   set(_fuzz_flags -std=c++17 -O2 -g -fno-omit-frame-pointer -ffp-contract=off -fno-exceptions
       -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+      -DEIGEN_DONT_VECTORIZE -DEIGEN_NO_MALLOC  # the flight core's definitions (above)
       -I${CMAKE_CURRENT_SOURCE_DIR}/core_cpp/include ${_fuzz_eigen_inc})
   # Comparison tracing (-fsanitize-coverage=trace-cmp, part of -fsanitize=fuzzer) lets the
   # fuzzer solve the packet code's magic values: APIDs, lengths, sequence counts, CRCs, mode
