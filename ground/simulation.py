@@ -53,6 +53,8 @@ LATER_CONTROLLERS: tuple[str, ...] = ()
 
 _NS = 1_000_000_000
 _NEVER = 2**63 - 1
+_TRIM_MANEUVER = 4  #: ThrustCommand.maneuver of a terminal-trim arc (fsw_tick.hpp)
+_COAST_MANEUVER = 5  #: ThrustCommand.maneuver of a coast (phase-keeping) burn (fsw_tick.hpp)
 
 
 @dataclass(frozen=True)
@@ -86,6 +88,11 @@ class SimulationSettings:
     #: FswConfig::second_order_reference). With the trim reserve it halves the trims at
     #: alpha = 0 and saves ~2 m/s at alpha = 10 deg (docs/closed-loop.md "Terminal trim").
     second_order_reference: bool = True
+    #: feedback: re-target the plan-end cross-track error with the closing manoeuvres' arcs
+    #: and keep the phase with tangential coast burns (corrector.hpp FeedbackConfig
+    #: retarget_raan, coast_phase_keeping; docs/closed-loop.md "dv budget").
+    retarget_raan: bool = True
+    coast_phase_keeping: bool = True
     #: The run ends with status "reentry" when the truth's altitude above the equatorial
     #: radius falls below this [m] (100 km: the Karman line, where a CubeSat re-enters).
     altitude_floor_m: float = 100e3
@@ -138,6 +145,8 @@ class SimulationResult:
     propellant_exhausted: bool = False  #: a burn was cut short: the tank ran dry
     #: oracle: one OracleDecision per arc decision (features and label; not in as_dict)
     decisions: list = field(default_factory=list)
+    #: where the commanded dv went (:class:`DvBreakdown`; docs/closed-loop.md "dv budget")
+    dv_breakdown: dict[str, float] = field(default_factory=dict)
 
     def as_dict(self) -> dict:
         return {
@@ -164,7 +173,70 @@ class SimulationResult:
             "status": self.status,
             "end_t_s": self.end_t_s,
             "propellant_exhausted": self.propellant_exhausted,
+            "dv_breakdown": self.dv_breakdown,
         }
+
+
+@dataclass
+class DvBreakdown:
+    """Where the commanded dv of one run went [m/s] (docs/closed-loop.md "dv budget").
+
+    ``planned + replan_delta - unflown = arcs_nominal``: each re-plan swaps what was left of the
+    old plan for the new plan's total; ``arcs_nominal + corrections_net = arcs_commanded``; and
+    ``arcs_commanded + coast_burns + trims = dv_commanded_mps`` of the result.
+    """
+
+    planned: float = 0.0  #: the first plan's total
+    replan_delta: float = 0.0  #: sum over re-plans of (new plan total - old plan's remainder)
+    replans: int = 0
+    arcs_nominal: float = 0.0  #: sum |plan dv| of the planned arcs flown (plan at that time)
+    arcs_commanded: float = 0.0  #: sum |plan dv + correction| of the planned arcs flown
+    corrections_net: float = 0.0  #: arcs_commanded - arcs_nominal
+    corrections_abs: float = 0.0  #: sum |correction| over the planned arcs
+    trims: float = 0.0  #: sum |trim dv| commanded in the reserve
+    n_trims: int = 0
+    coast_burns: float = 0.0  #: sum |dv| of the coast (phase-keeping) burns
+    n_coast_burns: int = 0
+    unflown: float = 0.0  #: planned arcs of the last plan left unflown at the window end
+    _remaining: float = 0.0  #: the current plan's dv not yet flown (bookkeeping)
+    #: False when the flight software does not show its current plan (the HIL proxy): then
+    #: replan_delta and unflown cannot be known and are left out of as_dict
+    _plan_visible: bool = True
+
+    def remaining_of(self, fsw: Any) -> float:
+        self._plan_visible = hasattr(fsw, "plan") and hasattr(fsw, "next_arc")
+        if not self._plan_visible:
+            return 0.0
+        return float(sum(np.linalg.norm(np.asarray(a.dv_rtn_mps))
+                         for a in fsw.plan.arcs[int(fsw.next_arc):]))
+
+    def after_tick(self, fsw: Any, cmd: Any) -> None:
+        """Account one event tick (its command, and a re-plan it made)."""
+        replans = int(fsw.counters.replans)
+        if replans != self.replans:
+            if self._plan_visible:
+                self.replan_delta += float(fsw.plan.total_dv_mps) - self._remaining
+            self.replans = replans
+        if cmd.fire:
+            dv = np.asarray(cmd.dv_rtn_mps)
+            corr = np.asarray(cmd.dv_correction_rtn_mps)
+            if int(cmd.maneuver) == _TRIM_MANEUVER:
+                self.trims += float(np.linalg.norm(dv))
+                self.n_trims += 1
+            elif int(cmd.maneuver) == _COAST_MANEUVER:
+                self.coast_burns += float(np.linalg.norm(dv))
+                self.n_coast_burns += 1
+            else:
+                self.arcs_nominal += float(np.linalg.norm(dv - corr))
+                self.arcs_commanded += float(np.linalg.norm(dv))
+                self.corrections_abs += float(np.linalg.norm(corr))
+        self._remaining = self.remaining_of(fsw)
+
+    def as_dict(self) -> dict[str, float]:
+        self.corrections_net = self.arcs_commanded - self.arcs_nominal
+        hidden = () if self._plan_visible else ("replan_delta", "unflown")
+        return {k: v for k, v in self.__dict__.items()
+                if not k.startswith("_") and k not in hidden}
 
 
 def with_alpha(scenario: Scenario, alpha_deg: float | None) -> Scenario:
@@ -196,6 +268,8 @@ def make_corrector(name: str, settings: SimulationSettings, truth: TruthModel | 
         cfg.replan_threshold_m = settings.replan_threshold_m
         cfg.trim_horizon_s = settings.trim_horizon_s
         cfg.trim_weight_time_s = settings.trim_weight_time_s
+        cfg.retarget_raan = settings.retarget_raan
+        cfg.coast_phase_keeping = settings.coast_phase_keeping
         return _core.FeedbackCorrector(cfg)
     if name in LATER_CONTROLLERS:
         raise InputError(f"controller {name!r} is not built yet (this increment flies "
@@ -323,6 +397,8 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
     fsw.start(_core.PlanRequest(sc.initial.elements, sc.target.elements, window_s), x0, p0, 0)
     dv_planned = float(fsw.initial_plan.total_dv_mps)
     mass0 = truth.mass_kg
+    budget = DvBreakdown(planned=dv_planned)
+    budget._remaining = budget.remaining_of(fsw)
 
     # Fix times (the receiver's grid after t = 0) and all their noise, drawn once.
     n_fix = math.floor(window_s / gn.interval_s + 1e-9)
@@ -407,6 +483,7 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
             cmd = fsw.tick(ev)
         if corrector.python_error:
             raise RuntimeError(f"corrector {controller!r} failed: {corrector.python_error}")
+        budget.after_tick(fsw, cmd)
         if cmd.fire:
             arcs += 1
             if cmd.impulsive:
@@ -441,6 +518,7 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
     dv_used = float(sum(isp_g0 * math.log(b.mass_start_kg / b.mass_end_kg)
                         for b in truth.burns if b.mass_end_kg > 0.0))
     counters = fsw.counters
+    budget.unflown = budget.remaining_of(fsw)
     if on_progress is not None:
         on_progress(1.0)
     return SimulationResult(
@@ -468,4 +546,5 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
         end_t_s=end_t,
         propellant_exhausted=truth.propellant_exhausted,
         decisions=list(getattr(corrector, "decisions", [])),
+        dv_breakdown=budget.as_dict(),
     )

@@ -150,6 +150,11 @@ def test_differential_end_error_proxy_with_perfect_knowledge():
         old.append(_core.predicted_end_error_m(est, pl, t_rem))
         new.append(_core.predicted_end_error_differential_m(est, pl, plan.core, t, target,
                                                             t_rem))
+        # Compared at the plan's end whatever the window left after it (a trim reserve):
+        # carrying the target a day further read ~14.6 orbits of phase as error (wrapped:
+        # up to 20 000 km) and spent every re-plan on it.
+        assert _core.predicted_end_error_differential_m(est, pl, plan.core, t, target,
+                                                        t_rem + DAY) == new[-1]
     print(f"Kozai proxy max {max(old):.0f} m; differential proxy {min(new):.0f}..{max(new):.0f} m")
     assert max(old) > 5000.0        # measured 27 km
     assert max(new) < 600.0         # measured 0.40 km; the truth miss is 341 m

@@ -38,7 +38,12 @@ void bind_fsw(py::module_& m) {
       .def_readwrite("trim_damping", &FeedbackConfig::trim_damping)
       .def_readwrite("trim_max_dv_mps", &FeedbackConfig::trim_max_dv_mps)
       .def_readwrite("trim_horizon_s", &FeedbackConfig::trim_horizon_s)
-      .def_readwrite("trim_weight_time_s", &FeedbackConfig::trim_weight_time_s);
+      .def_readwrite("trim_weight_time_s", &FeedbackConfig::trim_weight_time_s)
+      .def_readwrite("retarget_raan", &FeedbackConfig::retarget_raan)
+      .def_readwrite("retarget_e", &FeedbackConfig::retarget_e)
+      .def_readwrite("coast_phase_keeping", &FeedbackConfig::coast_phase_keeping)
+      .def_readwrite("coast_keep_min_time_s", &FeedbackConfig::coast_keep_min_time_s)
+      .def_readwrite("coast_keep_min_dv_mps", &FeedbackConfig::coast_keep_min_dv_mps);
 
   py::class_<Corrector, PyCorrector>(m, "Corrector",
                                      "Low-level corrector interface (decide at each epoch); "

@@ -26,6 +26,7 @@ void bind_learning(py::module_& m) {
       .def_readwrite("dv_correction_rtn_mps", &Adjustment::dv_correction_rtn_mps)
       .def_readwrite("timing_shift_s", &Adjustment::timing_shift_s)
       .def_readwrite("request_replan", &Adjustment::request_replan)
+      .def_readwrite("coast_burn", &Adjustment::coast_burn)
       .def_readwrite("predicted_miss_m", &Adjustment::predicted_miss_m);
 
   py::class_<DecisionInput>(m, "DecisionInput",

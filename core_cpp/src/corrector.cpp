@@ -1,6 +1,7 @@
 // Correctors of the flight-software tick (corrector.hpp; method in docs/closed-loop.md).
 #include "cubecorr/corrector.hpp"
 
+#include <Eigen/Cholesky>
 #include <cmath>
 
 #include "cubecorr/j2_secular.hpp"
@@ -58,6 +59,55 @@ Status extra_rates(const MeanElements& m, double* du_dot, double* draan_dot) {
   return Status::kOk;
 }
 
+// The e-vector rows of the re-targeting (FeedbackConfig::retarget_e): rows 3, 4 of g [m per
+// m/s] and err [m]. The relative e-vector of the estimate against the target slot (whose mean
+// e-vector librates about the frozen point it shares with the spacecraft, so the difference
+// turns at argp_dot; fsw_tick.hpp target_second_order_at) is carried to the plan's end T, with
+// the e-vector jumps of the remaining planned arcs added (impulses at the arc centres, D'Amico
+// 2010 eq. 2.38: a de = (a/v) [sin u dv_R + 2 cos u dv_T, -cos u dv_R + 2 sin u dv_T]), each
+// turned from its arc's centre to T; the next arc's gain is the same matrix turned likewise.
+Status end_e_rows(const DecisionInput& in, const BurnArc& next, Eigen::Matrix<double, 5, 3>* g,
+                  Eigen::Matrix<double, 5, 1>* err) {
+  const Plan& plan = *in.plan;
+  J2Rates r{};
+  const Status s = j2_secular_rates(in.target.a, std::hypot(in.target.ex, in.target.ey),
+                                    in.target.i, &r);
+  if (!ok(s)) return s;
+  const double a = in.target.a;
+  const double v = std::sqrt(kMuEarth / a);
+  const double t_end = plan.window_s;
+  auto turn = [&](const double dt, const Eigen::Vector2d& x) {
+    const double c = std::cos(r.argp_dot * dt), sn = std::sin(r.argp_dot * dt);
+    return Eigen::Vector2d(c * x(0) - sn * x(1), sn * x(0) + c * x(1));
+  };
+  auto jump = [&](const BurnArc& arc) {  // a de per dv [m per m/s], 2 x 3
+    const double c = std::cos(arc.u_anchor_rad), sn = std::sin(arc.u_anchor_rad);
+    Eigen::Matrix<double, 2, 3> b;
+    b << sn, 2.0 * c, 0.0, -c, 2.0 * sn, 0.0;
+    return Eigen::Matrix<double, 2, 3>((a / v) * b);
+  };
+  Eigen::Vector2d de = turn(t_end - in.t_plan_s,
+                            a * Eigen::Vector2d(in.estimate.ex - in.target.ex,
+                                                in.estimate.ey - in.target.ey));
+  for (int k = in.arc_index; k < plan.n_arcs; ++k) {  // bounded by kPlanMaxArcs
+    const BurnArc& arc = plan.arcs[static_cast<std::size_t>(k)];
+    de += turn(t_end - arc.t_center_s, jump(arc) * arc.dv_rtn_mps);
+  }
+  const Eigen::Matrix<double, 2, 3> bn = jump(next);
+  for (int j = 0; j < 3; ++j) {
+    const Eigen::Vector2d col = turn(t_end - next.t_center_s, bn.col(j));
+    (*g)(3, j) = col(0);
+    (*g)(4, j) = col(1);
+  }
+  (*err)(3) = de(0);
+  (*err)(4) = de(1);
+  if (!err->allFinite() || !g->allFinite()) return Status::kNonFinite;
+  return Status::kOk;
+}
+
+// First manoeuvre (0-based: M3) whose arcs re-target the plan-end RAAN error as well.
+constexpr int kRetargetRaanFirstManeuver = 2;
+
 }  // namespace
 
 Status OpenLoopCorrector::decide(const DecisionInput& /*in*/, Adjustment* out) noexcept {
@@ -67,7 +117,9 @@ Status OpenLoopCorrector::decide(const DecisionInput& /*in*/, Adjustment* out) n
 }
 
 Status FeedbackCorrector::init(const FeedbackConfig& cfg) noexcept {
-  const bool good = std::isfinite(cfg.replan_threshold_m) && cfg.replan_threshold_m > 0.0 &&
+  const bool good = std::isfinite(cfg.coast_keep_min_time_s) && cfg.coast_keep_min_time_s >= 0.0 &&
+                    std::isfinite(cfg.coast_keep_min_dv_mps) && cfg.coast_keep_min_dv_mps >= 0.0 &&
+                    std::isfinite(cfg.replan_threshold_m) && cfg.replan_threshold_m > 0.0 &&
                     std::isfinite(cfg.damping_fraction) && cfg.damping_fraction >= 0.0 &&
                     std::isfinite(cfg.cap_fraction) && cfg.cap_fraction >= 0.0 &&
                     std::isfinite(cfg.cap_abs_mps) && cfg.cap_abs_mps >= 0.0 &&
@@ -104,12 +156,18 @@ Status predicted_end_error_m(const MeanElements& estimate, const MeanElements& p
   return Status::kOk;
 }
 
-Status predicted_end_error_differential_m(const MeanElements& estimate,
-                                          const MeanElements& planned, const Plan& plan,
-                                          const double t_plan_s, const MeanElements& target,
-                                          const double time_remaining_s,
-                                          double* const miss_m) noexcept {
-  if (miss_m == nullptr) return Status::kFswBadArgument;
+namespace {
+
+// The plan-end errors of the differential proxy (header comment of
+// predicted_end_error_differential_m): true-u and RAAN [rad], and the target's i there.
+struct EndErrors {
+  double du{0.0}, draan{0.0}, i{0.0}, a{0.0};
+};
+
+Status differential_end_errors(const MeanElements& estimate, const MeanElements& planned,
+                               const Plan& plan, const double t_plan_s,
+                               const MeanElements& target, const double time_remaining_s,
+                               EndErrors* const out) noexcept {
   if (!finite_elements(estimate) || !finite_elements(planned) || !finite_elements(target) ||
       !std::isfinite(time_remaining_s) || !std::isfinite(t_plan_s)) {
     return Status::kNonFinite;
@@ -118,10 +176,14 @@ Status predicted_end_error_differential_m(const MeanElements& estimate,
   RatePartials p{};
   Status s = rate_partials(planned, &p);
   if (!ok(s)) return s;
-  const double t_rem = time_remaining_s > 0.0 ? time_remaining_s : 0.0;
-  double t_end = t_plan_s + t_rem;
+  double t_end = t_plan_s + (time_remaining_s > 0.0 ? time_remaining_s : 0.0);
   if (t_end > plan.window_s) t_end = plan.window_s;
   if (t_end < t_plan_s) t_end = t_plan_s;
+  // Everything is compared at the plan's end: with a trim reserve (fsw_tick.hpp) the plan ends
+  // trim_reserve_s before the window, and carrying the target on to the window end while the
+  // plan stops one day earlier read ~14.6 orbits of phase (wrapped: up to 20 000 km) as error
+  // and spent every re-plan on it (docs/closed-loop.md "dv budget").
+  const double t_rem = t_end - t_plan_s;
   // Second-order drift the Kozai plan model misses over the rest of its path.
   double extra_u = 0.0, extra_raan = 0.0;
   double t_prev = t_plan_s;
@@ -164,9 +226,28 @@ Status predicted_end_error_differential_m(const MeanElements& estimate,
                         wrap_pi(plan_end.u - target_end.u);
   const double draan_end = draan + (p.draan_da * da + p.draan_di * di) * t_rem + extra_raan +
                            wrap_pi(plan_end.raan - target_end.raan);
-  const double along = du_end + std::cos(target_end.i) * draan_end;
-  const double cross = std::sin(target_end.i) * draan_end;
-  *miss_m = target_end.a * std::hypot(along, cross);
+  out->du = du_end;
+  out->draan = draan_end;
+  out->i = target_end.i;
+  out->a = target_end.a;
+  return Status::kOk;
+}
+
+}  // namespace
+
+Status predicted_end_error_differential_m(const MeanElements& estimate,
+                                          const MeanElements& planned, const Plan& plan,
+                                          const double t_plan_s, const MeanElements& target,
+                                          const double time_remaining_s,
+                                          double* const miss_m) noexcept {
+  if (miss_m == nullptr) return Status::kFswBadArgument;
+  EndErrors e{};
+  const Status s = differential_end_errors(estimate, planned, plan, t_plan_s, target,
+                                           time_remaining_s, &e);
+  if (!ok(s)) return s;
+  const double along = e.du + std::cos(e.i) * e.draan;
+  const double cross = std::sin(e.i) * e.draan;
+  *miss_m = e.a * std::hypot(along, cross);
   if (!std::isfinite(*miss_m)) return Status::kNonFinite;
   return Status::kOk;
 }
@@ -181,6 +262,30 @@ Status retarget_gain(const Plan& plan, const double t_plan_s,
   // B maps an acceleration to element rates, so for an impulse dx = B dv [m per m/s].
   g->row(0) = b.row(0);            // da per dv [m per m/s]
   g->row(1) = osc.a * b.row(3);    // a di per dv [m]
+  return Status::kOk;
+}
+
+Status FeedbackCorrector::phase_keeping(const DecisionInput& in, Adjustment* out) const
+    noexcept {
+  const double t_next = in.arc_index >= 0 ? in.time_to_next_burn_s : 0.0;
+  if (!(t_next >= cfg_.coast_keep_min_time_s) || !(t_next > 0.0)) return Status::kOk;
+  EndErrors e{};
+  Status s = differential_end_errors(in.estimate, in.planned, *in.plan, in.t_plan_s, in.target,
+                                     in.time_to_window_end_s, &e);
+  if (!ok(s)) return s;
+  const double along_m = e.a * (e.du + std::cos(e.i) * e.draan);
+  RatePartials p{};
+  s = rate_partials(in.planned, &p);
+  if (!ok(s)) return s;
+  const double dlam_da = p.du_da + std::cos(in.planned.i) * p.draan_da;  // [rad/s per m]
+  const double v = std::sqrt(kMuEarth / in.planned.a);
+  const double gain = in.planned.a * dlam_da * t_next * (2.0 * in.planned.a / v);  // [m/(m/s)]
+  if (!(std::isfinite(gain) && std::abs(gain) > 0.0)) return Status::kOk;
+  const double dv_t = -along_m / gain;
+  if (!std::isfinite(dv_t)) return Status::kNonFinite;
+  if (!(std::abs(dv_t) >= cfg_.coast_keep_min_dv_mps)) return Status::kOk;
+  out->dv_correction_rtn_mps = Vec3(0.0, dv_t, 0.0);
+  out->coast_burn = true;
   return Status::kOk;
 }
 
@@ -221,6 +326,9 @@ Status FeedbackCorrector::decide(const DecisionInput& in, Adjustment* out) noexc
     out->request_replan = true;
     return Status::kOk;  // the new plan starts from the estimate; no arc correction now
   }
+  if (!in.before_arc && cfg_.coast_phase_keeping && in.have_target) {
+    return phase_keeping(in, out);
+  }
   if (!in.before_arc || in.arc_index < 0 || in.arc_index >= in.plan->n_arcs) {
     return Status::kOk;
   }
@@ -230,13 +338,45 @@ Status FeedbackCorrector::decide(const DecisionInput& in, Adjustment* out) noexc
   // a finite arc integrates the same rows over the arc, so the gain at the arc centre is exact
   // to the arc's curvature (a sinc(phi) <= 1.1 % loss for the 15 deg half-arcs).
   const BurnArc& arc = in.plan->arcs[static_cast<std::size_t>(in.arc_index)];
-  Eigen::Matrix<double, 2, 3> g{};
-  s = retarget_gain(*in.plan, arc.t_center_s, &g);
-  if (!ok(s)) return s;
-  Eigen::Matrix<double, 2, 1> err{};
+  using Mat53 = Eigen::Matrix<double, 5, 3>;
+  using Vec5 = Eigen::Matrix<double, 5, 1>;
+  using Mat5 = Eigen::Matrix<double, 5, 5>;
+  Mat53 g = Mat53::Zero();
+  {
+    Eigen::Matrix<double, 2, 3> g2{};
+    s = retarget_gain(*in.plan, arc.t_center_s, &g2);
+    if (!ok(s)) return s;
+    g.topRows<2>() = g2;
+  }
+  Vec5 err = Vec5::Zero();
   err(0) = in.estimate.a - in.planned.a;
   err(1) = in.planned.a * (in.estimate.i - in.planned.i);
-  for (int k = 0; k < 2; ++k) {
+  // With the differential reference, the arc also takes out the cross-track error predicted
+  // at the plan's end, a sin i dRAAN_end [m], through the RAAN row of its control matrix: the
+  // normal error of a tangential arc at u = +-pi/2 goes into RAAN, which the (a, i) rows
+  // leave to the terminal trim, where a cross-track km costs ~1 m/s (v * 1 km / a); folded
+  // into the next arc it costs ~|c|^2 / (2 |dv_arc|) (docs/closed-loop.md "dv budget").
+  // Only on the closing manoeuvres (M3, M4: no re-plan follows them); earlier, the re-plans
+  // take the RAAN error out, and a correction of the predicted 30-day drift fought them
+  // (measured: alpha = 0, seeds 1, 2: +1.5 m/s of corrections).
+  if (cfg_.retarget_raan && in.have_target && arc.maneuver >= kRetargetRaanFirstManeuver) {
+    EndErrors e{};
+    s = differential_end_errors(in.estimate, in.planned, *in.plan, in.t_plan_s, in.target,
+                                in.time_to_window_end_s, &e);
+    if (!ok(s)) return s;
+    QnsElements osc{};
+    Mat63 b{};
+    s = plan_control_matrix(*in.plan, arc.t_center_s, &osc, &b);
+    if (!ok(s)) return s;
+    const double scale = osc.a * std::sin(osc.i);
+    g.row(2) = scale * b.row(4);  // a sin i dRAAN per dv [m per m/s]
+    err(2) = scale * e.draan;
+  }
+  if (cfg_.retarget_e && in.have_target) {
+    s = end_e_rows(in, arc, &g, &err);
+    if (!ok(s)) return s;
+  }
+  for (int k = 0; k < 5; ++k) {
     if (std::abs(err(k)) < cfg_.deadband_m) err(k) = 0.0;
   }
   if (err.isZero(0.0)) return Status::kOk;
@@ -244,10 +384,10 @@ Status FeedbackCorrector::decide(const DecisionInput& in, Adjustment* out) noexc
   const double v_circ = std::sqrt(kMuEarth / in.planned.a);
   const double gain_ref = 2.0 * in.planned.a / v_circ;
   const double lambda = (cfg_.damping_fraction * gain_ref) * (cfg_.damping_fraction * gain_ref);
-  const Eigen::Matrix<double, 2, 2> m2 = g * g.transpose() + lambda * Eigen::Matrix2d::Identity();
-  const double det = m2.determinant();
-  if (!(std::isfinite(det) && det > 0.0)) return Status::kFswBadArgument;
-  Vec3 dv = -g.transpose() * (m2.inverse() * err);
+  const Mat5 m5 = g * g.transpose() + lambda * Mat5::Identity();
+  const Eigen::LDLT<Mat5> ldlt(m5);
+  if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return Status::kFswBadArgument;
+  Vec3 dv = -g.transpose() * ldlt.solve(err);
   const double cap = cfg_.cap_fraction * arc.dv_rtn_mps.norm() + cfg_.cap_abs_mps;
   const double size = dv.norm();
   if (!std::isfinite(size)) return Status::kNonFinite;

@@ -417,6 +417,11 @@ Status FswNode::on_load_config(const SpacePacketView& p) noexcept {
     fb.trim_damping = c.fb_trim_damping;
     fb.trim_max_dv_mps = c.fb_trim_max_dv_mps;
     fb.trim_horizon_s = c.fb_trim_horizon_s;
+    fb.retarget_raan = c.fb_retarget_raan != 0;
+    fb.retarget_e = c.fb_retarget_e != 0;
+    fb.coast_phase_keeping = c.fb_coast_phase_keeping != 0;
+    fb.coast_keep_min_time_s = c.fb_coast_keep_min_time_s;
+    fb.coast_keep_min_dv_mps = c.fb_coast_keep_min_dv_mps;
     s = feedback_.init(fb);
     if (!ok(s)) return s;
     corrector = &feedback_;

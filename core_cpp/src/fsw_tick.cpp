@@ -93,6 +93,8 @@ Status FlightSoftware::start(const PlanRequest& req, const EkfVec& x0, const Ekf
   decided_ = false;
   arc_start_ns_ = 0;
   pending_correction_ = Vec3::Zero();
+  coast_burn_pending_ = false;
+  coast_burn_dv_ = Vec3::Zero();
   next_coast_ns_ = t0_ns + seconds_to_ns(cfg_.coast_decision_interval_s);
   replans_ = 0;
   last_replan_ns_ = t0_ns;
@@ -431,7 +433,14 @@ void FlightSoftware::decide(const std::int64_t t_ns, const bool before_arc) noex
     }
     ++counters_.replan_failures;
   }
-  if (!before_arc) return;
+  if (!before_arc) {
+    // A coast burn (Adjustment::coast_burn) is fired by the tick right after this decision.
+    if (have_input && adj.coast_burn && adj.dv_correction_rtn_mps.allFinite()) {
+      coast_burn_pending_ = true;
+      coast_burn_dv_ = adj.dv_correction_rtn_mps;
+    }
+    return;
+  }
   pending_correction_ = adj.dv_correction_rtn_mps;
   double shift = adj.timing_shift_s;
   if (shift < -cfg_.decision_lead_s) shift = -cfg_.decision_lead_s;
@@ -579,12 +588,17 @@ Status FlightSoftware::tick(const std::int64_t t_ns, const GnssMeasurement* cons
                              last_maneuver_);
     if (!inside && t_ns < window_end_ns_) decide(t_ns, false);
     next_coast_ns_ = t_ns + seconds_to_ns(cfg_.coast_decision_interval_s);
+    if (coast_burn_pending_) {
+      coast_burn_pending_ = false;
+      s = fire(t_ns, coast_burn_dv_, coast_burn_dv_, -1, kFswCoastManeuver, cmd);
+      if (!ok(s)) return s;
+    }
   }
   if (next_arc_ < plan_.n_arcs && !decided_ &&
       t_ns >= plan_to_ns(arc_start_s_plan(next_arc_)) - seconds_to_ns(cfg_.decision_lead_s)) {
     decide(t_ns, true);
   }
-  if (next_arc_ < plan_.n_arcs && decided_ && t_ns >= arc_start_ns_ && !arc_on_) {
+  if (next_arc_ < plan_.n_arcs && decided_ && t_ns >= arc_start_ns_ && !arc_on_ && !cmd->fire) {
     s = issue(t_ns, cmd);
     if (!ok(s)) return s;
   }

@@ -123,6 +123,11 @@ LoadConfigPayload default_config() {
   p.fb_trim_damping = fb.trim_damping;
   p.fb_trim_max_dv_mps = fb.trim_max_dv_mps;
   p.fb_trim_horizon_s = fb.trim_horizon_s;
+  p.fb_retarget_raan = fb.retarget_raan ? 1 : 0;
+  p.fb_retarget_e = fb.retarget_e ? 1 : 0;
+  p.fb_coast_phase_keeping = fb.coast_phase_keeping ? 1 : 0;
+  p.fb_coast_keep_min_time_s = fb.coast_keep_min_time_s;
+  p.fb_coast_keep_min_dv_mps = fb.coast_keep_min_dv_mps;
   p.trim_reserve_s = c.trim_reserve_s;
   p.trim_interval_s = c.trim_interval_s;
   p.trim_end_margin_s = c.trim_end_margin_s;

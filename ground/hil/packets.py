@@ -131,7 +131,9 @@ LAYOUTS: dict[Apid, tuple[tuple[str, str], ...]] = {
                  "trim_reserve_s", "trim_interval_s", "trim_end_margin_s", "trim_min_dv_mps",
                  "dry_mass_kg"], "d"),
         [("have_target_e_center", "B"), ("target_e_center_ex", "d"),
-         ("target_e_center_ey", "d")]),
+         ("target_e_center_ey", "d")],
+        [("fb_retarget_raan", "B"), ("fb_retarget_e", "B"), ("fb_coast_phase_keeping", "B"),
+         ("fb_coast_keep_min_time_s", "d"), ("fb_coast_keep_min_dv_mps", "d")]),
     Apid.TC_LOAD_TARGET: _chain(
         _series(["init_" + n for n in _EL], "d"), _series(["tgt_" + n for n in _EL], "d"),
         [("window_s", "d")], [("x0", "d")] * 9, [("p0", "d")] * 81, [("t0_ns", "q")]),

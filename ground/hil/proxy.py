@@ -90,6 +90,10 @@ def config_fields(cfg: _core.FswConfig, corrector: _core.Corrector) -> dict:
         "have_target_e_center": int(cfg.have_target_e_center),
         "target_e_center_ex": cfg.target_e_center_ex,
         "target_e_center_ey": cfg.target_e_center_ey,
+        "fb_retarget_raan": int(fb.retarget_raan), "fb_retarget_e": int(fb.retarget_e),
+        "fb_coast_phase_keeping": int(fb.coast_phase_keeping),
+        "fb_coast_keep_min_time_s": fb.coast_keep_min_time_s,
+        "fb_coast_keep_min_dv_mps": fb.coast_keep_min_dv_mps,
     }
 
 

@@ -69,6 +69,9 @@ struct Adjustment {
   Vec3 dv_correction_rtn_mps{Vec3::Zero()};  // added to the next arc's planned dv [m/s]
   double timing_shift_s{0.0};                // added to the next arc's start [s] (clamped)
   bool request_replan{false};                // re-plan the rest (honoured only if allowed)
+  // At a coast decision: fly dv_correction_rtn_mps now, as an arc of its own (the tick
+  // ignores a coast decision's correction otherwise). feedback's phase keeping.
+  bool coast_burn{false};
   double predicted_miss_m{0.0};              // the corrector's own end-of-window error proxy
 };
 
@@ -114,11 +117,37 @@ struct FeedbackConfig {
   // When > 0: the horizon reaches the last opportunity and opportunity k costs
   // exp(tau_k / trim_weight_time_s) |dv_k|^2 instead of the hard trim_horizon_s cut-off [s].
   double trim_weight_time_s{21600.0};
+  // With the differential reference (DecisionInput::have_target), also re-target the
+  // cross-track error predicted at the plan's end (a sin i dRAAN_end) with the next arc: its
+  // normal component at u = +-pi/2 moves RAAN almost for free (a correction c perpendicular
+  // to the arc costs ~|c|^2 / (2 |dv_arc|)); docs/closed-loop.md "dv budget".
+  bool retarget_raan{true};
+  // With the differential reference, also re-target the e-vector error predicted at the plan's
+  // end against the target slot (its frozen-point model), the remaining planned arcs' jumps
+  // included. The M1 arcs' radial and tangential execution errors (20 deg: ~9 km of a de,
+  // measured, seed 2) otherwise reach the trim reserve, where v |de| / 2 (~5 m/s) closes them.
+  // Off by default: the one-arc least squares pays for it in full-size tangential corrections
+  // instead of imbalancing the plan's tangential pairs (seeds 1-3, alpha = 20 deg: trims
+  // -1.5 m/s, corrections +5.9 m/s; alpha = 0: +0.4 m/s net); docs/closed-loop.md "dv budget".
+  bool retarget_e{false};
+  // Phase keeping (docs/closed-loop.md "dv budget"): at a coast decision that does not
+  // re-plan, a tangential burn that cancels the along-track error predicted at the plan's end,
+  // through the drift of a until the next planned arc re-targets a. The end-of-window along-track
+  // error otherwise builds up over the ~20-day coast after the last re-plan (drag, the a
+  // estimate at that re-plan) and reached the trim reserve as ~300 km (seed 2, alpha = 20 deg),
+  // which the trims close in one day for ~3 m/s; 20 days ahead the same phase costs ~0.1 m/s.
+  // Fired only with at least coast_keep_min_time_s [s] to the next arc and when at least
+  // coast_keep_min_dv_mps [m/s].
+  bool coast_phase_keeping{true};
+  double coast_keep_min_time_s{86400.0};
+  double coast_keep_min_dv_mps{1e-3};
 };
 
 // `feedback`: linearised-GVE re-targeting of the next waypoint from the EKF's mean elements,
 // and a re-plan request when the predicted end-of-window error grows past the threshold.
-//   * Before an arc: the error d = estimate - planned in (a, i) is carried to the arc's end
+//   * Before an arc: the error d = estimate - planned in (a, i) -- and, with the differential
+//     reference and retarget_raan, the cross-track error predicted at the plan's end, a sin i
+//     dRAAN_end, through the RAAN row of B -- is carried to the arc's end
 //     (it does not change under the secular model) and cancelled there by a dv correction
 //     dv = -B^T (B B^T + lambda I)^-1 W d, with B the a and i rows of gve_control_matrix at the
 //     plan's osculating state at the arc centre (Schaub & Junkins §12.7, quasi-nonsingular
@@ -134,6 +163,11 @@ struct FeedbackConfig {
 //     where du compares the *true* argument of latitude reconstructed from each element set,
 //     u_true ~ u_mean + 2 (ex sin u - ey cos u) (equation of the centre, first order in e), so
 //     that the e-vector model difference does not read as a phase error.
+//   * At a coast decision without a re-plan (coast_phase_keeping): a tangential burn now,
+//       dv_T = -L / (a (dlam_dot/da) T_next (2 a / v)),
+//     L = a (du_end + cos i dRA_end) the along-track error of the differential proxy at the
+//     plan's end, dlam_dot/da the Kozai partial of the along-track rate, T_next the time to
+//     the next planned arc (whose a re-targeting removes the burn's da again).
 //   * In the trim reserve (DecisionInput::trim): the first dv of the terminal-trim horizon
 //     against the target slot (terminal_trim.hpp), capped at trim_max_dv_mps.
 class FeedbackCorrector final : public Corrector {
@@ -146,6 +180,8 @@ class FeedbackCorrector final : public Corrector {
  private:
   // In the trim reserve: the first dv of the terminal-trim horizon (terminal_trim.hpp).
   Status decide_trim(const DecisionInput& in, Adjustment* out) const noexcept;
+  // At a coast decision: the phase-keeping burn (above).
+  Status phase_keeping(const DecisionInput& in, Adjustment* out) const noexcept;
   FeedbackConfig cfg_{};
 };
 
@@ -153,14 +189,16 @@ class FeedbackCorrector final : public Corrector {
 Status predicted_end_error_m(const MeanElements& estimate, const MeanElements& planned,
                              double time_remaining_s, double* miss_m) noexcept;
 
-// The differential end-of-window error proxy: the estimate carried to the window end along the
-// plan's remaining path with the second-order secular rates (secular_rates.hpp), against the
+// The differential end-of-window error proxy: the estimate carried to the plan's end (the
+// window end, or the start of the trim reserve when the plan leaves one) along the plan's
+// remaining path with the second-order secular rates (secular_rates.hpp), against the
 // target slot carried there with the same rates, so that their common J2^2/J4/J6 drift
 // cancels as it does in the truth:
 //   x_end   = planned(T) + [x_est - x_planned](t) + (Kozai partials) T_rem
 //             + integral_t^T (rate2 - rate1)(plan path) ds        (x = true u, RAAN)
 //   miss    = a sqrt((du_end + cos i dRA_end)^2 + (sin i dRA_end)^2),  d.._end = x_end - target(T)
-// planned(T) = propagate_plan(plan, t_plan_s + T_rem); the path integral is piecewise constant
+// with T_rem = min(time_remaining_s, plan.window_s - t_plan_s) and T = t_plan_s + T_rem;
+// planned(T) = propagate_plan(plan, T); the path integral is piecewise constant
 // between the remaining arcs' centres (a, e, i of planned, then of each arc's waypoint).
 Status predicted_end_error_differential_m(const MeanElements& estimate,
                                           const MeanElements& planned, const Plan& plan,

@@ -63,6 +63,7 @@ inline constexpr double kFswMinEkfStepS = 1.0e-3;
 // Fewest samples of the coast-averaged a error before a decision uses the average (10 x 60 s).
 inline constexpr int kFswMinAvgSamples = 10;
 inline constexpr int kFswTrimManeuver = 4;       // ThrustCommand::maneuver of a trim arc
+inline constexpr int kFswCoastManeuver = 5;      // ... of a coast burn (Adjustment::coast_burn)
 
 struct FswConfig {
   EkfConfig ekf{};
@@ -134,7 +135,7 @@ struct ThrustCommand {
   bool fire{false};
   bool impulsive{false};
   int arc_index{-1};                  // index in the plan flown at the time
-  int maneuver{-1};                   // 0..3 = M1..M4, 4 = terminal trim
+  int maneuver{-1};                   // 0..3 = M1..M4, 4 = terminal trim, 5 = coast burn
   std::int64_t t_start_ns{0};
   double duration_s{0.0};             // [s]
   double thrust_n{0.0};               // [N]
@@ -242,6 +243,8 @@ class FlightSoftware {
   bool decided_{false};                 // decision taken for next_arc_
   std::int64_t arc_start_ns_{0};        // scheduled start of next_arc_ (after the decision)
   Vec3 pending_correction_{Vec3::Zero()};
+  bool coast_burn_pending_{false};      // a coast decision asked for a burn now
+  Vec3 coast_burn_dv_{Vec3::Zero()};
   std::int64_t next_coast_ns_{0};
   int replans_{0};
   std::int64_t last_replan_ns_{0};

@@ -259,6 +259,9 @@ struct LoadConfigPayload {
       trim_min_dv_mps{0.0}, dry_mass_kg{0.0};
   std::uint8_t have_target_e_center{0};
   double target_e_center_ex{0.0}, target_e_center_ey{0.0};
+  // Feedback's end-state re-targeting and coast phase keeping (corrector.hpp).
+  std::uint8_t fb_retarget_raan{0}, fb_retarget_e{0}, fb_coast_phase_keeping{0};
+  double fb_coast_keep_min_time_s{0.0}, fb_coast_keep_min_dv_mps{0.0};
 };
 template <class V, class P>
 void visit(V& v, P& p, LoadConfigPayload*) {
@@ -313,6 +316,11 @@ void visit(V& v, P& p, LoadConfigPayload*) {
   v.u8("have_target_e_center", p.have_target_e_center);
   v.f64("target_e_center_ex", p.target_e_center_ex);
   v.f64("target_e_center_ey", p.target_e_center_ey);
+  v.u8("fb_retarget_raan", p.fb_retarget_raan);
+  v.u8("fb_retarget_e", p.fb_retarget_e);
+  v.u8("fb_coast_phase_keeping", p.fb_coast_phase_keeping);
+  v.f64("fb_coast_keep_min_time_s", p.fb_coast_keep_min_time_s);
+  v.f64("fb_coast_keep_min_dv_mps", p.fb_coast_keep_min_dv_mps);
 }
 
 // Load target: the plan request (mean elements of the spacecraft and of the target slot at the
