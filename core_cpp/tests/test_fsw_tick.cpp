@@ -18,6 +18,7 @@
 #include "cubecorr/j2_secular.hpp"
 #include "cubecorr/mean_osc.hpp"
 #include "cubecorr/planner.hpp"
+#include "cubecorr/secular_rates.hpp"
 #include "plan_request_builders.hpp"
 
 using namespace cubecorr;
@@ -194,6 +195,62 @@ TEST_CASE("feedback: an a error is cancelled by a tangential correction of -da /
   REQUIRE(fb.decide(in, &adj) == Status::kOk);
   CHECK(adj.dv_correction_rtn_mps.norm() ==
         doctest::Approx(plan.arcs[static_cast<std::size_t>(k_n)].dv_rtn_mps.norm() + 0.1));
+}
+
+TEST_CASE("feedback: phase keeping cancels a plan-end phase error through the drift of a") {
+  auto f = std::make_unique<FlightSoftware>();
+  OpenLoopCorrector open;
+  REQUIRE(f->init(default_config(), &open) == Status::kOk);
+  const PlanRequest req = default_request();
+  REQUIRE(f->start(req, initial_state(req), initial_cov(), 0) == Status::kOk);
+  const Plan& plan = f->plan();
+  int k3 = 0;  // first arc of the closing manoeuvres, after the long coast
+  while (plan.arcs[static_cast<std::size_t>(k3)].maneuver < 2) ++k3;
+  const BurnArc& next = plan.arcs[static_cast<std::size_t>(k3)];
+  FeedbackCorrector fb;
+  REQUIRE(fb.init(FeedbackConfig{}) == Status::kOk);
+  DecisionInput in;
+  in.before_arc = false;  // a coast decision, re-plans not allowed
+  in.arc_index = k3;
+  in.plan = &plan;
+  in.t_plan_s = next.t_start_s - 10.0 * 86400.0;
+  in.time_to_window_end_s = plan.window_s - in.t_plan_s;
+  in.time_to_next_burn_s = next.t_start_s - in.t_plan_s;
+  REQUIRE(propagate_plan(plan, in.t_plan_s, &in.planned) == Status::kOk);
+  REQUIRE(secular_propagate_second_order(plan.target_drift, in.t_plan_s, &in.target) ==
+          Status::kOk);
+  in.have_target = true;
+  in.estimate = in.planned;
+  Adjustment base, ahead;
+  REQUIRE(fb.decide(in, &base) == Status::kOk);
+  constexpr double kDu = 1e-4;  // [rad] ahead: ~710 m along-track
+  in.estimate.u += kDu;
+  REQUIRE(fb.decide(in, &ahead) == Status::kOk);
+  REQUIRE(ahead.coast_burn);
+  // Raising a by da = (2a/v) dv_T slows the phase by 3/2 (n/a) da per second until the next arc
+  // re-targets a: dv_T = du v / (3 n T_next).
+  const double v = std::sqrt(kMuEarth / in.planned.a);
+  const double n = std::sqrt(kMuEarth / std::pow(in.planned.a, 3));
+  const double expected = kDu * v / (3.0 * n * in.time_to_next_burn_s);
+  const double got = ahead.dv_correction_rtn_mps(1) - base.dv_correction_rtn_mps(1);
+  CHECK(got == doctest::Approx(expected).epsilon(0.01));
+  CHECK(ahead.dv_correction_rtn_mps(0) == 0.0);
+  CHECK(ahead.dv_correction_rtn_mps(2) == 0.0);
+  CHECK_FALSE(ahead.request_replan);
+  // Not within coast_keep_min_time_s of the next arc, not before an arc, not when off.
+  in.time_to_next_burn_s = 0.5 * FeedbackConfig{}.coast_keep_min_time_s;
+  Adjustment late;
+  REQUIRE(fb.decide(in, &late) == Status::kOk);
+  CHECK_FALSE(late.coast_burn);
+  CHECK(late.dv_correction_rtn_mps.isZero(0.0));
+  in.time_to_next_burn_s = next.t_start_s - in.t_plan_s;
+  FeedbackConfig off{};
+  off.coast_phase_keeping = false;
+  REQUIRE(fb.init(off) == Status::kOk);
+  Adjustment none;
+  REQUIRE(fb.decide(in, &none) == Status::kOk);
+  CHECK_FALSE(none.coast_burn);
+  CHECK(none.dv_correction_rtn_mps.isZero(0.0));
 }
 
 TEST_CASE("fsw: the command is pre-rotated so that the EKF's achieved direction is the plan's") {
