@@ -143,12 +143,32 @@ if(CUBECORR_BUILD_FUZZ)
       VERBATIM)
     list(APPEND _fuzz_objs ${_obj})
   endforeach()
+  # The decoder-only target (core_cpp/fuzz/fuzz_decoder.cpp) links the same flight objects.
+  set(_fuzz_core_objs ${_fuzz_objs})
+  list(REMOVE_AT _fuzz_core_objs 0)
+  set(_fuzz_dec_src ${CMAKE_CURRENT_SOURCE_DIR}/core_cpp/fuzz/fuzz_decoder.cpp)
+  set(_fuzz_dec_obj ${_fuzz_dir}/obj/fuzz_decoder.o)
+  set(_fuzz_dec_bin ${_fuzz_dir}/fuzz_decoder)
+  add_custom_command(
+    OUTPUT ${_fuzz_dec_obj}
+    COMMAND ${CUBECORR_CLANGXX} ${_fuzz_flags} -MD -MF ${_fuzz_dec_obj}.d -c ${_fuzz_dec_src}
+            -o ${_fuzz_dec_obj}
+    DEPENDS ${_fuzz_dec_src}
+    DEPFILE ${_fuzz_dec_obj}.d
+    COMMAND_EXPAND_LISTS
+    VERBATIM)
   add_custom_command(
     OUTPUT ${_fuzz_bin}
     COMMAND ${CUBECORR_CLANGXX} -fsanitize=fuzzer,address,undefined ${_fuzz_objs} -o ${_fuzz_bin}
     DEPENDS ${_fuzz_objs}
     COMMENT "libFuzzer target fuzz_packets (clang, ASan + UBSan)")
-  add_custom_target(fuzz_packets ALL DEPENDS ${_fuzz_bin})
+  add_custom_command(
+    OUTPUT ${_fuzz_dec_bin}
+    COMMAND ${CUBECORR_CLANGXX} -fsanitize=fuzzer,address,undefined ${_fuzz_dec_obj}
+            ${_fuzz_core_objs} -o ${_fuzz_dec_bin}
+    DEPENDS ${_fuzz_dec_obj} ${_fuzz_core_objs}
+    COMMENT "libFuzzer target fuzz_decoder (clang, ASan + UBSan)")
+  add_custom_target(fuzz_packets ALL DEPENDS ${_fuzz_bin} ${_fuzz_dec_bin})
   if(CUBECORR_BUILD_TESTS)
     # New inputs go to the first directory (in the build tree); the seed corpus is read only.
     file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/fuzz/corpus)
@@ -156,5 +176,10 @@ if(CUBECORR_BUILD_FUZZ)
              COMMAND ${_fuzz_bin} -runs=200000 -max_total_time=10 -seed=1 -max_len=4096
                      ${CMAKE_CURRENT_BINARY_DIR}/fuzz/corpus
                      ${CMAKE_CURRENT_SOURCE_DIR}/core_cpp/fuzz/corpus)
+    file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/fuzz/decoder_corpus)
+    add_test(NAME fuzz_decoder_smoke
+             COMMAND ${_fuzz_dec_bin} -runs=200000 -max_total_time=10 -seed=1 -max_len=1200
+                     ${CMAKE_CURRENT_BINARY_DIR}/fuzz/decoder_corpus
+                     ${CMAKE_CURRENT_SOURCE_DIR}/core_cpp/fuzz/decoder_corpus)
   endif()
 endif()

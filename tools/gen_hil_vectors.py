@@ -24,6 +24,7 @@ from ground.simulation import SimulationSettings, fsw_config, make_corrector
 ROOT = Path(__file__).resolve().parents[1]
 VECTORS = ROOT / "tests" / "data" / "ccsds_vectors.json"
 CORPUS = ROOT / "core_cpp" / "fuzz" / "corpus"
+DECODER_CORPUS = ROOT / "core_cpp" / "fuzz" / "decoder_corpus"
 
 
 def default_session() -> tuple[dict, dict]:
@@ -174,7 +175,12 @@ def main() -> None:
     (CORPUS / "session").write_bytes(fuzz_input(session, fix_crc=False))
     (CORPUS / "session_fix_crc").write_bytes(fuzz_input(session, fix_crc=True))
     (CORPUS / "telemetry_only").write_bytes(fuzz_input(session[:1], fix_crc=False))
-    print(f"wrote {VECTORS} and {len(list(CORPUS.iterdir()))} corpus files in {CORPUS}")
+    # core_cpp/fuzz/fuzz_decoder.cpp: a mode octet (0: the CRC is left as it is) and one datagram
+    DECODER_CORPUS.mkdir(parents=True, exist_ok=True)
+    for k, d in enumerate(session):
+        (DECODER_CORPUS / f"datagram_{k:02d}").write_bytes(bytes([0]) + d)
+    print(f"wrote {VECTORS}, {len(list(CORPUS.iterdir()))} corpus files in {CORPUS} and "
+          f"{len(session)} in {DECODER_CORPUS}")
 
 
 if __name__ == "__main__":
