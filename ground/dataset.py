@@ -84,22 +84,29 @@ def episode_params(cfg: DatasetConfig, k: int, scenario_doc: dict) -> dict:
             "gnss_vel_sigma_mps": draw(cfg.gnss_vel_sigma_mps)}
 
 
-def episode_run(params: dict) -> dict:
-    """One oracle-flown episode (run kind ``oracle_episode``): rows of features and labels."""
+def episode_scenario(params: dict):
+    """The scenario of one dataset episode: the base scenario shifted to ``alt_km`` with the
+    drag/SRP scales, misalignment, magnitude error and GNSS noise that ``params`` drew."""
     from ground.run_kinds import _shift_altitude as shift_altitude
     from ground.scenario import scenario_from_dict
-    from ground.simulation import simulate
 
     sc = scenario_from_dict(params.get("scenario", {}), "<dataset scenario>")
     sc = shift_altitude(sc, float(params["alt_km"]))
     sp = sc.spacecraft
-    sc = replace(sc, spacecraft=replace(sp, cd=sp.cd * params["cd_scale"],
-                                        cr=sp.cr * params["cr_scale"]),
-                 errors=replace(sc.errors,
-                                misalignment_rad=math.radians(params["misalignment_deg"]),
-                                magnitude_sigma=params["magnitude_sigma"]),
-                 gnss=replace(sc.gnss, pos_sigma_m=params["gnss_pos_sigma_m"],
-                              vel_sigma_mps=params["gnss_vel_sigma_mps"]))
+    return replace(sc, spacecraft=replace(sp, cd=sp.cd * params["cd_scale"],
+                                          cr=sp.cr * params["cr_scale"]),
+                   errors=replace(sc.errors,
+                                  misalignment_rad=math.radians(params["misalignment_deg"]),
+                                  magnitude_sigma=params["magnitude_sigma"]),
+                   gnss=replace(sc.gnss, pos_sigma_m=params["gnss_pos_sigma_m"],
+                                vel_sigma_mps=params["gnss_vel_sigma_mps"]))
+
+
+def episode_run(params: dict) -> dict:
+    """One oracle-flown episode (run kind ``oracle_episode``): rows of features and labels."""
+    from ground.simulation import simulate
+
+    sc = episode_scenario(params)
     res = simulate(sc, "oracle", seed=int(params["seed"]), alpha_deg=params["alpha_deg"])
     return {"features": [d.features.tolist() for d in res.decisions],
             "labels": [d.label.tolist() for d in res.decisions],

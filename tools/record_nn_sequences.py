@@ -56,23 +56,10 @@ class RecordingCorrector(OnnxCorrector):
 def record_episode(params: dict, onnx_path: Path) -> np.ndarray:
     """One closed-loop episode (the conditions of ground/dataset.py episode_run, the float
     model of the cell in the loop) -> its (T, n_features) feature rows."""
-    import math
-    from dataclasses import replace
-
-    from ground.run_kinds import _shift_altitude as shift_altitude
-    from ground.scenario import scenario_from_dict
+    from ground.dataset import episode_scenario
     from ground.simulation import simulate
 
-    sc = scenario_from_dict(params["scenario"], "<record scenario>")
-    sc = shift_altitude(sc, float(params["alt_km"]))
-    sp = sc.spacecraft
-    sc = replace(sc, spacecraft=replace(sp, cd=sp.cd * params["cd_scale"],
-                                        cr=sp.cr * params["cr_scale"]),
-                 errors=replace(sc.errors,
-                                misalignment_rad=math.radians(params["misalignment_deg"]),
-                                magnitude_sigma=params["magnitude_sigma"]),
-                 gnss=replace(sc.gnss, pos_sigma_m=params["gnss_pos_sigma_m"],
-                              vel_sigma_mps=params["gnss_vel_sigma_mps"]))
+    sc = episode_scenario(params)
     rec = RecordingCorrector(onnx_path)
 
     def factory(cfg: _core.FswConfig, _corrector: _core.Corrector) -> _core.FlightSoftware:
