@@ -234,12 +234,18 @@ def build(cases: list[GoldenCase], build_dir: Path) -> Path:
     """Write the golden header and cross-compile; returns the ELF image."""
     build_dir.mkdir(parents=True, exist_ok=True)
     write_header(cases, build_dir / "pil_golden.h")
-    proc = subprocess.run(["make", "-s", "-C", str(TARGET_DIR), f"BUILD={build_dir.resolve()}",
-                           f"GOLDEN_DIR={build_dir.resolve()}", f"-j{min(8, _ncpu())}"],
-                          capture_output=True, text=True, check=False)
+    make_target(None, build_dir, jobs=min(8, _ncpu()))
+    return build_dir / "pil.elf"
+
+
+def make_target(target: str | None, build_dir: Path, jobs: int = 2) -> None:
+    """Run the cross Makefile (``target`` None: its default image) with the golden header
+    already in ``build_dir``; RuntimeError with make's output when the build fails."""
+    cmd = ["make", "-s", "-C", str(TARGET_DIR)] + ([target] if target else [])
+    cmd += [f"BUILD={build_dir.resolve()}", f"GOLDEN_DIR={build_dir.resolve()}", f"-j{jobs}"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         raise RuntimeError(f"cross build failed:\n{proc.stdout}\n{proc.stderr}")
-    return build_dir / "pil.elf"
 
 
 def _ncpu() -> int:

@@ -20,7 +20,6 @@ such difference reaches the state.
 from __future__ import annotations
 
 import math
-import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -138,11 +137,7 @@ def build(g: EkfGolden, build_dir: Path) -> Path:
     """The target image."""
     build_dir.mkdir(parents=True, exist_ok=True)
     write_header(g, build_dir / "pil_core_golden.h")
-    proc = subprocess.run(["make", "-s", "-C", str(pil.TARGET_DIR), "core",
-                           f"BUILD={build_dir.resolve()}", f"GOLDEN_DIR={build_dir.resolve()}",
-                           "-j2"], capture_output=True, text=True, check=False)
-    if proc.returncode != 0:
-        raise RuntimeError(f"cross build failed:\n{proc.stdout}\n{proc.stderr}")
+    pil.make_target("core", build_dir)
     return build_dir / "pil_core.elf"
 
 

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import math
 import re
-import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -359,11 +358,7 @@ def build(g: FswGolden, build_dir: Path) -> tuple[Path, Path]:
     """The timed image and the libm-trace image (the same objects, libm calls wrapped)."""
     build_dir.mkdir(parents=True, exist_ok=True)
     write_header(g, build_dir / "pil_fsw_golden.h")
-    proc = subprocess.run(["make", "-s", "-C", str(pil.TARGET_DIR), "fsw",
-                           f"BUILD={build_dir.resolve()}", f"GOLDEN_DIR={build_dir.resolve()}",
-                           "-j2"], capture_output=True, text=True, check=False)
-    if proc.returncode != 0:
-        raise RuntimeError(f"cross build failed:\n{proc.stdout}\n{proc.stderr}")
+    pil.make_target("fsw", build_dir)
     return build_dir / "pil_fsw.elf", build_dir / "pil_fsw_trace.elf"
 
 
