@@ -162,6 +162,13 @@ void bind_fsw(py::module_& m) {
       .def_readonly("dv_rtn_mps", &ThrustCommand::dv_rtn_mps)
       .def_readonly("dv_correction_rtn_mps", &ThrustCommand::dv_correction_rtn_mps);
 
+  py::class_<InitialPlanSummary>(m, "InitialPlanSummary",
+                                 "what FlightSoftware keeps of start()'s plan")
+      .def_readonly("total_dv_mps", &InitialPlanSummary::total_dv_mps)
+      .def_readonly("window_s", &InitialPlanSummary::window_s)
+      .def_readonly("n_arcs", &InitialPlanSummary::n_arcs)
+      .def_readonly("target_drift", &InitialPlanSummary::target_drift);
+
   py::class_<FswCounters>(m, "FswCounters", "flight-software telemetry counters")
       .def_readonly("ticks", &FswCounters::ticks)
       .def_readonly("ticks_rejected", &FswCounters::ticks_rejected)
@@ -185,6 +192,8 @@ void bind_fsw(py::module_& m) {
       .def_readonly("burns_clipped", &FswCounters::burns_clipped)
       .def_readonly("burns_refused", &FswCounters::burns_refused)
       .def_readonly("ekf_reset_failures", &FswCounters::ekf_reset_failures)
+      .def_readonly("catchup_slices", &FswCounters::catchup_slices)
+      .def_readonly("fixes_dropped", &FswCounters::fixes_dropped)
       .def("as_dict", [](const FswCounters& c) {
         py::dict d;
         d["ticks"] = c.ticks;
@@ -209,6 +218,8 @@ void bind_fsw(py::module_& m) {
         d["burns_clipped"] = c.burns_clipped;
         d["burns_refused"] = c.burns_refused;
         d["ekf_reset_failures"] = c.ekf_reset_failures;
+        d["catchup_slices"] = c.catchup_slices;
+        d["fixes_dropped"] = c.fixes_dropped;
         return d;
       });
 
@@ -239,15 +250,39 @@ void bind_fsw(py::module_& m) {
             }
             if (r.has_value()) {
               const GnssMeasurement fix{t_ns, *r, *v};
-              s = f.tick(t_ns, &fix, &cmd);
+              s = tick_complete(f, t_ns, &fix, &cmd);
             } else {
-              s = f.tick(t_ns, nullptr, &cmd);
+              s = tick_complete(f, t_ns, nullptr, &cmd);
             }
             raise_if_error(s, "FlightSoftware.tick");
             return cmd;
           },
           py::arg("t_ns"), py::arg("r_eci") = py::none(), py::arg("v_eci") = py::none(),
-          "one tick with an optional GNSS fix; returns the ThrustCommand (fire may be False)")
+          "one complete tick with an optional GNSS fix (its catch-up slices back to back, "
+          "tick_complete); returns the ThrustCommand (fire may be False)")
+      .def(
+          "tick_slice",
+          [](FlightSoftware& f, std::int64_t t_ns, std::optional<Vec3> r,
+             std::optional<Vec3> v) {
+            ThrustCommand cmd;
+            Status s = Status::kOk;
+            if (r.has_value() != v.has_value()) {
+              throw InputError("FlightSoftware.tick_slice: give both r_eci and v_eci or neither");
+            }
+            if (r.has_value()) {
+              const GnssMeasurement fix{t_ns, *r, *v};
+              s = f.tick(t_ns, &fix, &cmd);
+            } else {
+              s = f.tick(t_ns, nullptr, &cmd);
+            }
+            raise_if_error(s, "FlightSoftware.tick_slice");
+            return cmd;
+          },
+          py::arg("t_ns"), py::arg("r_eci") = py::none(), py::arg("v_eci") = py::none(),
+          "one bounded call of the C++ tick (at most kFswSliceSteps EKF substeps); see "
+          "catching_up")
+      .def_property_readonly("catching_up", &FlightSoftware::catching_up,
+                             "the last tick_slice ended before its time: call it again")
       .def(
           "run_fixes",
           [](FlightSoftware& f, const TimeArray& t, const Array& z) {
@@ -266,7 +301,7 @@ void bind_fsw(py::module_& m) {
                 const GnssMeasurement fix{tt(k), Vec3(zz(k, 0), zz(k, 1), zz(k, 2)),
                                           Vec3(zz(k, 3), zz(k, 4), zz(k, 5))};
                 ThrustCommand cmd;
-                s = f.tick(tt(k), &fix, &cmd);
+                s = tick_complete(f, tt(k), &fix, &cmd);
                 if (!ok(s)) break;
               }
             }

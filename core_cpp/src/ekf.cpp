@@ -198,46 +198,74 @@ bool state_ok(const EkfVec& x) {
 
 }  // namespace
 
-Status ekf_propagate(const EkfConfig& c, const EkfVec& x, const double dt_s,
-                     const Vec3& thrust_rtn, EkfVec* x_out, EkfMat* phi) noexcept {
+namespace {
+
+// The substep count and size of a propagation over dt_s (checks of ekf_propagate).
+Status propagate_setup(const EkfConfig& c, const EkfVec& x, const double dt_s,
+                       const Vec3& thrust_rtn, int* n_out, double* h_out) {
   if (!finite(x) || !thrust_rtn.allFinite() || !std::isfinite(dt_s)) return Status::kNonFinite;
   if (dt_s < 0.0) return Status::kBadDuration;
   if (!state_ok(x)) return Status::kBadRadius;
   const double n_real = std::ceil(dt_s / c.h_max_s);
   if (!(n_real <= static_cast<double>(kEkfMaxSubsteps))) return Status::kBadDuration;
   const int n = static_cast<int>(n_real);
-  const double h = n > 0 ? dt_s / n : 0.0;
+  *n_out = n;
+  *h_out = n > 0 ? dt_s / n : 0.0;
+  return Status::kOk;
+}
 
-  Augmented y{x, EkfMatTop::Zero()};
-  y.phi.leftCols<6>().setIdentity();
+// One classic RK4 step (Montenbruck & Gill §4.1.1) of size h on the augmented system. The one
+// step of ekf_propagate's loop and of the resumable Ekf::predict_steps: the same operations in
+// the same order, so a run split over calls gives the same doubles.
+void rk4_step(const EkfConfig& c, const Vec3& thrust_rtn, const double h, Augmented* y_io) {
+  Augmented& y = *y_io;
   Augmented k1;
   Augmented k2;
   Augmented k3;
   Augmented k4;
   Augmented tmp;
-  // Classic RK4 (Montenbruck & Gill §4.1.1) on the augmented system; n <= kEkfMaxSubsteps.
-  for (int step = 0; step < n; ++step) {
-    augmented_rhs(c, thrust_rtn, y, &k1);
-    tmp.x = y.x + (0.5 * h) * k1.x;
-    tmp.phi = y.phi + (0.5 * h) * k1.phi;
-    augmented_rhs(c, thrust_rtn, tmp, &k2);
-    tmp.x = y.x + (0.5 * h) * k2.x;
-    tmp.phi = y.phi + (0.5 * h) * k2.phi;
-    augmented_rhs(c, thrust_rtn, tmp, &k3);
-    tmp.x = y.x + h * k3.x;
-    tmp.phi = y.phi + h * k3.phi;
-    augmented_rhs(c, thrust_rtn, tmp, &k4);
-    y.x += (h / 6.0) * (k1.x + 2.0 * k2.x + 2.0 * k3.x + k4.x);
-    y.phi += (h / 6.0) * (k1.phi + 2.0 * k2.phi + 2.0 * k3.phi + k4.phi);
-  }
+  augmented_rhs(c, thrust_rtn, y, &k1);
+  tmp.x = y.x + (0.5 * h) * k1.x;
+  tmp.phi = y.phi + (0.5 * h) * k1.phi;
+  augmented_rhs(c, thrust_rtn, tmp, &k2);
+  tmp.x = y.x + (0.5 * h) * k2.x;
+  tmp.phi = y.phi + (0.5 * h) * k2.phi;
+  augmented_rhs(c, thrust_rtn, tmp, &k3);
+  tmp.x = y.x + h * k3.x;
+  tmp.phi = y.phi + h * k3.phi;
+  augmented_rhs(c, thrust_rtn, tmp, &k4);
+  y.x += (h / 6.0) * (k1.x + 2.0 * k2.x + 2.0 * k3.x + k4.x);
+  y.phi += (h / 6.0) * (k1.phi + 2.0 * k2.phi + 2.0 * k3.phi + k4.phi);
+}
+
+void full_phi(const EkfMatTop& top, EkfMat* phi) {
+  phi->topRows<6>() = top;
+  phi->bottomRows<3>().setZero();
+  phi->block<3, 3>(6, 6).setIdentity();
+}
+
+}  // namespace
+
+Status ekf_propagate(const EkfConfig& c, const EkfVec& x, const double dt_s,
+                     const Vec3& thrust_rtn, EkfVec* x_out, EkfMat* phi) noexcept {
+  int n = 0;
+  double h = 0.0;
+  const Status s = propagate_setup(c, x, dt_s, thrust_rtn, &n, &h);
+  if (!ok(s)) return s;
+  Augmented y{x, EkfMatTop::Zero()};
+  y.phi.leftCols<6>().setIdentity();
+  for (int step = 0; step < n; ++step) rk4_step(c, thrust_rtn, h, &y);  // n <= kEkfMaxSubsteps
   if (!state_ok(y.x) || !y.phi.allFinite()) return Status::kBadRadius;
   *x_out = y.x;
-  if (phi != nullptr) {
-    phi->topRows<6>() = y.phi;
-    phi->bottomRows<3>().setZero();
-    phi->block<3, 3>(6, 6).setIdentity();
-  }
+  if (phi != nullptr) full_phi(y.phi, phi);
   return Status::kOk;
+}
+
+int ekf_substeps(const EkfConfig& c, const std::int64_t dt_ns) noexcept {
+  const double dt = static_cast<double>(dt_ns) * 1e-9;  // as Ekf::predict
+  const double n = std::ceil(dt / c.h_max_s);
+  if (!(n >= 0.0 && n <= static_cast<double>(kEkfMaxSubsteps))) return -1;
+  return static_cast<int>(n);
 }
 
 EkfMat ekf_process_noise(const EkfConfig& c, const double dt_s) noexcept {
@@ -336,12 +364,21 @@ Status Ekf::reset(const EkfVec& x0, const EkfMat& P0, const std::int64_t t0_ns) 
   P_ = 0.5 * (P0 + P0.transpose());
   t_ns_ = t0_ns;
   ready_ = true;
+  run_active_ = false;  // a predict in progress is abandoned
   last_update_ = EkfUpdateResult::kNone;
   last_nis_ = std::numeric_limits<double>::quiet_NaN();
   return Status::kOk;
 }
 
 Status Ekf::predict(const std::int64_t t_ns, const Vec3& thrust_cmd_rtn) noexcept {
+  const Status s = predict_begin(t_ns, thrust_cmd_rtn);
+  if (!ok(s)) return s;
+  int taken = 0;
+  return predict_steps(kEkfMaxSubsteps, &taken);
+}
+
+Status Ekf::predict_begin(const std::int64_t t_ns, const Vec3& thrust_cmd_rtn) noexcept {
+  run_active_ = false;
   if (!ready_) return Status::kBadRadius;
   if (t_ns < t_ns_) {
     ++counters_.predicts_rejected;
@@ -349,22 +386,54 @@ Status Ekf::predict(const std::int64_t t_ns, const Vec3& thrust_cmd_rtn) noexcep
   }
   // Exact in double for intervals below 2^53 ns (104 days).
   const double dt = static_cast<double>(t_ns - t_ns_) * 1e-9;
-  EkfVec x_new;
-  EkfMat phi;
-  const Status s = ekf_propagate(cfg_, x_, dt, thrust_cmd_rtn, &x_new, &phi);
+  int n = 0;
+  double h = 0.0;
+  const Status s = propagate_setup(cfg_, x_, dt, thrust_cmd_rtn, &n, &h);
   if (!ok(s)) {
     ++counters_.predicts_rejected;
     return s;
   }
-  EkfMat P_new = phi * P_ * phi.transpose() + ekf_process_noise(cfg_, dt);
+  run_x_ = x_;
+  run_phi_.setZero();
+  run_phi_.leftCols<6>().setIdentity();
+  run_u_ = thrust_cmd_rtn;
+  run_dt_s_ = dt;
+  run_h_s_ = h;
+  run_n_ = n;
+  run_k_ = 0;
+  run_t_ns_ = t_ns;
+  run_active_ = true;
+  return Status::kOk;
+}
+
+Status Ekf::predict_steps(const int max_steps, int* const taken) noexcept {
+  *taken = 0;
+  if (!run_active_) return Status::kOk;
+  Augmented y{run_x_, run_phi_};
+  int k = 0;
+  for (; k < max_steps && k < kEkfMaxSubsteps && run_k_ < run_n_; ++k, ++run_k_) {
+    rk4_step(cfg_, run_u_, run_h_s_, &y);
+  }
+  *taken = k;
+  run_x_ = y.x;
+  run_phi_ = y.phi;
+  if (run_k_ < run_n_) return Status::kOk;  // more to do: x, P, t unchanged until the last step
+  run_active_ = false;
+  if (!state_ok(y.x) || !y.phi.allFinite()) {
+    ++counters_.predicts_rejected;
+    return Status::kBadRadius;
+  }
+  EkfMat phi;
+  full_phi(y.phi, &phi);
+  EkfMat P_new = phi * P_ * phi.transpose() + ekf_process_noise(cfg_, run_dt_s_);
   P_new = (0.5 * (P_new + P_new.transpose())).eval();  // eval: no aliasing through transpose()
   if (!P_new.allFinite()) {
     ++counters_.predicts_rejected;
     return Status::kNonFinite;
   }
-  x_ = x_new;
+  x_ = y.x;
   P_ = P_new;
-  t_ns_ = t_ns;
+  t_ns_ = run_t_ns_;
   ++counters_.predicts;
   return Status::kOk;
 }

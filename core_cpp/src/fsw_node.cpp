@@ -155,6 +155,8 @@ HousekeepingPayload FswNode::housekeeping() const noexcept {
   hk.burns_clipped = c.burns_clipped;
   hk.burns_refused = c.burns_refused;
   hk.ekf_reset_failures = c.ekf_reset_failures;
+  hk.catchup_slices = c.catchup_slices;
+  hk.fixes_dropped = c.fixes_dropped;
   const HilCounters& h = counters_;
   hk.rx_datagrams = h.rx_datagrams;
   hk.rx_accepted = h.rx_accepted;
@@ -310,9 +312,9 @@ Status FswNode::on_tick(const std::uint16_t a, const SpacePacketView& p,
   ThrustCommand cmd;
   if (a == apid::kGnss) {
     const GnssMeasurement fix{g.t_ns, vec3(g.r_eci_m), vec3(g.v_eci_mps)};
-    s = fsw_.tick(g.t_ns, &fix, &cmd);
+    s = tick_complete(fsw_, g.t_ns, &fix, &cmd);
   } else {
-    s = fsw_.tick(g.t_ns, nullptr, &cmd);
+    s = tick_complete(fsw_, g.t_ns, nullptr, &cmd);
   }
   if (cmd.fire && !modes_.thrust_allowed()) {
     ++counters_.commands_inhibited;

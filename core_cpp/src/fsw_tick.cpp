@@ -84,7 +84,10 @@ Status FlightSoftware::start(const PlanRequest& req, const EkfVec& x0, const Ekf
   s = ekf_.reset(x0, P0, t0_ns);
   if (!ok(s)) return s;
   plan_ = scratch_;
-  first_plan_ = scratch_;
+  first_plan_.total_dv_mps = scratch_.total_dv_mps;
+  first_plan_.window_s = scratch_.window_s;
+  first_plan_.n_arcs = scratch_.n_arcs;
+  first_plan_.target_drift = scratch_.target_drift;
   request_ = req;
   t0_ns_ = t0_ns;
   plan_offset_ns_ = t0_ns;
@@ -110,6 +113,9 @@ Status FlightSoftware::start(const PlanRequest& req, const EkfVec& x0, const Ekf
   next_trim_ns_ = window_end_ns_ - seconds_to_ns(cfg_.trim_reserve_s);
   counters_ = FswCounters{};
   reset_arc_estimate();
+  pending_ = false;
+  pending_t_ns_ = t0_ns;
+  have_held_fix_ = false;
   started_ = true;
   return Status::kOk;
 }
@@ -130,6 +136,7 @@ std::int64_t FlightSoftware::chunk_ns() const noexcept {
 
 std::int64_t FlightSoftware::next_event_ns() const noexcept {
   if (!started_) return kNever;
+  if (pending_) return pending_t_ns_;  // catching up: serve the same tick again, now
   std::int64_t t = kNever;
   if (next_arc_ < plan_.n_arcs) {
     if (decided_) {
@@ -155,7 +162,8 @@ std::int64_t FlightSoftware::next_event_ns() const noexcept {
   return t;
 }
 
-Status FlightSoftware::predict_to(const std::int64_t t_ns) noexcept {
+Status FlightSoftware::check_gap(const std::int64_t t_ns) const noexcept {
+  // The chunks predict_to would take from the filter's time (split at the arc's end).
   const std::int64_t t_now = ekf_.time_ns();
   const std::int64_t chunk = chunk_ns();
   const std::int64_t t_thrust_end = arc_on_ ? (arc_end_ns_ < t_ns ? arc_end_ns_ : t_ns) : t_now;
@@ -163,28 +171,56 @@ Status FlightSoftware::predict_to(const std::int64_t t_ns) noexcept {
   const std::int64_t seg2 = t_ns - (t_now + seg1);
   const std::int64_t n1 = (seg1 + chunk - 1) / chunk;
   const std::int64_t n2 = (seg2 + chunk - 1) / chunk;
-  if (n1 + n2 > kFswMaxPredictChunks) return Status::kFswGapTooLong;
-  std::int64_t t = t_now;
-  for (int k = 0; k < kFswMaxPredictChunks && t < t_now + seg1; ++k) {
-    const std::int64_t t_next = (t_now + seg1 - t) > chunk ? t + chunk : t_now + seg1;
-    const Status s = ekf_.predict(t_next, arc_accel_rtn_);
-    if (!ok(s)) return s;
-    t = t_next;
+  return n1 + n2 > kFswMaxPredictChunks ? Status::kFswGapTooLong : Status::kOk;
+}
+
+Status FlightSoftware::predict_to(const std::int64_t t_ns, const int max_steps, int* const steps,
+                                  bool* const done) noexcept {
+  // The chunks of one predict to t_ns: the thrust segment to min(arc end, t_ns) in chunks of
+  // chunk_ns() from the filter's time, the arc-end widening, then the coast in chunks to t_ns.
+  // Each chunk is one Ekf predict run (predict_begin / predict_steps), stepped at most
+  // max_steps RK4 substeps per call and resumed where it stopped, so the sequence of runs, and
+  // hence every double, is that of an unbounded predict to t_ns (fsw_tick.hpp, "Catch-up").
+  // Bounded: every pass either steps (at most max_steps in all), begins a run, or ends the arc;
+  // 2 passes per chunk, at most kFswMaxPredictChunks + 1 chunks, and one arc end.
+  const std::int64_t chunk = chunk_ns();
+  *steps = 0;
+  *done = false;
+  for (int pass = 0; pass < 2 * kFswMaxPredictChunks + 4; ++pass) {
+    if (ekf_.predicting()) {
+      if (*steps >= max_steps) return Status::kOk;
+      int taken = 0;
+      const Status s = ekf_.predict_steps(max_steps - *steps, &taken);
+      *steps += taken;
+      if (!ok(s)) return s;
+      continue;
+    }
+    const std::int64_t t = ekf_.time_ns();
+    const std::int64_t t_thrust_end = arc_on_ ? (arc_end_ns_ < t_ns ? arc_end_ns_ : t_ns) : t;
+    if (arc_on_ && t < t_thrust_end) {
+      const std::int64_t t_next = (t_thrust_end - t) > chunk ? t + chunk : t_thrust_end;
+      const Status s = ekf_.predict_begin(t_next, arc_accel_rtn_);
+      if (!ok(s)) return s;
+      continue;
+    }
+    if (arc_on_ && t >= arc_end_ns_) {
+      arc_on_ = false;
+      arc_accel_rtn_ = Vec3::Zero();
+      const double sd = cfg_.arc_execution_sigma_rad * arc_dv_norm_;
+      inflate_velocity(sd * sd);
+      reset_average();
+      continue;
+    }
+    if (t < t_ns) {
+      const std::int64_t t_next = (t_ns - t) > chunk ? t + chunk : t_ns;
+      const Status s = ekf_.predict_begin(t_next, arc_on_ ? arc_accel_rtn_ : Vec3::Zero());
+      if (!ok(s)) return s;
+      continue;
+    }
+    *done = true;
+    return Status::kOk;
   }
-  if (arc_on_ && t >= arc_end_ns_) {
-    arc_on_ = false;
-    arc_accel_rtn_ = Vec3::Zero();
-    const double sd = cfg_.arc_execution_sigma_rad * arc_dv_norm_;
-    inflate_velocity(sd * sd);
-    reset_average();
-  }
-  for (int k = 0; k < kFswMaxPredictChunks && t < t_ns; ++k) {
-    const std::int64_t t_next = (t_ns - t) > chunk ? t + chunk : t_ns;
-    const Status s = ekf_.predict(t_next, arc_on_ ? arc_accel_rtn_ : Vec3::Zero());
-    if (!ok(s)) return s;
-    t = t_next;
-  }
-  return Status::kOk;
+  return Status::kFswGapTooLong;  // not reached: the pass bound covers every chunk
 }
 
 void FlightSoftware::inflate_velocity(const double var_m2s2) noexcept {
@@ -564,20 +600,51 @@ Status FlightSoftware::tick(const std::int64_t t_ns, const GnssMeasurement* cons
   if (cmd == nullptr) return Status::kFswBadArgument;
   *cmd = ThrustCommand{};
   if (!started_) return Status::kFswNotStarted;
-  if (t_ns < ekf_.time_ns()) {
+  if (t_ns < ekf_.time_ns() || (pending_ && t_ns < pending_t_ns_)) {
     ++counters_.ticks_rejected;
     return Status::kFswBadTime;
   }
-  Status s = predict_to(t_ns);
+  if (!pending_ || t_ns > pending_t_ns_) {
+    // A new tick time: refused when its predict is longer than kFswMaxPredictChunks chunks
+    // (then nothing changes); else it replaces a tick still catching up, whose fix is dropped.
+    const Status g = check_gap(t_ns);
+    if (!ok(g)) {
+      ++counters_.ticks_rejected;
+      return g;
+    }
+    drop_held_fix();
+    pending_ = true;
+    pending_t_ns_ = t_ns;
+  }
+  if (fix != nullptr) {
+    drop_held_fix();  // a second fix for the same time replaces the first
+    held_fix_ = *fix;
+    have_held_fix_ = true;
+  }
+  int steps = 0;
+  bool done = false;
+  Status s = predict_to(t_ns, kFswSliceSteps, &steps, &done);
   if (!ok(s)) {
+    // The EKF refused a chunk: the tick is abandoned (the chunks before it stay predicted).
+    pending_ = false;
+    drop_held_fix();
     ++counters_.ticks_rejected;
     return s;
   }
+  if (!done || steps > kFswTickSteps) {
+    // Catch-up slice: the filter is not at t_ns yet, or got there with so many substeps that
+    // the rest of the tick (fix, decisions, LSTM) would not fit the slice. The caller serves
+    // next_event_ns() (== t_ns) again.
+    ++counters_.catchup_slices;
+    return Status::kOk;
+  }
+  pending_ = false;
   ++counters_.ticks;
-  if (fix != nullptr) {
+  if (have_held_fix_) {
+    have_held_fix_ = false;
     ++counters_.fixes_offered;
-    (void)ekf_.update_gnss(*fix);  // every outcome is in last_update() and the counters
-    after_fix(*fix);
+    (void)ekf_.update_gnss(held_fix_);  // every outcome is in last_update() and the counters
+    after_fix(held_fix_);
   }
   // Coast decision: only between manoeuvres (never between two arcs of one manoeuvre, so that
   // a re-plan keeps tangential pairs whole) and only while no arc is on.
@@ -608,6 +675,27 @@ Status FlightSoftware::tick(const std::int64_t t_ns, const GnssMeasurement* cons
     if (!ok(s)) return s;
   }
   return Status::kOk;
+}
+
+void FlightSoftware::drop_held_fix() noexcept {
+  if (!have_held_fix_) return;
+  // The filter never reached the fix's time inside its tick: offered, not used.
+  have_held_fix_ = false;
+  ++counters_.fixes_offered;
+  ++counters_.fixes_rejected;
+  ++counters_.fixes_dropped;
+}
+
+Status tick_complete(FlightSoftware& fsw, const std::int64_t t_ns, const GnssMeasurement* fix,
+                     ThrustCommand* const cmd, int* const slices) noexcept {
+  Status s = Status::kOk;
+  int k = 0;
+  for (; k < kFswMaxSlices; ++k) {
+    s = fsw.tick(t_ns, k == 0 ? fix : nullptr, cmd);
+    if (!ok(s) || !fsw.catching_up()) break;
+  }
+  if (slices != nullptr) *slices = k + 1;
+  return s;
 }
 
 bool FlightSoftware::in_trim_phase(const std::int64_t t_ns) const noexcept {

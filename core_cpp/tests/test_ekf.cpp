@@ -468,3 +468,82 @@ TEST_CASE("ekf: no heap allocation in init, reset, predict, update or the output
   CHECK(ekf.counters().meas_accepted == 100);
   CHECK(ekf.counters().meas_non_finite == 1);
 }
+
+TEST_CASE("ekf: a predict split over predict_steps calls gives predict()'s bits; nothing moves "
+          "before its last step") {
+  // Reference: predict() in one call, and independently ekf_propagate + Phi P Phi^T + Q(dt)
+  // (the EKF's covariance equation, symmetrised). The split run must equal both bit for bit,
+  // for a thrust arc of 443 s (45 unequal-to-h_max substeps) and for a full 256-step chunk.
+  EkfConfig cfg;
+  Scenario sc(cfg);
+  const Vec3 u(1e-5, 4.2e-3, -2e-4);
+  for (const std::int64_t dt_ns : {std::int64_t{443123456789}, std::int64_t{2557440000000}}) {
+    Ekf one, split;
+    REQUIRE(one.init(cfg) == Status::kOk);
+    REQUIRE(split.init(cfg) == Status::kOk);
+    REQUIRE(one.reset(sc.truth, default_p0(), 5) == Status::kOk);
+    REQUIRE(split.reset(sc.truth, default_p0(), 5) == Status::kOk);
+    REQUIRE(one.predict(5 + dt_ns, u) == Status::kOk);
+
+    const int n = ekf_substeps(cfg, dt_ns);
+    CHECK(n == static_cast<int>(std::ceil(static_cast<double>(dt_ns) * 1e-9 / cfg.h_max_s)));
+    REQUIRE(split.predict_begin(5 + dt_ns, u) == Status::kOk);
+    CHECK(split.predicting());
+    int total = 0;
+    int calls = 0;
+    while (split.predicting() && calls < 1000) {
+      int taken = -1;
+      REQUIRE(split.predict_steps(7, &taken) == Status::kOk);
+      CHECK(taken <= 7);
+      total += taken;
+      ++calls;
+      if (split.predicting()) {  // still running: the filter has not moved
+        CHECK(taken == 7);
+        CHECK(split.time_ns() == 5);
+        CHECK(split.state() == sc.truth);
+        CHECK(split.counters().predicts == 0);
+      }
+    }
+    CHECK(total == n);
+    CHECK(calls == (n + 6) / 7);
+    CHECK(split.time_ns() == one.time_ns());
+    CHECK(split.counters().predicts == 1);
+    CHECK(split.state() == one.state());           // Eigen ==: exact, element by element
+    CHECK(split.covariance() == one.covariance());
+
+    EkfVec x_ref;
+    EkfMat phi;
+    const double dt = static_cast<double>(dt_ns) * 1e-9;
+    REQUIRE(ekf_propagate(cfg, sc.truth, dt, u, &x_ref, &phi) == Status::kOk);
+    EkfMat p0 = default_p0();
+    p0 = (0.5 * (p0 + p0.transpose())).eval();
+    EkfMat p_ref = phi * p0 * phi.transpose() + ekf_process_noise(cfg, dt);
+    p_ref = (0.5 * (p_ref + p_ref.transpose())).eval();
+    CHECK(split.state() == x_ref);
+    CHECK(split.covariance() == p_ref);
+  }
+}
+
+TEST_CASE("ekf: a split predict is refused like predict(), and reset() abandons one") {
+  EkfConfig cfg;
+  Scenario sc(cfg);
+  Ekf ekf;
+  REQUIRE(ekf.init(cfg) == Status::kOk);
+  REQUIRE(ekf.reset(sc.truth, default_p0(), 1000) == Status::kOk);
+  CHECK(ekf.predict_begin(999, Vec3::Zero()) == Status::kBadDuration);  // in the past
+  const std::int64_t too_long = static_cast<std::int64_t>(
+      (kEkfMaxSubsteps + 1) * cfg.h_max_s * 1e9);
+  CHECK(ekf.predict_begin(1000 + too_long, Vec3::Zero()) == Status::kBadDuration);
+  CHECK(ekf_substeps(cfg, too_long) == -1);
+  CHECK(ekf.counters().predicts_rejected == 2);
+  CHECK_FALSE(ekf.predicting());
+  REQUIRE(ekf.predict_begin(1000 + 100 * 1000000000LL, Vec3::Zero()) == Status::kOk);
+  int taken = 0;
+  REQUIRE(ekf.predict_steps(3, &taken) == Status::kOk);
+  CHECK(taken == 3);
+  REQUIRE(ekf.reset(sc.truth, default_p0(), 2000) == Status::kOk);
+  CHECK_FALSE(ekf.predicting());
+  REQUIRE(ekf.predict_steps(3, &taken) == Status::kOk);  // nothing to do
+  CHECK(taken == 0);
+  CHECK(ekf.time_ns() == 2000);
+}

@@ -64,7 +64,7 @@ int run_events(FlightSoftware* f, int max_ticks) {
     const std::int64_t t = f->next_event_ns();
     if (t == std::numeric_limits<std::int64_t>::max()) break;
     ThrustCommand cmd;
-    REQUIRE(f->tick(t, nullptr, &cmd) == Status::kOk);
+    REQUIRE(tick_complete(*f, t, nullptr, &cmd) == Status::kOk);
     if (cmd.fire) ++commands;
     if (t >= f->window_end_ns()) break;
   }
@@ -89,14 +89,14 @@ TEST_CASE("fsw: configuration and call errors are statuses, never crashes") {
 
   REQUIRE(f->init(default_config(), &open) == Status::kOk);
   ThrustCommand cmd;
-  CHECK(f->tick(0, nullptr, &cmd) == Status::kFswNotStarted);
-  CHECK(f->tick(0, nullptr, nullptr) == Status::kFswBadArgument);
+  CHECK(tick_complete(*f, 0, nullptr, &cmd) == Status::kFswNotStarted);
+  CHECK(tick_complete(*f, 0, nullptr, nullptr) == Status::kFswBadArgument);
   const PlanRequest req = default_request();
   REQUIRE(f->start(req, initial_state(req), initial_cov(), 0) == Status::kOk);
-  REQUIRE(f->tick(100 * kSec, nullptr, &cmd) == Status::kOk);
-  CHECK(f->tick(50 * kSec, nullptr, &cmd) == Status::kFswBadTime);
+  REQUIRE(tick_complete(*f, 100 * kSec, nullptr, &cmd) == Status::kOk);
+  CHECK(tick_complete(*f, 50 * kSec, nullptr, &cmd) == Status::kFswBadTime);
   // A gap longer than 64 EKF chunks (64 x 2557 s) is refused, and the filter is unchanged.
-  CHECK(f->tick(100 * kSec + 3 * 86400 * kSec, nullptr, &cmd) == Status::kFswGapTooLong);
+  CHECK(tick_complete(*f, 100 * kSec + 3 * 86400 * kSec, nullptr, &cmd) == Status::kFswGapTooLong);
   CHECK(f->ekf().time_ns() == 100 * kSec);
   CHECK(f->counters().ticks_rejected == 2);
 
@@ -122,7 +122,7 @@ TEST_CASE("fsw: open-loop flies every planned arc at its start with the planned 
   for (int k = 0; k < 100000 && fired < plan.n_arcs; ++k) {
     const std::int64_t t = f->next_event_ns();
     ThrustCommand cmd;
-    REQUIRE(f->tick(t, nullptr, &cmd) == Status::kOk);
+    REQUIRE(tick_complete(*f, t, nullptr, &cmd) == Status::kOk);
     if (!cmd.fire) continue;
     const BurnArc& arc = plan.arcs[static_cast<std::size_t>(fired)];
     CHECK(cmd.arc_index == fired);
@@ -264,7 +264,7 @@ TEST_CASE("fsw: the command is pre-rotated so that the EKF's achieved direction 
   REQUIRE(f->start(req, x0, initial_cov(), 0) == Status::kOk);
   ThrustCommand cmd;
   for (int k = 0; k < 10 && !cmd.fire; ++k) {
-    REQUIRE(f->tick(f->next_event_ns(), nullptr, &cmd) == Status::kOk);
+    REQUIRE(tick_complete(*f, f->next_event_ns(), nullptr, &cmd) == Status::kOk);
   }
   REQUIRE(cmd.fire);
   const Vec3 w = ekf_thrust_rtn(cmd.dir_rtn, f->ekf().pointing_bias());
@@ -295,10 +295,10 @@ TEST_CASE("fsw: no heap after init, through fixes, decisions, commands and re-pl
       const std::int64_t t = k * 600 * kSec;
       if (t >= f->next_event_ns()) break;
       ThrustCommand cmd;
-      REQUIRE(f->tick(t, nullptr, &cmd) == Status::kOk);
+      REQUIRE(tick_complete(*f, t, nullptr, &cmd) == Status::kOk);
       const CartesianState s = f->ekf().cartesian();
       const GnssMeasurement fix{t, s.r_eci, s.v_eci};
-      REQUIRE(f->tick(t, &fix, &cmd) == Status::kOk);
+      REQUIRE(tick_complete(*f, t, &fix, &cmd) == Status::kOk);
     }
     commands = run_events(f.get(), 100000);
   });
@@ -354,7 +354,7 @@ TEST_CASE("fsw: a forward timing shift never pushes an arc past the window end")
     const std::int64_t t = f->next_event_ns();
     if (t == std::numeric_limits<std::int64_t>::max() || t > f->window_end_ns()) break;
     ThrustCommand cmd;
-    REQUIRE(f->tick(t, nullptr, &cmd) == Status::kOk);
+    REQUIRE(tick_complete(*f, t, nullptr, &cmd) == Status::kOk);
     if (!cmd.fire) continue;
     const double planned_s = f->plan().arcs[static_cast<std::size_t>(cmd.arc_index)].t_start_s;
     if (std::abs(static_cast<double>(cmd.t_start_ns) * 1e-9 - planned_s - 300.0) < 1e-6) {
@@ -392,7 +392,7 @@ TEST_CASE("fsw: a burn past the propellant is clipped, and with none left refuse
       const std::int64_t t = f->next_event_ns();
       if (t == std::numeric_limits<std::int64_t>::max()) break;
       ThrustCommand cmd;
-      REQUIRE(f->tick(t, nullptr, &cmd) == Status::kOk);
+      REQUIRE(tick_complete(*f, t, nullptr, &cmd) == Status::kOk);
       if (cmd.fire && n++ == 0) first_dv = cmd.dv_rtn_mps.norm();
       if (t >= f->window_end_ns()) break;
     }
@@ -417,7 +417,7 @@ TEST_CASE("fsw: an impulsive command whose EKF step is refused does not fire") {
   REQUIRE(f->start(req, initial_state(req), initial_cov(), 0) == Status::kOk);
   Status s = Status::kOk;
   ThrustCommand cmd;
-  for (int k = 0; k < 1000 && ok(s); ++k) s = f->tick(f->next_event_ns(), nullptr, &cmd);
+  for (int k = 0; k < 1000 && ok(s); ++k) s = tick_complete(*f, f->next_event_ns(), nullptr, &cmd);
   CHECK(s == Status::kNonFinite);
   CHECK_FALSE(cmd.fire);
   CHECK(f->counters().commands == 0);
@@ -451,7 +451,7 @@ TEST_CASE("fsw: terminal trims fly only in the reserve after the plan, and none 
       const std::int64_t t = f->next_event_ns();
       if (t == std::numeric_limits<std::int64_t>::max()) break;
       ThrustCommand cmd;
-      REQUIRE(f->tick(t, nullptr, &cmd) == Status::kOk);
+      REQUIRE(tick_complete(*f, t, nullptr, &cmd) == Status::kOk);
       if (cmd.fire) {
         const double t0 = static_cast<double>(cmd.t_start_ns) * 1e-9;
         if (cmd.maneuver == kFswTrimManeuver) {
@@ -481,4 +481,172 @@ TEST_CASE("fsw: terminal trims fly only in the reserve after the plan, and none 
   run_events(g.get(), 100000);
   CHECK(g->counters().trims == 0);
   CHECK(g->counters().trim_decisions > 0);
+}
+
+namespace {
+
+// An EKF that predicts [t_from, t_to] in FlightSoftware's chunks (chunk_ns: 0.999 x
+// kEkfMaxSubsteps x h_max), each chunk one unbounded Ekf::predict: what one tick did before
+// the catch-up, and the reference of its bit-identity.
+void reference_predict(Ekf* ref, const FswConfig& cfg, std::int64_t t_to) {
+  const auto chunk = static_cast<std::int64_t>(
+      std::llround(0.999 * kEkfMaxSubsteps * cfg.ekf.h_max_s * 1e9));
+  for (int k = 0; k < 100 && ref->time_ns() < t_to; ++k) {
+    const std::int64_t t = ref->time_ns();
+    REQUIRE(ref->predict(t_to - t > chunk ? t + chunk : t_to, Vec3::Zero()) == Status::kOk);
+  }
+}
+
+// Calls of one tick by the catch-up rule (fsw_tick.hpp): kFswSliceSteps substeps per call; the
+// call that reaches the time completes the tick only with <= kFswTickSteps substeps of its own.
+int expected_calls(int substeps) {
+  int calls = 0;
+  for (int rem = substeps; calls < 10000; ) {
+    const int taken = rem < kFswSliceSteps ? rem : kFswSliceSteps;
+    rem -= taken;
+    ++calls;
+    if (rem == 0 && taken <= kFswTickSteps) return calls;
+    if (rem == 0) return calls + 1;
+  }
+  return -1;
+}
+
+}  // namespace
+
+TEST_CASE("fsw catch-up: a long gap is served in bounded slices, bit-identical to one predict") {
+  auto f = std::make_unique<FlightSoftware>();
+  OpenLoopCorrector open;
+  const FswConfig cfg = default_config();
+  REQUIRE(f->init(cfg, &open) == Status::kOk);
+  const PlanRequest req = default_request();
+  const EkfVec x0 = initial_state(req);
+  REQUIRE(f->start(req, x0, initial_cov(), 0) == Status::kOk);
+  Ekf ref;
+  REQUIRE(ref.init(cfg.ekf) == Status::kOk);
+  REQUIRE(ref.reset(x0, initial_cov(), 0) == Status::kOk);
+
+  // The first event (the decision before arc 0) without a fix: hundreds of substeps.
+  const std::int64_t t1 = f->next_event_ns();
+  REQUIRE(t1 > 1000 * kSec);  // 1,331 s here: 134 substeps
+  const auto chunk = static_cast<std::int64_t>(
+      std::llround(0.999 * kEkfMaxSubsteps * cfg.ekf.h_max_s * 1e9));
+  int substeps = 0;
+  for (std::int64_t t = 0; t < t1; t += chunk) {
+    substeps += ekf_substeps(cfg.ekf, (t1 - t > chunk ? chunk : t1 - t));
+  }
+  REQUIRE(substeps > 2 * kFswSliceSteps);
+  int calls = 0;
+  ThrustCommand cmd;
+  for (; calls < kFswMaxSlices; ) {
+    REQUIRE(f->tick(t1, nullptr, &cmd) == Status::kOk);
+    ++calls;
+    if (!f->catching_up()) break;
+    // A catch-up slice does nothing but predict: no tick counted, no decision, no command.
+    CHECK_FALSE(cmd.fire);
+    CHECK(f->next_event_ns() == t1);
+    CHECK(f->counters().ticks == 0);
+    CHECK(f->counters().decisions == 0);
+    CHECK(f->ekf().time_ns() < t1 + 1);
+  }
+  CHECK(calls == expected_calls(substeps));
+  CHECK(f->counters().catchup_slices == static_cast<std::uint32_t>(calls - 1));
+  CHECK(f->counters().ticks == 1);
+  CHECK(f->counters().decisions == 1);  // the completing slice made the tick's decision
+  reference_predict(&ref, cfg, t1);
+  CHECK(f->ekf().time_ns() == t1);
+  CHECK(f->ekf().state() == ref.state());            // bit for bit
+  CHECK(f->ekf().covariance() == ref.covariance());
+}
+
+TEST_CASE("fsw catch-up: the held fix, the deferred decisions, a replaced tick and bad times") {
+  auto f = std::make_unique<FlightSoftware>();
+  OpenLoopCorrector open;
+  const FswConfig cfg = default_config();
+  REQUIRE(f->init(cfg, &open) == Status::kOk);
+  const PlanRequest req = default_request();
+  const EkfVec x0 = initial_state(req);
+  REQUIRE(f->start(req, x0, initial_cov(), 0) == Status::kOk);
+  ThrustCommand cmd;
+  // 150 s = 15 substeps: the first call reaches the time but with more than kFswTickSteps
+  // substeps, so it holds the fix; the second (no fix given) completes the tick with it.
+  static_assert(15 > kFswTickSteps && 15 <= kFswSliceSteps, "the test's gap");
+  const std::int64_t t2 = 150 * kSec;
+  REQUIRE(t2 < f->next_event_ns());
+  Ekf ref;
+  REQUIRE(ref.init(cfg.ekf) == Status::kOk);
+  REQUIRE(ref.reset(x0, initial_cov(), 0) == Status::kOk);
+  reference_predict(&ref, cfg, t2);
+  const CartesianState s = ref.cartesian();
+  const GnssMeasurement fix{t2, s.r_eci, s.v_eci};
+  REQUIRE(f->tick(t2, &fix, &cmd) == Status::kOk);
+  CHECK(f->catching_up());
+  CHECK(f->ekf().time_ns() == t2);
+  CHECK(f->counters().fixes_offered == 0);
+  CHECK(f->counters().ticks == 0);
+  REQUIRE(f->tick(t2, nullptr, &cmd) == Status::kOk);
+  CHECK_FALSE(f->catching_up());
+  CHECK(f->counters().ticks == 1);
+  CHECK(f->counters().fixes_offered == 1);
+  CHECK(f->counters().fixes_accepted == 1);
+  CHECK(f->counters().catchup_slices == 1);
+  REQUIRE(ref.update_gnss(fix) == Status::kOk);
+  CHECK(f->ekf().state() == ref.state());
+  CHECK(f->ekf().covariance() == ref.covariance());
+
+  // 600 s (60 substeps) with a fix: the first slice stops half way. A later tick replaces it:
+  // the held fix is dropped (offered, rejected, dropped); an earlier one is a bad time.
+  const std::int64_t t3 = t2 + 600 * kSec;
+  const std::int64_t t4 = t3 + 10 * kSec;
+  REQUIRE(t4 < f->next_event_ns());
+  const GnssMeasurement fix3{t3, s.r_eci, s.v_eci};
+  REQUIRE(f->tick(t3, &fix3, &cmd) == Status::kOk);
+  CHECK(f->catching_up());
+  CHECK(f->ekf().time_ns() < t3);
+  REQUIRE(f->tick(t4, nullptr, &cmd) == Status::kOk);
+  CHECK(f->counters().fixes_dropped == 1);
+  CHECK(f->counters().fixes_offered == 2);
+  CHECK(f->counters().fixes_rejected == 1);
+  CHECK(f->catching_up());
+  CHECK(f->next_event_ns() == t4);
+  CHECK(f->tick(t3, nullptr, &cmd) == Status::kFswBadTime);  // before the tick in progress
+  CHECK(f->counters().ticks_rejected == 1);
+  int slices = 0;
+  REQUIRE(tick_complete(*f, t4, nullptr, &cmd, &slices) == Status::kOk);
+  CHECK(slices >= 1);
+  CHECK_FALSE(f->catching_up());
+  CHECK(f->ekf().time_ns() == t4);
+  CHECK(f->counters().ticks == 2);
+  CHECK(f->counters().fixes_dropped == 1);
+}
+
+TEST_CASE("fsw catch-up: the longest accepted gap completes within kFswMaxSlices, no heap") {
+  auto f = std::make_unique<FlightSoftware>();
+  OpenLoopCorrector open;
+  const FswConfig cfg = default_config();
+  REQUIRE(f->init(cfg, &open) == Status::kOk);
+  const PlanRequest req = default_request();
+  REQUIRE(f->start(req, initial_state(req), initial_cov(), 0) == Status::kOk);
+  const auto chunk = static_cast<std::int64_t>(
+      std::llround(0.999 * kEkfMaxSubsteps * cfg.ekf.h_max_s * 1e9));
+  const std::int64_t t = kFswMaxPredictChunks * chunk;  // 64 full chunks: 16,384 substeps
+  Ekf ref;
+  REQUIRE(ref.init(cfg.ekf) == Status::kOk);
+  REQUIRE(ref.reset(initial_state(req), initial_cov(), 0) == Status::kOk);
+  ThrustCommand cmd;
+  int slices = 0;
+  Status s = Status::kOk;
+  const long allocs = cubecorr_test::count_allocations(
+      [&] { s = tick_complete(*f, t, nullptr, &cmd, &slices); });
+  CHECK(allocs == 0);
+  REQUIRE(s == Status::kOk);
+  CHECK_FALSE(f->catching_up());
+  CHECK(f->ekf().time_ns() == t);
+  CHECK(slices == expected_calls(kFswMaxPredictChunks * kEkfMaxSubsteps));
+  CHECK(slices <= kFswMaxSlices);
+  reference_predict(&ref, cfg, t);  // 64 unbounded chunk predicts: the same bits
+  CHECK(f->ekf().state() == ref.state());
+  CHECK(f->ekf().covariance() == ref.covariance());
+  // One chunk more is refused, as before the catch-up.
+  CHECK(f->tick(t + kFswMaxPredictChunks * chunk + chunk, nullptr, &cmd) ==
+        Status::kFswGapTooLong);
 }

@@ -116,7 +116,7 @@ int run_events(FlightSoftware* f) {
     const std::int64_t t = f->next_event_ns();
     if (t == std::numeric_limits<std::int64_t>::max()) break;
     ThrustCommand cmd;
-    if (!ok(f->tick(t, nullptr, &cmd))) return -1;
+    if (!ok(tick_complete(*f, t, nullptr, &cmd))) return -1;
     if (cmd.fire) ++commands;
     if (t >= f->window_end_ns()) break;
   }

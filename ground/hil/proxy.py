@@ -32,7 +32,8 @@ _FSW_COUNTERS = ("ticks", "ticks_rejected", "fixes_offered", "fixes_accepted", "
                  "decisions", "coast_decisions", "corrector_failures", "estimate_failures",
                  "commands", "replans", "replan_failures", "ekf_reseeds", "dv_commanded_mps",
                  "dv_corrections_mps", "last_predicted_miss_m", "trim_decisions", "trims",
-                 "dv_trims_mps", "burns_clipped", "burns_refused", "ekf_reset_failures")
+                 "dv_trims_mps", "burns_clipped", "burns_refused", "ekf_reset_failures",
+                 "catchup_slices", "fixes_dropped")
 
 
 class FswRejectedError(InputError):

@@ -155,6 +155,10 @@ void ekf_dynamics(const EkfConfig& c, const EkfVec& x, const Vec3& thrust_rtn, E
 Status ekf_propagate(const EkfConfig& c, const EkfVec& x, double dt_s, const Vec3& thrust_rtn,
                      EkfVec* x_out, EkfMat* phi) noexcept;
 
+// Substeps ekf_propagate / Ekf::predict take over dt_ns (ceil(dt / h_max)); -1 beyond
+// kEkfMaxSubsteps.
+int ekf_substeps(const EkfConfig& c, std::int64_t dt_ns) noexcept;
+
 // Process noise Q(dt) (Bar-Shalom §6.2.2 white-noise acceleration plus random walks, above).
 EkfMat ekf_process_noise(const EkfConfig& c, double dt_s) noexcept;
 
@@ -178,6 +182,17 @@ class Ekf {
   // t_ns < time_ns() or more than kEkfMaxSubsteps substeps (kBadDuration), or a propagated state
   // below R_E / 2 (kBadRadius). kBadRadius before reset() (no state, not counted).
   Status predict(std::int64_t t_ns, const Vec3& thrust_cmd_rtn) noexcept;
+
+  // The same predict spread over calls (bounded work per call; FlightSoftware's catch-up,
+  // fsw_tick.hpp). predict_begin() makes predict()'s checks (the same statuses and counters)
+  // and starts the run; predict_steps() takes at most max_steps RK4 substeps (*taken) and after
+  // the last one commits x, P and the time exactly as predict() does: predict() is
+  // predict_begin() + predict_steps(all), so a split run gives the same bits. Until then x, P
+  // and time_ns() are unchanged. reset() and a new predict_begin() abandon a run.
+  Status predict_begin(std::int64_t t_ns, const Vec3& thrust_cmd_rtn) noexcept;
+  Status predict_steps(int max_steps, int* taken) noexcept;
+  bool predicting() const noexcept { return run_active_; }
+  std::int64_t predict_target_ns() const noexcept { return run_t_ns_; }
 
   // GNSS update at the filter's time. Returns kOk when the measurement was processed, whether
   // accepted or gated (see last_update()); kNonFinite for NaN/Inf values or a numerically
@@ -213,6 +228,16 @@ class Ekf {
   EkfCounters counters_{};
   EkfUpdateResult last_update_{EkfUpdateResult::kNone};
   double last_nis_{std::numeric_limits<double>::quiet_NaN()};
+  // The predict in progress (predict_begin / predict_steps).
+  bool run_active_{false};
+  EkfVec run_x_{EkfVec::Zero()};
+  EkfMatTop run_phi_{EkfMatTop::Zero()};
+  Vec3 run_u_{Vec3::Zero()};
+  double run_dt_s_{0.0};
+  double run_h_s_{0.0};
+  int run_n_{0};
+  int run_k_{0};
+  std::int64_t run_t_ns_{0};
 };
 
 }  // namespace cubecorr

@@ -3,7 +3,7 @@
 // standalone HIL process. Method, figures of merit and measurements: docs/closed-loop.md.
 //
 // Lifecycle. init(config, corrector) validates and stores everything (the EKF, the planner and
-// two Plan buffers live inside the object: about 100 kB, no heap). start(request, x0, P0, t0)
+// two Plan buffers live inside the object: about 75 kB, no heap). start(request, x0, P0, t0)
 // plans the J2 sequence with the flight planner (planner.hpp) and resets the EKF. Then tick(t,
 // fix, &cmd) at every GNSS fix and at every time next_event_ns() announces.
 //
@@ -51,6 +51,17 @@
 namespace cubecorr {
 
 inline constexpr int kFswMaxPredictChunks = 64;  // 64 x 2560 s = 1.9 days without a tick
+// Bounded work per tick call (a "slice"; docs/closed-loop.md "Catch-up", docs/pil.md). One RK4
+// substep of the EKF costs ~27,900 Cortex-M7 instructions, the rest of the heaviest tick (an
+// LSTM decision) ~740,000, and the stm32f7 budget is 1,080,000 (5 ms at 216 MHz, CPI 1):
+// a slice takes at most kFswSliceSteps substeps (~0.89 M), and the tick's own work (fix,
+// decisions, commands) runs only in a slice that reached the tick's time with at most
+// kFswTickSteps substeps (740 k + 8 x 27.9 k = 0.96 M).
+inline constexpr int kFswSliceSteps = 32;
+inline constexpr int kFswTickSteps = 8;
+// Slices one tick can need: the longest accepted gap, 64 chunks of kEkfMaxSubsteps substeps,
+// kFswSliceSteps per slice, plus the slice that finishes it.
+inline constexpr int kFswMaxSlices = kFswMaxPredictChunks * kEkfMaxSubsteps / kFswSliceSteps + 2;
 inline constexpr int kFswMaxReplans = 16;        // re-plans per start()
 inline constexpr int kFswBiasIter = 4;           // bias pre-rotation: error ~ b^(n+1), b << 1
 inline constexpr int kFswTargetIter = 4;         // first-order target a from its drift a
@@ -144,6 +155,16 @@ struct ThrustCommand {
   Vec3 dv_correction_rtn_mps{Vec3::Zero()};  // the corrector's part of it [m/s]
 };
 
+// What the tick keeps of start()'s plan: the target reference and the planned totals. The plan
+// itself is not kept (a Plan is 26,888 B on the Cortex-M7, 5 % of the stm32f7's SRAM;
+// docs/pil.md "Footprint").
+struct InitialPlanSummary {
+  double total_dv_mps{0.0};
+  double window_s{0.0};
+  int n_arcs{0};
+  MeanElements target_drift{};  // the drift-consistent Kozai target at start()'s t0
+};
+
 // Telemetry counters since start().
 struct FswCounters {
   std::uint32_t ticks{0};
@@ -168,6 +189,8 @@ struct FswCounters {
   std::uint32_t burns_clipped{0};        // commands cut to the propellant left (dry_mass_kg)
   std::uint32_t burns_refused{0};        // commands refused: no propellant left
   std::uint32_t ekf_reset_failures{0};   // covariance widening refused by Ekf::reset
+  std::uint32_t catchup_slices{0};       // tick calls that ended before the tick's time (catch-up)
+  std::uint32_t fixes_dropped{0};        // fixes of ticks replaced while catching up (also rejected)
 };
 
 class FlightSoftware {
@@ -182,7 +205,21 @@ class FlightSoftware {
 
   // One tick (see the header comment). fix may be null. cmd is always written (fire = false
   // when no arc starts now). A refused tick leaves the filter and the schedule as they were.
+  //
+  // Catch-up (bounded work per call). One call does at most kFswSliceSteps RK4 substeps of the
+  // EKF predict to t_ns. When the predict needs more (a burn without fixes, an outage, a long
+  // gap), the call is a catch-up slice: it returns kOk with nothing fired, the fix is held,
+  // catching_up() is true and next_event_ns() is t_ns; the caller calls tick(t_ns) again (no
+  // fix needed) until catching_up() is false, and the slice that completes the tick does the
+  // fix, the decisions and the command at t_ns. The predict is resumed exactly where it
+  // stopped (Ekf::predict_steps), so the results are bit-identical to one unbounded call (the
+  // ground loop, the HIL node and the PIL serve the slices back to back: tick_complete).
+  // A later t_ns while catching up replaces the tick: the held fix is dropped (fixes_dropped,
+  // counted as offered and rejected), the predict in progress is finished and carried on to
+  // the new time. An earlier t_ns is kFswBadTime.
   Status tick(std::int64_t t_ns, const GnssMeasurement* fix, ThrustCommand* cmd) noexcept;
+  // A tick is being caught up (the last call was a catch-up slice).
+  bool catching_up() const noexcept { return pending_; }
 
   // The next time at which the tick must run even without a fix: the next decision epoch or
   // arc start, or the window end, and never more than kFswMaxPredictChunks - 1 EKF chunks
@@ -191,7 +228,7 @@ class FlightSoftware {
 
   const Ekf& ekf() const noexcept { return ekf_; }
   const Plan& plan() const noexcept { return plan_; }       // the plan being flown
-  const Plan& initial_plan() const noexcept { return first_plan_; }
+  const InitialPlanSummary& initial_plan() const noexcept { return first_plan_; }
   std::int64_t plan_offset_ns() const noexcept { return plan_offset_ns_; }
   std::int64_t window_end_ns() const noexcept { return window_end_ns_; }
   int next_arc() const noexcept { return next_arc_; }
@@ -207,7 +244,11 @@ class FlightSoftware {
   Status target_second_order_at(std::int64_t t_ns, MeanElements* out) const noexcept;
 
  private:
-  Status predict_to(std::int64_t t_ns) noexcept;
+  // Predict towards t_ns with at most max_steps RK4 substeps (*steps), resuming a predict in
+  // progress; *done when the filter is at t_ns.
+  Status predict_to(std::int64_t t_ns, int max_steps, int* steps, bool* done) noexcept;
+  Status check_gap(std::int64_t t_ns) const noexcept;  // kFswGapTooLong beyond the chunk bound
+  void drop_held_fix() noexcept;
   void after_fix(const GnssMeasurement& fix) noexcept;
   void inflate_velocity(double var_m2s2) noexcept;
   void reset_average() noexcept;
@@ -233,7 +274,7 @@ class FlightSoftware {
   Ekf ekf_{};
   Planner planner_{};
   Plan plan_{};          // the plan being flown
-  Plan first_plan_{};    // the plan of start() (target reference, dv planned)
+  InitialPlanSummary first_plan_{};  // start()'s plan: target reference, dv planned
   Plan scratch_{};       // re-plan buffer (a failed plan leaves plan_ untouched)
   PlanRequest request_{};
   std::int64_t t0_ns_{0};
@@ -265,6 +306,12 @@ class FlightSoftware {
   std::int64_t next_avg_ns_{0};
   std::int64_t next_trim_ns_{0};        // next terminal-trim decision
   FswCounters counters_{};
+  // Catch-up: the tick at pending_t_ns_ is in progress, with its fix held until the filter
+  // reaches that time.
+  bool pending_{false};
+  std::int64_t pending_t_ns_{0};
+  bool have_held_fix_{false};
+  GnssMeasurement held_fix_{};
   // Learning features (DecisionInput, arc_estimate.hpp): the element error at the decision
   // before arc err_arc_index_, and the achieved-dv estimate of the last flown arc.
   void reset_arc_estimate() noexcept;
@@ -275,5 +322,12 @@ class FlightSoftware {
   bool have_achieved_{false};
   Vec3 last_achieved_dv_{Vec3::Zero()};
 };
+
+// Serve one tick completely: tick() slice after slice at the same time t_ns until it is no
+// longer catching up (at most kFswMaxSlices calls; the fix goes with the first). For callers
+// that run the slices back to back: the ground loop (bindings), the HIL node, tests. A flight
+// scheduler runs one slice per period instead. *slices (may be null): calls made.
+Status tick_complete(FlightSoftware& fsw, std::int64_t t_ns, const GnssMeasurement* fix,
+                     ThrustCommand* cmd, int* slices = nullptr) noexcept;
 
 }  // namespace cubecorr

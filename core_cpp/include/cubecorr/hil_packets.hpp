@@ -152,6 +152,7 @@ struct HousekeepingPayload {
   std::uint32_t trim_decisions{0}, trims{0};
   double dv_trims_mps{0.0};
   std::uint32_t burns_clipped{0}, burns_refused{0}, ekf_reset_failures{0};
+  std::uint32_t catchup_slices{0}, fixes_dropped{0};
   // HilCounters (fsw_node.hpp)
   std::uint32_t rx_datagrams{0}, rx_accepted{0}, rx_malformed{0}, rx_crc_errors{0},
       rx_unknown_apid{0}, rx_bad_payload{0}, seq_duplicates{0}, seq_out_of_order{0},
@@ -210,6 +211,8 @@ void visit(V& v, P& p, HousekeepingPayload*) {
   v.u32("burns_clipped", p.burns_clipped);
   v.u32("burns_refused", p.burns_refused);
   v.u32("ekf_reset_failures", p.ekf_reset_failures);
+  v.u32("catchup_slices", p.catchup_slices);
+  v.u32("fixes_dropped", p.fixes_dropped);
   v.u32("rx_datagrams", p.rx_datagrams);
   v.u32("rx_accepted", p.rx_accepted);
   v.u32("rx_malformed", p.rx_malformed);
