@@ -85,7 +85,8 @@ class PilFacts:
     flash_bytes: int
     ram_bytes: int
     stack_bytes: int
-    #: The other tick classes against the tick budget (fsw_tick_after_arc, ..._max_gap):
+    #: The other tick classes against the tick budget (fsw_tick_after_arc, ..._max_gap), the
+    #: worst call (catch-up slice) of each:
     #: function -> (instructions, verdict); the worst ticks are reported, never left out.
     worst_ticks: dict[str, tuple[int, str]] = field(default_factory=dict)
     #: The flight configuration's image (planner + tick + LSTM): (RAM bytes, verdict).
@@ -105,7 +106,7 @@ def pil_facts(build_dir: Path, timeout_s: float = 180.0) -> tuple[PilFacts | Non
         res = pil.to_json(pil.run_pil(specs, build_dir, "stm32f7", timeout_s, with_core=True))
     except pil.ToolchainMissingError as err:
         return None, str(err)
-    worst = {k: (int(v["instructions"]), res["verdicts"][k]) for k, v in res["functions"].items()
+    worst = {k: (int(v["instructions_max"]), res["verdicts"][k]) for k, v in res["functions"].items()
              if k.startswith("fsw_tick_") and k in res["verdicts"]}
     im = (res.get("images") or {}).get("fsw")
     return PilFacts({k: int(v["instructions"]) for k, v in res["functions"].items()},

@@ -421,6 +421,14 @@ class Verdict:
         return "pass" if self.instructions <= self.budget_instructions else "fail"
 
 
+def _judged(fn_key: str, f: FunctionCount) -> int:
+    """The count a budget judges: the mean per call, but for the flight-software tick classes
+    the worst call (one FlightSoftware::tick slice), since the budget is a deadline per call."""
+    if fn_key == "fsw_tick" or fn_key.startswith("fsw_tick_"):
+        return f.ticks_max * INSTRUCTIONS_PER_TICK
+    return f.instructions
+
+
 def verdicts(r: PilResult) -> list[Verdict]:
     """Every budgeted function of the profile against what the target measured."""
     p = r.profile
@@ -428,7 +436,7 @@ def verdicts(r: PilResult) -> list[Verdict]:
     out = []
     for fn_key, budget in p.budgets_us.items():
         case, f = timed.get(fn_key, (None, None))
-        n = None if f is None else f.instructions
+        n = None if f is None else _judged(fn_key, f)
         out.append(Verdict(fn_key, n, None if n is None else p.time_us(n), budget,
                            p.budget_instructions(fn_key), case))
     # The other measured ticks (the worst ones) against the same tick budget: they are
@@ -436,7 +444,8 @@ def verdicts(r: PilResult) -> list[Verdict]:
     if "fsw_tick" in p.budgets_us:
         for fn_key, (case, f) in timed.items():
             if fn_key.startswith("fsw_tick_"):
-                out.append(Verdict(fn_key, f.instructions, p.time_us(f.instructions),
+                n = _judged(fn_key, f)
+                out.append(Verdict(fn_key, n, p.time_us(n),
                                    p.budgets_us["fsw_tick"], p.budget_instructions("fsw_tick"),
                                    case))
     return out

@@ -75,7 +75,7 @@ PLAN_INTS: tuple[str, ...] = ("n_arcs", "transfer.k", "residuals.newton_iteratio
 COUNTERS: tuple[str, ...] = ("ticks", "ticks_rejected", "fixes_offered", "fixes_accepted",
                              "fixes_rejected", "decisions", "coast_decisions",
                              "corrector_failures", "estimate_failures", "commands", "replans",
-                             "replan_failures", "ekf_reseeds")
+                             "replan_failures", "ekf_reseeds", "catchup_slices", "fixes_dropped")
 #: Per fired command: t_start_ns (int) and these doubles.
 CMD_FIELDS: tuple[str, ...] = ("duration_s", "thrust_n", "dir_rtn[0]", "dir_rtn[1]",
                                "dir_rtn[2]", "dv_rtn_mps[0]", "dv_rtn_mps[1]", "dv_rtn_mps[2]",
@@ -115,6 +115,8 @@ class TickClass:
     command: bool
     gap_s: float  #: time since the previous accepted tick
     refused: bool = False  #: the tick was refused (kFswGapTooLong), state unchanged
+    #: FlightSoftware::tick calls the tick took (its catch-up slices + the completing one)
+    slices: int = 1
 
 
 @dataclass
@@ -170,7 +172,8 @@ def golden_fsw(stream_ticks: int = STREAM_TICKS, outage_ticks: int = OUTAGE_TICK
         classes.append(TickClass(fix=not np.isnan(z[0]),
                                  decision=c["decisions"] > prev["decisions"],
                                  command=cmd is not None and bool(cmd.fire),
-                                 gap_s=(t - t_prev) / 1e9, refused=cmd is None))
+                                 gap_s=(t - t_prev) / 1e9, refused=cmd is None,
+                                 slices=1 + c["catchup_slices"] - prev["catchup_slices"]))
         xs.append(np.array(fsw.ekf.state, dtype=np.float64))  # a copy: the binding returns a view
         if cmd is not None and cmd.fire:
             cmds[k] = (int(cmd.t_start_ns), np.array([float(_get(cmd, f)) for f in CMD_FIELDS]))
@@ -409,7 +412,10 @@ class FswResult:
     counters_equal: bool
     first_state_diff_tick: int  #: -1: none
     functions: dict[str, pil.FunctionCount]
-    tick_instructions: np.ndarray  #: per tick
+    tick_instructions: np.ndarray  #: per tick: its largest slice (one tick() call)
+    tick_total: np.ndarray  #: per tick: all its slices
+    tick_slices: np.ndarray  #: per tick: tick() calls on the target
+    slices_equal: bool  #: the target took the host's slices, tick by tick
     classes: list[TickClass]
     flash_bytes: int
     ram_bytes: int
@@ -420,6 +426,8 @@ class FswResult:
     #: context ("plan", "ticks") -> libm function -> {"calls", "differ", "max_ulp"}
     libm: dict[str, dict[str, dict[str, int]]] = field(default_factory=dict)
     raw_output: str = field(repr=False, default="")
+    #: per tick: the instructions of each of its slices
+    slice_instructions: list[np.ndarray] = field(repr=False, default_factory=list)
 
     @property
     def bit_exact(self) -> bool:
@@ -435,16 +443,17 @@ class FswResult:
                                                      self.covariance, self.commands) if d.n)
 
     def function_counts(self) -> dict[str, pil.FunctionCount]:
-        """plan_solve, fsw_start and the tick classes as FunctionCounts (in SysTick ticks):
-        ``fsw_tick`` is the tick with an LSTM decision; ``fsw_tick_<class>`` the others."""
+        """plan_solve, fsw_start and the tick classes as FunctionCounts (in SysTick ticks) over
+        the tick() calls (slices) of the class's ticks: ``fsw_tick`` is the tick with an LSTM
+        decision; ``fsw_tick_<class>`` the others."""
         out = {k: self.functions[k] for k in ("plan_solve", "fsw_start") if k in self.functions}
         per = pil.INSTRUCTIONS_PER_TICK
         for name, ks in self.tick_indices().items():
             if not ks or name == "refused_gap":
                 continue
-            t = self.tick_instructions[ks] // per
+            t = np.concatenate([self.slice_instructions[k] for k in ks]) // per
             key = "fsw_tick" if name == "lstm_decision" else f"fsw_tick_{name}"
-            out[key] = pil.FunctionCount(len(ks), int(t.sum()), int(t.min()), int(t.max()))
+            out[key] = pil.FunctionCount(len(t), int(t.sum()), int(t.min()), int(t.max()))
         return out
 
     def float_bit_exact(self) -> dict[str, dict]:
@@ -472,14 +481,14 @@ class FswResult:
         if f is not None:
             out.append(f"  plan_solve {f.instructions:,} instructions "
                        f"({p.time_us(f.instructions):,.0f} us)")
-        out.append(f"  {'tick class':<16}{'ticks':>6}{'instr mean':>13}{'max':>13}"
-                   f"{'est. us (max)':>15}{'gap s (max)':>13}")
+        out.append(f"  {'tick class':<16}{'ticks':>6}{'calls':>7}{'instr/call':>12}{'max':>11}"
+                   f"{'est. us (max)':>15}{'whole tick max':>16}{'gap s (max)':>13}")
         for name, v in self.tick_summary().items():
             if name == "worst_in_stream":
                 continue
-            out.append(f"  {name:<16}{v['ticks']:>6}{v['instructions']:>13,}"
-                       f"{v['instructions_max']:>13,}{p.time_us(v['instructions_max']):>15,.0f}"
-                       f"{v['gap_s_max']:>13,.0f}")
+            out.append(f"  {name:<16}{v['ticks']:>6}{v['slices']:>7}{v['instructions']:>12,}"
+                       f"{v['instructions_max']:>11,}{p.time_us(v['instructions_max']):>15,.0f}"
+                       f"{v['tick_total_max']:>16,}{v['gap_s_max']:>13,.0f}")
         for name, d in (("plan", self.plan), ("tick states", self.ticks_state),
                         ("covariance", self.covariance), ("commands", self.commands)):
             out.append(f"  vs host module, {name}: {d.identical}/{d.n} bit-identical, max "
@@ -504,7 +513,8 @@ class FswResult:
     @property
     def same_decisions(self) -> bool:
         """The target flew the host's schedule: same commands at the same times, same counters."""
-        return self.plan_ints_equal and self.command_ticks_equal and self.counters_equal
+        return (self.plan_ints_equal and self.command_ticks_equal and self.counters_equal
+                and self.slices_equal)
 
     def tick_indices(self) -> dict[str, list[int]]:
         """Tick indices per class: steady state (fix every 10 s), the first fix after an arc,
@@ -536,9 +546,12 @@ class FswResult:
         for name, ks in idx.items():
             if not ks:
                 continue
-            v = n[ks]
-            out[name] = {"ticks": len(ks), "instructions": round(float(v.mean())),
-                         "instructions_min": int(v.min()), "instructions_max": int(v.max()),
+            sl = np.concatenate([self.slice_instructions[k] for k in ks])
+            out[name] = {"ticks": len(ks), "slices": int(self.tick_slices[ks].sum()),
+                         "slices_max": int(self.tick_slices[ks].max()),
+                         "instructions": round(float(sl.mean())),
+                         "instructions_min": int(sl.min()), "instructions_max": int(sl.max()),
+                         "tick_total_max": int(self.tick_total[ks].max()),
                          "gap_s_max": max(cl[k].gap_s for k in ks)}
         worst = ok_[int(np.argmax(n[ok_]))]  # worst of the stream and outage (max gap apart)
         out["worst_in_stream"] = {"tick": worst, "instructions": int(n[worst]),
@@ -547,7 +560,7 @@ class FswResult:
         return out
 
 
-_TT = re.compile(r"^PIL tt (\d+) (\d+)$")
+_TT = re.compile(r"^PIL tt (\d+) (\d+) (\d+)$")  # tick, slice, SysTick ticks
 _X = re.compile(r"^PIL x (\d+) ((?:[0-9a-f]{16} ?){9})$")
 _CMD = re.compile(r"^PIL cmd (\d+) ([0-9a-f]{16}) ((?:[0-9a-f]{16} ?)+)$")
 _PLAN = re.compile(r"^PIL plan (\d+) ([0-9a-f]{16})$")
@@ -560,7 +573,7 @@ def compare(g: FswGolden, out: str) -> dict:
     lines = out.replace("\r", "").splitlines()
     n = len(g.t_ns)
     x = np.full((n, 9), np.nan)
-    tt = np.full(n, -1, dtype=np.int64)
+    slices: list[list[int]] = [[] for _ in range(n)]
     cmds: dict[int, tuple[int, np.ndarray]] = {}
     plan = np.full(g.plan.shape, np.nan)
     ints: dict[str, dict[str, int]] = {"plan_int": {}, "counter": {}}
@@ -568,7 +581,9 @@ def compare(g: FswGolden, out: str) -> dict:
     sizes = {}
     for ln in lines:
         if m := _TT.match(ln):
-            tt[int(m[1])] = int(m[2]) * pil.INSTRUCTIONS_PER_TICK
+            k, j = int(m[1]), int(m[2])
+            if k < n and j == len(slices[k]):
+                slices[k].append(int(m[3]) * pil.INSTRUCTIONS_PER_TICK)
         elif m := _X.match(ln):
             x[int(m[1])] = [_bits(h) for h in m[2].split()]
         elif m := _CMD.match(ln):
@@ -597,7 +612,12 @@ def compare(g: FswGolden, out: str) -> dict:
             "commands": cd, "command_ticks_equal": same_ticks,
             "counters_equal": [ints["counter"].get(f) for f in COUNTERS] == g.counters,
             "first_state_diff_tick": int(first[0]) if first.size else -1,
-            "tick_instructions": tt, "sizes": sizes}
+            "tick_instructions": np.array([max(v) if v else -1 for v in slices], dtype=np.int64),
+            "tick_total": np.array([sum(v) if v else -1 for v in slices], dtype=np.int64),
+            "tick_slices": np.array([len(v) for v in slices], dtype=np.int64),
+            "slices_equal": [len(v) for v in slices] == [c.slices for c in g.classes],
+            "slice_instructions": [np.asarray(v if v else [-1], dtype=np.int64) for v in slices],
+            "sizes": sizes}
 
 
 _LIBM = re.compile(r"^PIL libm (\w+) ((?:[0-9a-f]{16} ?){2,3})$")

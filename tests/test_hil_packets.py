@@ -71,7 +71,7 @@ def test_every_apid_has_a_vector_and_the_sizes_of_docs_packets_md():
     assert {v["apid"] for v in VECTORS["packets"]} == {int(a) for a in Apid}
     assert packets.payload_size(Apid.GNSS) == 56
     assert packets.payload_size(Apid.THRUST_COMMAND) == 127
-    assert packets.payload_size(Apid.HOUSEKEEPING) == 393
+    assert packets.payload_size(Apid.HOUSEKEEPING) == 401
     assert packets.payload_size(Apid.TC_LOAD_TARGET) == 832
 
 

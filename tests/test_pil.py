@@ -244,10 +244,23 @@ def test_planner_and_tick_on_the_target(fsw):
     # Per-tick counts are each one SysTick reading: the classes are what the issue asks for.
     assert summary["lstm_decision"]["ticks"] >= 6 and summary["fix"]["ticks"] > 1000
     assert summary["lstm_decision"]["instructions"] > summary["fix"]["instructions"]
-    # The maximal gap: 63 or 64 chunks of 256 RK4 steps in one tick, far over any budget.
-    assert summary["max_gap"]["gap_s_max"] >= (pil_fsw.MAX_PREDICT_CHUNKS - 1) * fsw.chunk_s
-    assert summary["max_gap"]["instructions"] > 100 * summary["fix"]["instructions"]
+    # The maximal gap: 63 chunks of 256 RK4 steps, far over any budget as one call, served in
+    # bounded catch-up slices (fsw_tick.hpp): hundreds of calls, the target took the host's.
+    mg = summary["max_gap"]
+    assert mg["gap_s_max"] >= (pil_fsw.MAX_PREDICT_CHUNKS - 1) * fsw.chunk_s
+    assert mg["tick_total_max"] > 100 * summary["fix"]["instructions"]
+    assert mg["slices"] >= (pil_fsw.MAX_PREDICT_CHUNKS - 1) * pil_fsw.EKF_MAX_SUBSTEPS // 32
+    assert fsw.slices_equal and summary["after_arc"]["slices_max"] > 1
     assert summary["refused_gap"]["ticks"] >= 1
+    # Every call of every tick class inside the stm32f7 tick budget (5 ms = 1,080,000).
+    budget = cpu_profiles.load("stm32f7").budget_instructions("fsw_tick")
+    for name, v in summary.items():
+        if name not in ("worst_in_stream", "refused_gap"):
+            assert v["instructions_max"] <= budget, (name, v)
+    # The flight configuration's image fits the stm32f7's SRAM with its stack region, and the
+    # stack high-water mark stays inside the region (16 KiB).
+    assert fsw.ram_bytes <= cpu_profiles.load("stm32f7").sram_bytes
+    assert 0 < fsw.stack_bytes < 14 * 1024
 
 
 def test_fsw_comparison_detects_a_changed_state_bit(fsw):

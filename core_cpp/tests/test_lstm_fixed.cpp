@@ -359,3 +359,26 @@ TEST_CASE("FixedRnn / FloatRnn: no heap allocation after load") {
           REQUIRE(g_fixed.load(blob.data(), blob.size()) == Status::kOk);
         }) == 0);
 }
+
+TEST_CASE("FixedRnn: networks at every capacity limit load into the arena and step") {
+  // The arena is sized for kMaxRowsPad rows per matrix (lstm_fixed.hpp): the largest LSTM and
+  // GRU, and a GRU whose n-gate rows start off a block boundary (2 H = 2 x 124 = 248), fit.
+  struct Net { CellType cell; int hid; std::uint8_t flags; };
+  const Net nets[] = {{CellType::kLstm, kMaxHidden, 0},
+                      {CellType::kGru, kMaxHidden, kFlagLinearBeforeReset},
+                      {CellType::kGru, 124, 0},
+                      {CellType::kLstm, 124, 0}};
+  for (const Net& n : nets) {
+    const auto blob = make_blob(n.cell, WeightType::kInt8, kMaxLayers, kMaxInput, n.hid,
+                                kMaxOutput, n.flags, 11);
+    CAPTURE(n.hid);
+    REQUIRE(g_fixed.load(blob.data(), blob.size()) == Status::kOk);
+    const auto x = inputs(3, kMaxInput, 5);
+    std::vector<double> y(3 * kMaxOutput);
+    CHECK(g_fixed.run(x.data(), 3, kMaxInput, y.data(), kMaxOutput) == Status::kOk);
+  }
+  // One input more than the capacity is refused, not overrun.
+  const auto big = make_blob(CellType::kLstm, WeightType::kInt8, kMaxLayers, kMaxInput + 1,
+                             kMaxHidden, kMaxOutput, 0, 11);
+  CHECK(g_fixed.load(big.data(), big.size()) != Status::kOk);
+}

@@ -70,9 +70,14 @@ inline constexpr int kMaxRowsPad = pad_to(kMaxGateRows, kRowBlock);
 // Per-row arrays are longer than the rows by a block: a GRU's n-gate matrix starts at row
 // 2 * hidden (not a block boundary) and its last block may run past the gate rows.
 inline constexpr int kRowArray = kMaxRowsPad + kRowBlock;
-// int8 weight capacity: layer 0 W (rows x padded input), deeper W (rows x padded hidden), R.
+// int8 weight capacity: layer 0 W (rows x padded input), deeper W (rows x padded hidden), R,
+// each at most kMaxRowsPad rows: an LSTM's matrices have pad16(4 H) <= kMaxRowsPad rows, a
+// GRU's W pad16(3 H) and its R_a + R_b pad16(2 H) + pad16(H) <= 3 H + 30 <= kMaxRowsPad (the
+// per-row arrays need the extra block, the arena does not; 10,752 B less RAM on the M7,
+// docs/pil.md "Footprint"). load() refuses what does not fit (place()); the capacity doctest
+// loads both cells at every kMax* dimension.
 inline constexpr std::size_t kFixedArenaBytes =
-    static_cast<std::size_t>(kMaxRowsPad + kRowBlock) *
+    static_cast<std::size_t>(kMaxRowsPad) *
     (kMaxInputPad + (kMaxLayers - 1) * kMaxHiddenPad + kMaxLayers * kMaxHiddenPad);
 
 // Cortex-M cores with the DSP extension (Armv7E-M: M4, M7, M33 with DSP) use the SMLAD kernel

@@ -77,12 +77,17 @@ $(BUILD)/pil_core.elf: $(CORE_OBJS) pil.ld
 	$(CXX) $(LDFLAGS) -Wl,-Map=$(BUILD)/pil_core.map $(CORE_OBJS) -o $@ -lm
 	$(SIZE) -A $@ > $(BUILD)/pil_core.size
 
+# The tick image's stack region: 16 KiB. Its measured high-water mark is 11.2 KB (plan solve,
+# NnCorrector + FlightSoftware init, start and every tick; docs/pil.md "Footprint"), and the
+# 32 KiB default would take the flight configuration past the stm32f7's 512 KB of SRAM.
+FSW_STACK := -Wl,--defsym=PIL_STACK_SIZE=0x4000
+
 $(BUILD)/pil_fsw.elf: $(FSW_OBJS) pil.ld
-	$(CXX) $(LDFLAGS) -Wl,-Map=$(BUILD)/pil_fsw.map $(FSW_OBJS) -o $@ -lm
+	$(CXX) $(LDFLAGS) $(FSW_STACK) -Wl,-Map=$(BUILD)/pil_fsw.map $(FSW_OBJS) -o $@ -lm
 	$(SIZE) -A $@ > $(BUILD)/pil_fsw.size
 
 $(BUILD)/pil_fsw_trace.elf: $(FSW_OBJS) $(BUILD)/libm_trace.o pil.ld
-	$(CXX) $(LDFLAGS) $(TRACE_LDFLAGS) $(FSW_OBJS) $(BUILD)/libm_trace.o -o $@ -lm
+	$(CXX) $(LDFLAGS) $(FSW_STACK) $(TRACE_LDFLAGS) $(FSW_OBJS) $(BUILD)/libm_trace.o -o $@ -lm
 
 clean:
 	rm -rf $(BUILD)

@@ -6,8 +6,9 @@
 //
 //   1. plan_solve: Planner::plan, kPlanReps solves, every double of the plan printed as IEEE
 //      bits (the field list comes from the header, so host and target print the same fields).
-//   2. fsw_tick: NnCorrector + FlightSoftware, start(), then every tick of the stream, each
-//      timed on its own; after each tick the EKF state, and the command when an arc starts.
+//   2. fsw_tick: NnCorrector + FlightSoftware, start(), then every tick of the stream: its
+//      catch-up slices (FlightSoftware::tick calls, fsw_tick.hpp) back to back, each timed on
+//      its own; after each tick the EKF state, and the command when an arc starts.
 //      At the end the counters and the covariance.
 //
 // The Planner + Plan of step 1 and the NnCorrector of step 2 share one statically placed arena
@@ -121,11 +122,18 @@ int run_ticks() {
     cubecorr::ThrustCommand cmd{};
     trace(pil_fsw::kTraced[k] != 0);
     if (pil_fsw::kTraced[k] != 0) std::printf("PIL trace_tick %d\n", k);
-    t0 = pil::now();
-    s = fsw.tick(pil_fsw::kTns[k], pil_fsw::kHasFix[k] ? &fix : nullptr, &cmd);
-    const std::uint32_t dt = pil::elapsed(t0, pil::now());
+    // One golden tick = its catch-up slices back to back at the same time (tick_complete),
+    // each timed on its own: the budget is per call.
+    int slices = 0;
+    for (; slices < cubecorr::kFswMaxSlices; ++slices) {
+      t0 = pil::now();
+      s = fsw.tick(pil_fsw::kTns[k], slices == 0 && pil_fsw::kHasFix[k] ? &fix : nullptr, &cmd);
+      const std::uint32_t dt = pil::elapsed(t0, pil::now());
+      t_tick.add(dt);
+      std::printf("PIL tt %d %d %lu\n", k, slices, static_cast<unsigned long>(dt));
+      if (!ok(s) || !fsw.catching_up()) break;
+    }
     trace(false);
-    t_tick.add(dt);
     // The golden stream holds ticks the host refused (a gap over kFswMaxPredictChunks): the
     // target must refuse exactly those, with the same status, and nothing else.
     const bool refused = s == cubecorr::Status::kFswGapTooLong;
@@ -133,7 +141,6 @@ int run_ticks() {
       std::printf("PIL error tick %d: %s\n", k, cubecorr::status_message(s));
       return 1;
     }
-    std::printf("PIL tt %d %lu\n", k, static_cast<unsigned long>(dt));
     std::printf("PIL x %d", k);
     for (int i = 0; i < cubecorr::kEkfStateDim; ++i) print_hex(fsw.ekf().state()(i));
     std::printf("\n");
