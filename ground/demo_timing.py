@@ -106,7 +106,8 @@ def pil_facts(build_dir: Path, timeout_s: float = 180.0) -> tuple[PilFacts | Non
         res = pil.to_json(pil.run_pil(specs, build_dir, "stm32f7", timeout_s, with_core=True))
     except pil.ToolchainMissingError as err:
         return None, str(err)
-    worst = {k: (int(v["instructions_max"]), res["verdicts"][k]) for k, v in res["functions"].items()
+    worst = {k: (int(v["instructions_max"]), res["verdicts"][k])
+             for k, v in res["functions"].items()
              if k.startswith("fsw_tick_") and k in res["verdicts"]}
     im = (res.get("images") or {}).get("fsw")
     return PilFacts({k: int(v["instructions"]) for k, v in res["functions"].items()},

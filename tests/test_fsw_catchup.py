@@ -59,7 +59,7 @@ def test_a_later_tick_replaces_one_catching_up_and_drops_its_fix(stream):
     t1 = t0 + 1200 * 10**9  # 120 substeps: 4 slices
     fsw.tick_slice(t1, z[:3], z[3:])
     assert fsw.catching_up and fsw.counters.fixes_offered == 1
-    with pytest.raises(InputError, match="FlightSoftware.tick_slice"):
+    with pytest.raises(InputError, match=r"FlightSoftware\.tick_slice"):
         fsw.tick_slice(t1 - 1)  # before the tick in progress: kFswBadTime
     fsw.tick(t1 + 10**10)
     c = fsw.counters
