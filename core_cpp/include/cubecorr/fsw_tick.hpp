@@ -3,7 +3,7 @@
 // standalone HIL process. Method, figures of merit and measurements: docs/closed-loop.md.
 //
 // Lifecycle. init(config, corrector) validates and stores everything (the EKF, the planner and
-// two Plan buffers live inside the object: about 75 kB, no heap). start(request, x0, P0, t0)
+// two Plan buffers live inside the object: 76 kB on the Cortex-M7, no heap). start(request, x0, P0, t0)
 // plans the J2 sequence with the flight planner (planner.hpp) and resets the EKF. Then tick(t,
 // fix, &cmd) at every GNSS fix and at every time next_event_ns() announces.
 //
