@@ -594,7 +594,8 @@ def render_table(r: PilResult) -> str:
     if r.fsw is not None:
         out.append("")
         out.extend(r.fsw.render(p))
-    out.append(f"\nbudgets, profile {p.name} (ground/data/cpu_profiles.toml):")
+    out.append(f"\nbudgets, profile {p.name} (ground/data/cpu_profiles.toml; the fsw_tick "
+               "classes: their worst call):")
     out.append(f"  {'function':<18}{'instr':>11}{'est. us':>11}{'budget us':>12}"
                f"{'budget instr':>14}  verdict")
     for v in verdicts(r):

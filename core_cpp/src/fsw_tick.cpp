@@ -625,9 +625,10 @@ Status FlightSoftware::tick(const std::int64_t t_ns, const GnssMeasurement* cons
   bool done = false;
   Status s = predict_to(t_ns, kFswSliceSteps, &steps, &done);
   if (!ok(s)) {
-    // The EKF refused a chunk: the tick is abandoned (the chunks before it stay predicted).
+    // The EKF refused a chunk: the tick is abandoned with its fix, as a refused tick was before
+    // the catch-up (counted in ticks_rejected; the chunks before it stay predicted).
     pending_ = false;
-    drop_held_fix();
+    have_held_fix_ = false;
     ++counters_.ticks_rejected;
     return s;
   }
