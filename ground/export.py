@@ -11,9 +11,17 @@
    units; the folding's own float32 rounding against the trained module is reported beside it.
 2. **Flight blob**: the quantiser reads the ONNX initialisers (W, R, B of the LSTM/GRU nodes and
    the head; ``ground.flight_blob.weights_from_onnx`` converts the gate order), not the
-   checkpoint, and ``ground.quantize.quantize`` calibrates on the held-out episodes
-   (``calibration.npz``, never used in training). The blob's fixed-point outputs are compared
-   with ONNX Runtime on the same held-out sequences (error / output range, reported).
+   checkpoint. ``ground.quantize.quantize`` calibrates the input ranges, cell scales and
+   bias-correction means on every episode of the dataset (``calibration_all.npz``, training
+   and held-out, written by ``cubecorr train``) with an input margin of
+   :data:`EXPORT_QUANT` (4: each feature's int16 range is 4x its calibrated half-range). The
+   blob's fixed-point outputs are compared with ONNX Runtime on the held-out sequences
+   (``calibration.npz``; error / output range and clamped inputs, reported).
+
+``cubecorr export MODEL_DIR --requantize`` redoes step 2 alone from the directory's
+``model.onnx`` (no checkpoint needed; the ONNX checks of the last full export are kept, and
+the ONNX file must be the one that export recorded): how the shipped blobs are re-made when
+only the quantiser changes.
 """
 
 from __future__ import annotations
@@ -28,7 +36,8 @@ import numpy as np
 
 from flight.errors import InputError
 from ground.dataset import FEATURES, LABELS
-from ground.train import load_calibration, load_checkpoint
+from ground.quantize import QuantConfig
+from ground.train import CALIB_ALL_FILE, CALIB_FILE, load_calibration, load_checkpoint
 
 ONNX_FILE = "model.onnx"
 BLOB_FILE = "flight.blob"
@@ -38,6 +47,13 @@ ONNX_TOL = 1e-5  #: max |ORT - PyTorch| in the network's output units (m/s, ks)
 #: Network output units per label unit: dv in m/s, the timing shift in ks (s / 1000), so that
 #: all four outputs are O(0.01-0.3) and one absolute tolerance means the same for each.
 OUTPUT_SCALE = np.array([1.0, 1.0, 1.0, 1e-3])
+#: Quantiser settings of the exported blob. Input margin 4: closed-loop features of episodes
+#: outside the calibration set leave its ranges (by up to 3.7x of the 5 held-out episodes'
+#: half-range), and a clamped input is a different input (errors of tens of % of the output
+#: range), while a coarser int16 step costs nothing measurable: on oracle-flown episodes
+#: outside the calibration set, margins 4 and 8 gave the same max error (0.6 % / 0.9 % of range,
+#: LSTM / GRU), margin 2 left clamps and 5-23 % (docs/inference.md).
+EXPORT_QUANT = QuantConfig(input_margin=4.0)
 
 
 def folded_module(model):
@@ -172,13 +188,11 @@ def random_sequences(norm: dict, n: int, steps: int, seed: int) -> list[np.ndarr
 
 def export_model(model_dir: str | Path) -> dict:
     """Write model.onnx, flight.blob, flight_float.blob and export.json into model_dir."""
-    from flight.inference import load_network
-    from ground.flight_blob import weights_from_onnx, write_fixed_blob, write_float_blob
-    from ground.quantize import quantize
+    from ground.flight_blob import weights_from_onnx, write_float_blob
 
     d = Path(model_dir)
     model, cfg, norm = load_checkpoint(d)
-    calib = load_calibration(d)
+    calib = calibration_sets(d)  # fail early, before the ONNX work
     plain = folded_module(model)
     onnx_bytes = to_onnx(plain, cfg.layers, cfg.hidden)
     sess = ort_session(onnx_bytes)
@@ -193,33 +207,82 @@ def export_model(model_dir: str | Path) -> dict:
         raise RuntimeError(f"export: ONNX Runtime differs from PyTorch by {worst:.2e} "
                            f"(> {ONNX_TOL:g} m/s or ks)")
     (d / ONNX_FILE).write_bytes(onnx_bytes)
-    # 2. Quantise what was exported, calibrated on the held-out episodes.
+    (d / FLOAT_BLOB_FILE).write_bytes(write_float_blob(weights_from_onnx(onnx_bytes)))
+    info = {"arch": cfg.arch, "onnx_file": ONNX_FILE, "blob_file": BLOB_FILE,
+            "output_units": ["m/s", "m/s", "m/s", "ks"],
+            "onnx_vs_torch_max_abs": worst, "onnx_tolerance": ONNX_TOL,
+            "onnx_vs_trained_unfolded_max_abs": fold,
+            "onnx_sha256": hashlib.sha256(onnx_bytes).hexdigest()}
+    # 2. Quantise what was exported.
+    info.update(_quantise_to_blob(d, onnx_bytes, sess, calib))
+    (d / EXPORT_FILE).write_text(json.dumps(info, indent=1))
+    return info
+
+
+def requantize_model(model_dir: str | Path) -> dict:
+    """Step 2 of the export alone: re-make flight.blob from model.onnx (``--requantize``)."""
+    d = Path(model_dir)
+    try:
+        onnx_bytes = (d / ONNX_FILE).read_bytes()
+        info = json.loads((d / EXPORT_FILE).read_text())
+    except (OSError, ValueError) as err:
+        raise InputError(f"model_dir {str(d)!r}: --requantize needs {ONNX_FILE} and "
+                         f"{EXPORT_FILE} of a full export ({err})") from err
+    if info.get("onnx_sha256") != hashlib.sha256(onnx_bytes).hexdigest():
+        raise InputError(f"model_dir {str(d)!r}: {ONNX_FILE} is not the file {EXPORT_FILE} "
+                         "recorded (run a full cubecorr export)")
+    calib = calibration_sets(d)
+    info.update(_quantise_to_blob(d, onnx_bytes, ort_session(onnx_bytes), calib))
+    (d / EXPORT_FILE).write_text(json.dumps(info, indent=1))
+    return info
+
+
+def calibration_sets(d: Path) -> tuple[list[np.ndarray], list[np.ndarray], str]:
+    """(calibration sequences, held-out sequences, the calibration file's name). A model
+    directory from before calibration_all.npz existed calibrates on its held-out episodes."""
+    held = load_calibration(d)
+    if (d / CALIB_ALL_FILE).exists():
+        return load_calibration(d, CALIB_ALL_FILE), held, CALIB_ALL_FILE
+    return held, held, CALIB_FILE
+
+
+def _quantise_to_blob(d: Path, onnx_bytes: bytes, sess,
+                      calib: tuple[list[np.ndarray], list[np.ndarray], str]) -> dict:
+    """Quantise the ONNX weights, write flight.blob; the fixed-vs-float
+    record of export.json (on the held-out episodes, state reset per episode)."""
+    from flight.inference import load_network
+    from ground.flight_blob import weights_from_onnx, write_fixed_blob
+    from ground.quantize import quantize
+
+    seqs, held, source = calib
     weights = weights_from_onnx(onnx_bytes)
-    blob = write_fixed_blob(quantize(weights, _stack(calib)))
+    blob = write_fixed_blob(quantize(weights, _stack(seqs), EXPORT_QUANT))
     (d / BLOB_FILE).write_bytes(blob)
-    (d / FLOAT_BLOB_FILE).write_bytes(write_float_blob(weights))
     fixed = load_network(blob)
-    err, rng_out, clamps = [], [], 0
-    for xs in calib:
+    for xs in seqs:  # by construction none clamps; counted so that the record shows it
+        fixed.run(xs)
+    calib_clamps = fixed.counters["inputs_clamped"]
+    fixed = load_network(blob)
+    err, rng_out = [], []
+    for xs in held:
         fixed.reset()
         y_q = fixed.run(xs) / OUTPUT_SCALE  # physical units (m/s, s)
         y_f = OnnxStepper(sess).run(xs) / OUTPUT_SCALE
         err.append(np.abs(y_q - y_f).max(0))
         rng_out.append(np.ptp(y_f, 0))
-    clamps = fixed.counters["inputs_clamped"]
     out_range = np.maximum(np.max(rng_out, 0), 1e-12)
     quant = {"max_abs_error": dict(zip(LABELS, np.max(err, 0).tolist(), strict=True)),
              "max_error_over_range": dict(zip(LABELS, (np.max(err, 0) / out_range).tolist(),
                                               strict=True)),
-             "calibration_episodes": len(calib), "inputs_clamped": int(clamps)}
-    info = {"arch": cfg.arch, "onnx_file": ONNX_FILE, "blob_file": BLOB_FILE,
-            "output_units": ["m/s", "m/s", "m/s", "ks"],
-            "onnx_vs_torch_max_abs": worst, "onnx_tolerance": ONNX_TOL,
-            "onnx_vs_trained_unfolded_max_abs": fold,
-            "blob_bytes": len(blob), "blob_sha256": hashlib.sha256(blob).hexdigest(),
-            "onnx_sha256": hashlib.sha256(onnx_bytes).hexdigest(), "quantisation": quant}
-    (d / EXPORT_FILE).write_text(json.dumps(info, indent=1))
-    return info
+             "evaluated_on": CALIB_FILE, "calibration_episodes": len(held),
+             "inputs_clamped": int(fixed.counters["inputs_clamped"]),
+             "calibrated_on": source, "calibration_sequences": len(seqs),
+             "calibration_rows": int(sum(len(s) for s in seqs)),
+             "calibration_inputs_clamped": int(calib_clamps),
+             "input_margin": EXPORT_QUANT.input_margin, "cell_margin": EXPORT_QUANT.cell_margin,
+             "bias_correction": EXPORT_QUANT.bias_correction}
+    return {"blob_bytes": len(blob), "blob_sha256": hashlib.sha256(blob).hexdigest(),
+            "quantisation": quant}
 
 
 def _stack(seqs: list[np.ndarray]) -> np.ndarray:

@@ -8,7 +8,8 @@ to the output: eq. 13 is linear and a correction is signed.
 
 Data: the dataset's episodes are sequences (one step per arc decision). A fixed fraction of the
 episodes (``holdout_fraction``, chosen by the seed) is held out: it is the test set and the
-quantiser's calibration data (``cubecorr export``). The rest goes through k-fold
+error reference of the quantised blob (``cubecorr export``), whose input ranges are calibrated
+on all episodes (``calibration_all.npz``). The rest goes through k-fold
 cross-validation (per-fold and mean +- std metrics), then one final model is trained on all of
 it for the same number of epochs. Inputs and labels are standardised with the dataset's
 statistics inside the model (``NormalisedRnn``), which the export folds into the weights.
@@ -32,6 +33,11 @@ CONFIG_FILE = "train.json"
 METRICS_FILE = "metrics.json"
 CURVE_FILE = "training_curve.png"
 CALIB_FILE = "calibration.npz"
+#: Every episode of the dataset (training and held-out): the quantiser's input ranges, cell
+#: scales and bias-correction means (``cubecorr export``, docs/learning.md). The 5 held-out
+#: episodes alone span too little: closed-loop features of other episodes left their ranges
+#: and clamped (docs/inference.md, "Fixed vs float on closed-loop episodes").
+CALIB_ALL_FILE = "calibration_all.npz"
 
 
 @dataclass(frozen=True)
@@ -324,6 +330,7 @@ def train_model(ds: Dataset, cfg: TrainConfig, out_dir: Path, dataset_path: str,
     np.savez_compressed(out_dir / CALIB_FILE,
                         **{f"x{j}": ds.x[i] for j, i in enumerate(hold)},
                         **{f"y{j}": ds.y[i] for j, i in enumerate(hold)})
+    write_calibration_all(ds, out_dir)
     (out_dir / CONFIG_FILE).write_text(json.dumps(
         {"config": asdict(cfg), "dataset": dataset_path, "command": command,
          "dataset_manifest": ds.manifest}, indent=1))
@@ -353,11 +360,22 @@ def load_checkpoint(model_dir: str | Path):
     return model, cfg, ck["norm"]
 
 
-def load_calibration(model_dir: str | Path) -> list[np.ndarray]:
+def write_calibration_all(ds: Dataset, model_dir: str | Path) -> Path:
+    """``calibration_all.npz``: every episode's features (x0, x1, ... in dataset order), the
+    quantiser's calibration set. ``cubecorr train`` writes it; for a model directory trained
+    before it existed, call this with the same dataset (docs/learning.md)."""
+    path = Path(model_dir) / CALIB_ALL_FILE
+    np.savez_compressed(path, **{f"x{i}": x for i, x in enumerate(ds.x)})
+    return path
+
+
+def load_calibration(model_dir: str | Path, name: str = CALIB_FILE) -> list[np.ndarray]:
+    """The feature sequences x0, x1, ... of ``calibration.npz`` (held-out episodes) or of
+    ``name`` (``CALIB_ALL_FILE``: every episode of the dataset)."""
     d = Path(model_dir)
     try:
-        z = np.load(d / CALIB_FILE)
+        z = np.load(d / name)
         return [z[f"x{j}"] for j in range(sum(1 for k in z.files if k.startswith("x")))]
     except (OSError, ValueError, KeyError) as err:
-        raise InputError(f"model_dir {str(d)!r}: {CALIB_FILE} is missing or corrupt "
+        raise InputError(f"model_dir {str(d)!r}: {name} is missing or corrupt "
                          f"({err})") from err

@@ -17,7 +17,7 @@ from flight.errors import InputError
 from flight.inference import load_network
 from ground.cli import main
 from ground.dataset import load_dataset
-from ground.export import ort_session
+from ground.export import ort_session, requantize_model
 from ground.learned import make_learned_corrector
 from ground.simulation import SimulationSettings, simulate
 from ground.train import load_checkpoint
@@ -53,6 +53,48 @@ def test_every_file_loads(pipeline):
     assert net.info.input_size == _core.NN_FEATURES and net.info.output_size == 4
     export = json.loads((d / "export.json").read_text())
     assert export["onnx_vs_torch_max_abs"] <= 1e-5
+
+
+def test_export_calibrates_on_every_dataset_episode(pipeline):
+    """The blob's int16 input ranges come from all 4 episodes (training and held-out), with
+    the export's margin: recomputed here from the Parquet rows, independently of the
+    quantiser (offset = mid-range, scale = margin x half-range / 32767)."""
+    from ground.export import EXPORT_QUANT
+    from ground.flight_blob import read_fixed_blob
+
+    d = pipeline["models"] / "lstm"
+    held = np.load(d / "calibration.npz")
+    assert sum(k.startswith("x") for k in held.files) == 1  # 4 episodes: one held out
+    rows = np.concatenate(load_dataset(pipeline["ds"]).x)
+    lo, hi = rows.min(0), rows.max(0)
+    model = read_fixed_blob((d / "flight.blob").read_bytes())
+    spread = hi > lo  # constant features get a tiny nonzero scale instead
+    assert EXPORT_QUANT.input_margin == 4.0
+    np.testing.assert_allclose(model.in_offset, (lo + hi) / 2, rtol=1e-6, atol=1e-30)
+    np.testing.assert_allclose(model.in_scale[spread],
+                               (4.0 * (hi - lo) / 2 / 32767)[spread], rtol=1e-6)
+    q = json.loads((d / "export.json").read_text())["quantisation"]
+    assert q["calibrated_on"] == "calibration_all.npz" and q["calibration_sequences"] == 4
+    assert q["calibration_rows"] == len(rows) and q["calibration_inputs_clamped"] == 0
+
+
+def test_requantize_reproduces_the_blob_from_onnx_alone(pipeline, tmp_path):
+    d = tmp_path / "lstm"
+    shutil.copytree(pipeline["models"] / "lstm", d)
+    (d / "model.pt").unlink()  # as the shipped model directories: no checkpoint
+    before = (d / "flight.blob").read_bytes()
+    rec = json.loads((d / "export.json").read_text())
+    (d / "flight.blob").write_bytes(b"")
+    assert main(["export", str(d), "--requantize", "--json"]) == 0
+    assert (d / "flight.blob").read_bytes() == before
+    assert json.loads((d / "export.json").read_text()) == rec
+    onnx = (d / "model.onnx").read_bytes()
+    (d / "model.onnx").write_bytes(onnx[:-1] + bytes([onnx[-1] ^ 1]))
+    with pytest.raises(InputError, match=r"not the file export\.json recorded"):
+        requantize_model(d)
+    assert main(["export", str(d), "--requantize"]) == 2
+    (d / "export.json").unlink()
+    assert main(["export", str(d), "--requantize"]) == 2
 
 
 def test_the_exported_model_flies(pipeline, tmp_path):

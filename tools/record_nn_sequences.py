@@ -14,12 +14,19 @@ there are at least ``--steps`` rows; the test feeds them as one sequence with th
 carried across the episode boundaries (consecutive steps of the network, as onboard over a
 long mission), and keeps the boundaries (``episode_start``) for the record.
 
-The oracle-flown sequence (the closed loop the networks were trained on) comes from a
-``cubecorr dataset`` campaign store instead, whose ``oracle_episode`` runs keep their features:
-``--from-campaign DB`` reads the finished episodes in order (the oracle costs about 1 s per
-decision on this machine, so the store may hold fewer than --steps rows; all are kept).
+The oracle-flown sequence (the closed loop the networks were trained on) does not depend on the
+network, so it is not re-flown: ``--from-dataset DIR`` reads a ``cubecorr dataset``'s Parquet,
+whose rows are exactly the oracle-flown decision features, in order per episode (episodes in
+dataset order until ``--steps`` rows; all are kept if there are fewer). The dataset must not be
+the one the shipped models were trained on (checked against their train.json): the test data
+would be calibration data. ``--from-campaign DB`` does the same from the campaign store of an
+unfinished ``cubecorr dataset`` run.
 
-Usage: python tools/record_nn_sequences.py --cell lstm|gru [--steps 2000] [--seed 1] [--out F]
+When a new model is shipped, its learned-flown sequences change with it; one command re-records
+both (``--cell lstm,gru``, about 2 x 94 episodes of the 30-day mission; minutes of CPU).
+
+Usage: python tools/record_nn_sequences.py --cell lstm,gru [--steps 2000] [--seed 1]
+       python tools/record_nn_sequences.py --from-dataset DIR [--steps 2000] [--out F]
        python tools/record_nn_sequences.py --from-campaign DB [--steps 2000] [--out F]
 """
 
@@ -92,6 +99,29 @@ def from_campaign(db: Path, steps: int) -> tuple[list[np.ndarray], int]:
     return rows, seed
 
 
+def from_dataset(path: Path, steps: int) -> tuple[list[np.ndarray], int]:
+    """The oracle-flown episodes of a dataset's Parquet in dataset order, until ``steps`` rows;
+    and the dataset seed. Refuses the shipped models' own training dataset."""
+    import json
+
+    from ground.dataset import load_dataset
+    from ground.learned import SHIPPED_MODELS
+
+    ds = load_dataset(path)
+    cid = ds.manifest.get("campaign_id")
+    for cell in ("lstm", "gru"):
+        rec = json.loads((SHIPPED_MODELS / cell / "train.json").read_text())
+        if cid is not None and rec["dataset_manifest"].get("campaign_id") == cid:
+            raise SystemExit(f"{path}: campaign {cid} is the training dataset of the shipped "
+                             f"{cell} model; record from a dataset with another seed")
+    rows: list[np.ndarray] = []
+    for x in ds.x:
+        rows.append(np.asarray(x, np.float64))
+        if sum(len(r) for r in rows) >= steps:
+            break
+    return rows, int(ds.manifest["config"]["seed"])
+
+
 def save(out: Path, rows: list[np.ndarray], seed: int, flown_by: str) -> None:
     starts = np.cumsum([0] + [len(r) for r in rows[:-1]]).astype(np.int32)
     np.savez_compressed(out, features=np.concatenate(rows).astype(np.float32),
@@ -102,10 +132,9 @@ def save(out: Path, rows: list[np.ndarray], seed: int, flown_by: str) -> None:
 
 
 def main() -> None:
-    import tomllib
-
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cell", choices=["lstm", "gru"])
+    ap.add_argument("--cell", help="lstm, gru or lstm,gru")
+    ap.add_argument("--from-dataset", type=Path, default=None)
     ap.add_argument("--from-campaign", type=Path, default=None)
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--seed", type=int, default=1)
@@ -115,21 +144,35 @@ def main() -> None:
         rows, seed = from_campaign(args.from_campaign, args.steps)
         save(args.out or DATA_DIR / "nn_closed_loop_oracle.npz", rows, seed, "oracle")
         return
-    if args.cell is None:
-        ap.error("--cell or --from-campaign is required")
+    if args.from_dataset is not None:
+        rows, seed = from_dataset(args.from_dataset, args.steps)
+        save(args.out or DATA_DIR / "nn_closed_loop_oracle.npz", rows, seed, "oracle")
+        return
+    cells = (args.cell or "").split(",")
+    if not args.cell or any(c not in ("lstm", "gru") for c in cells):
+        ap.error("--cell lstm|gru|lstm,gru, --from-dataset or --from-campaign is required")
+    if args.out is not None and len(cells) > 1:
+        ap.error("--out names one file: give one --cell")
+    for cell in cells:
+        record_cell(cell, args.steps, args.seed, args.out)
+
+
+def record_cell(cell: str, steps: int, seed: int, out: Path | None) -> None:
+    import tomllib
+
     root = Path(__file__).resolve().parents[1]
     doc = tomllib.loads((root / "ground" / "data" / "default_scenario.toml").read_text())
-    cfg = DatasetConfig(seed=args.seed)
-    onnx_path = model_path(args.cell, "", ONNX_NAME)
+    cfg = DatasetConfig(seed=seed)
+    onnx_path = model_path(cell, "", ONNX_NAME)
     rows: list[np.ndarray] = []
     n = 0
-    with tqdm(total=args.steps, file=sys.stderr, desc=f"{args.cell} decisions") as bar:
-        while n < args.steps:
+    with tqdm(total=steps, file=sys.stderr, desc=f"{cell} decisions") as bar:
+        while n < steps:
             xs = record_episode(episode_params(cfg, len(rows), doc), onnx_path)
             rows.append(xs)
             n += len(xs)
             bar.update(len(xs))
-    save(args.out or DATA_DIR / f"nn_closed_loop_{args.cell}.npz", rows, args.seed, args.cell)
+    save(out or DATA_DIR / f"nn_closed_loop_{cell}.npz", rows, seed, cell)
 
 
 if __name__ == "__main__":

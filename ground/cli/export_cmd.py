@@ -5,18 +5,22 @@ from __future__ import annotations
 
 import argparse
 
-from ground.export import export_model
+from ground.export import export_model, requantize_model
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("export", help="ONNX + quantised flight blob of a trained model",
                        description=__doc__)
     p.add_argument("model_dir", help="a model directory written by cubecorr train (OUT/<arch>)")
+    p.add_argument("--requantize", action="store_true",
+                   help="re-make flight.blob from the directory's model.onnx alone (no "
+                   "checkpoint; keeps model.onnx and the ONNX checks of the last export)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
 def run(args: argparse.Namespace) -> dict:
-    return {"model_dir": str(args.model_dir), **export_model(args.model_dir)}
+    fn = requantize_model if args.requantize else export_model
+    return {"model_dir": str(args.model_dir), **fn(args.model_dir)}
 
 
 def render(out: dict) -> str:
@@ -24,4 +28,5 @@ def render(out: dict) -> str:
     worst = max(q.values())
     return (f"{out['model_dir']}: {out['onnx_file']} (ORT vs PyTorch "
             f"{out['onnx_vs_torch_max_abs']:.1e}), {out['blob_file']} "
-            f"{out['blob_bytes']} bytes, fixed vs float max {100 * worst:.2f} % of range")
+            f"{out['blob_bytes']} bytes, fixed vs float max {100 * worst:.2f} % of range "
+            f"(calibrated on {out['quantisation']['calibrated_on']})")
