@@ -119,48 +119,33 @@ def closed_loop_errors(cell: str, flown_by: str) -> tuple[np.ndarray, np.ndarray
 
 # Issue 8's target is missed on the episodes the learned correctors fly themselves: there the
 # features leave the training distribution (du_mrad up to ~150x, di_mrad ~12x the range of the
-# calibration episodes; tools/record_nn_sequences.py), 2,900 (LSTM) and 4,607 (GRU) of the
-# 54,000 inputs clamp at the calibrated int16 ranges, and the max error is 60-125 % (LSTM) and
-# 54-77 % (GRU) of the output ranges, mean 9-38 % / 13-21 %. Recalibrating the input ranges on
-# such episodes (other seeds) removes most clamps but leaves 8-16 % max (the int16 step of a
-# 150x wider range is too coarse for the network, float64 with only the inputs quantised
-# already gives 1.5-3.9 %) and raises the error on the in-distribution episodes from < 1 % to
-# 6-25 %, so the shipped blob keeps its calibration (docs/inference.md). Strict xfail: the day
-# it passes the marker has to go.
+# dataset's episodes; tools/record_nn_sequences.py), 880 (LSTM) and 971 (GRU) of the 54,000
+# inputs clamp at the calibrated int16 ranges (4x the dataset's half-ranges), and the max
+# error is 32-58 % (LSTM) and 14-37 % (GRU) of the output ranges, mean 2-6 % / 2-4 %.
+# Calibrating on such episodes instead (other seeds) removes most clamps but leaves 8-16 % max
+# (the int16 step of a 150x wider range is too coarse) and breaks the in-distribution case
+# (docs/inference.md). Strict xfail: the day it passes the marker has to go.
 LEARNED_MISS = pytest.mark.xfail(strict=True, raises=AssertionError,
-                                 reason="issue 8 open: fixed vs float 54-125 % of range on "
-                                 "episodes flown by the learned corrector (inputs out of the "
-                                 "calibrated ranges)")
-#: What the shipped blobs give there today (max over the outputs), held so that it cannot
-#: get worse behind the marker.
-LEARNED_WORST = {"lstm": 1.30, "gru": 0.80}
+                                 reason="issue 8 open: fixed vs float 14-58 % of range on "
+                                 "episodes flown by the learned corrector (inputs far outside "
+                                 "the training distribution, clamped)")
+#: What the shipped blobs give there today (max over the outputs: LSTM 0.582, GRU 0.369),
+#: held so that it cannot get worse behind the marker.
+LEARNED_WORST = {"lstm": 0.60, "gru": 0.38}
 
-# The oracle-flown episodes (the training distribution) miss too, for the same reason: the
-# blobs' input ranges come from 5 calibration episodes, and other episodes' features leave them
-# (wp_draan_mrad 3.2x, clamped on most steps; docs/inference.md has the figures and the
-# recalibration that brings the GRU to ~1 %).
-ORACLE_MISS = pytest.mark.xfail(strict=True, raises=AssertionError,
-                                reason="issue 8 open: fixed vs float far above 1 % of range on "
-                                "oracle-flown episodes (inputs outside the 5-episode "
-                                "calibration)")
 #: Recorded: 1,008 decisions of 42 episodes (tests/data/nn_closed_loop_oracle.npz).
 ORACLE_STEPS = 1000
-ORACLE_WORST = {"lstm": 1.05, "gru": 0.70}
-
-
-@pytest.mark.parametrize("cell", [pytest.param("lstm", marks=ORACLE_MISS),
-                                  pytest.param("gru", marks=ORACLE_MISS)])
-def test_closed_loop_oracle_episodes_within_one_percent(cell):
-    rel_max, _, _, steps = closed_loop_errors(cell, "oracle")
-    assert steps >= ORACLE_STEPS
-    assert np.all(rel_max <= 0.01), f"max error / range per output: {rel_max}"
 
 
 @pytest.mark.parametrize("cell", ["lstm", "gru"])
-def test_closed_loop_oracle_episodes_do_not_regress(cell):
+def test_closed_loop_oracle_episodes_within_one_percent(cell):
+    """Episodes of the dataset's conditions (the training distribution), none of them in the
+    calibration set (seed 3; the blobs are calibrated on seed 0's episodes): every input
+    inside its int16 range, max error <= 1 % of each output's range."""
     rel_max, _, clamped, steps = closed_loop_errors(cell, "oracle")
-    assert steps >= ORACLE_STEPS and clamped > 0
-    assert rel_max.max() <= ORACLE_WORST[cell]
+    assert steps >= ORACLE_STEPS
+    assert clamped == 0
+    assert np.all(rel_max <= 0.01), f"max error / range per output: {rel_max}"
 
 
 @pytest.mark.parametrize("cell", [pytest.param("lstm", marks=LEARNED_MISS),
