@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -95,6 +96,36 @@ def test_requantize_reproduces_the_blob_from_onnx_alone(pipeline, tmp_path):
     assert main(["export", str(d), "--requantize"]) == 2
     (d / "export.json").unlink()
     assert main(["export", str(d), "--requantize"]) == 2
+
+
+def test_oracle_sequence_recorded_from_a_dataset(pipeline, tmp_path):
+    """tools/record_nn_sequences.py --from-dataset: the Parquet's episodes in order, unchanged,
+    until --steps rows; the shipped models' own training dataset is refused."""
+    import importlib.util
+
+    from ground.learned import SHIPPED_MODELS
+
+    path = Path(__file__).resolve().parents[1] / "tools" / "record_nn_sequences.py"
+    spec = importlib.util.spec_from_file_location("record_nn_sequences", path)
+    rec = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rec)
+    ds = load_dataset(pipeline["ds"])
+    rows, seed = rec.from_dataset(pipeline["ds"], len(ds.x[0]) + 1)  # takes two episodes
+    assert len(rows) == 2 and seed == 0
+    for got, want in zip(rows, ds.x[:2], strict=True):
+        np.testing.assert_array_equal(got, want)
+    out = tmp_path / "oracle.npz"
+    rec.save(out, rows, seed, "oracle")
+    z = np.load(out)
+    assert list(z["episode_start"]) == [0, len(ds.x[0])] and str(z["flown_by"]) == "oracle"
+    bad = tmp_path / "ds"
+    shutil.copytree(pipeline["ds"], bad)
+    man = json.loads((bad / "dataset.json").read_text())
+    trained_on = json.loads((SHIPPED_MODELS / "lstm" / "train.json").read_text())
+    (bad / "dataset.json").write_text(json.dumps(
+        {**man, "campaign_id": trained_on["dataset_manifest"]["campaign_id"]}))
+    with pytest.raises(SystemExit, match="training dataset of the shipped"):
+        rec.from_dataset(bad, 10)
 
 
 def test_the_exported_model_flies(pipeline, tmp_path):

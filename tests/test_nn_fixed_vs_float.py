@@ -42,7 +42,8 @@ STEPS = 2000
 # 0.34 %, with bias correction (ground/quantize.py; before it: max 1.99 %, mean 1.01 %). Of
 # the rest, int8 weights account for 0.71 % (float model with the same int8 weights and
 # corrected biases), exact activations instead of the tables would give 1.15 %, and the
-# remainder is Q3.12 / Q0.15 rounding (docs/inference.md). The assertion stays at 1 %; strict
+# remainder is Q3.12 / Q0.15 rounding (docs/inference.md); int16 head weights alone, measured
+# on the NumPy reference, would give 1.25 %. The assertion stays at 1 %; strict
 # xfail makes the suite fail loudly the day it passes (e.g. on the trained network of issue
 # 7), so that the marker is then removed. The issue stays open on this figure.
 LSTM_MISS = pytest.mark.xfail(strict=True, raises=AssertionError,
