@@ -2,9 +2,10 @@
 match their export record, and the quantised network stays within bounds of the float one.
 
 Quantised vs float: the flight blob (fixed point, C++) against the float32 network read from the
-same ONNX (C++ FloatRnn), on the 5 held-out episodes that calibrated the quantiser. Measured when
-written (max error over each output's range on those episodes): LSTM 0.84 %, GRU 0.74 %; the
-bound is the inference core's 1 % target (docs/inference.md).
+same ONNX (C++ FloatRnn), on the 5 held-out episodes (part of the quantiser's calibration set,
+calibration_all.npz). Measured with the re-quantised blobs (max error over each output's range on
+those episodes, against ONNX Runtime in export.json): LSTM 0.76 %, GRU 0.67 %; the bound is the
+inference core's 1 % target (docs/inference.md).
 """
 
 from __future__ import annotations
