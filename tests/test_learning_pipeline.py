@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,7 +18,7 @@ from flight.errors import InputError
 from flight.inference import load_network
 from ground.cli import main
 from ground.dataset import load_dataset
-from ground.export import ort_session
+from ground.export import ort_session, requantize_model
 from ground.learned import make_learned_corrector
 from ground.simulation import SimulationSettings, simulate
 from ground.train import load_checkpoint
@@ -53,6 +54,78 @@ def test_every_file_loads(pipeline):
     assert net.info.input_size == _core.NN_FEATURES and net.info.output_size == 4
     export = json.loads((d / "export.json").read_text())
     assert export["onnx_vs_torch_max_abs"] <= 1e-5
+
+
+def test_export_calibrates_on_every_dataset_episode(pipeline):
+    """The blob's int16 input ranges come from all 4 episodes (training and held-out), with
+    the export's margin: recomputed here from the Parquet rows, independently of the
+    quantiser (offset = mid-range, scale = margin x half-range / 32767)."""
+    from ground.export import EXPORT_QUANT
+    from ground.flight_blob import read_fixed_blob
+
+    d = pipeline["models"] / "lstm"
+    held = np.load(d / "calibration.npz")
+    assert sum(k.startswith("x") for k in held.files) == 1  # 4 episodes: one held out
+    rows = np.concatenate(load_dataset(pipeline["ds"]).x)
+    lo, hi = rows.min(0), rows.max(0)
+    model = read_fixed_blob((d / "flight.blob").read_bytes())
+    spread = hi > lo  # constant features get a tiny nonzero scale instead
+    assert EXPORT_QUANT.input_margin == 4.0
+    np.testing.assert_allclose(model.in_offset, (lo + hi) / 2, rtol=1e-6, atol=1e-30)
+    np.testing.assert_allclose(model.in_scale[spread],
+                               (4.0 * (hi - lo) / 2 / 32767)[spread], rtol=1e-6)
+    q = json.loads((d / "export.json").read_text())["quantisation"]
+    assert q["calibrated_on"] == "calibration_all.npz" and q["calibration_sequences"] == 4
+    assert q["calibration_rows"] == len(rows) and q["calibration_inputs_clamped"] == 0
+
+
+def test_requantize_reproduces_the_blob_from_onnx_alone(pipeline, tmp_path):
+    d = tmp_path / "lstm"
+    shutil.copytree(pipeline["models"] / "lstm", d)
+    (d / "model.pt").unlink()  # as the shipped model directories: no checkpoint
+    before = (d / "flight.blob").read_bytes()
+    rec = json.loads((d / "export.json").read_text())
+    (d / "flight.blob").write_bytes(b"")
+    assert main(["export", str(d), "--requantize", "--json"]) == 0
+    assert (d / "flight.blob").read_bytes() == before
+    assert json.loads((d / "export.json").read_text()) == rec
+    onnx = (d / "model.onnx").read_bytes()
+    (d / "model.onnx").write_bytes(onnx[:-1] + bytes([onnx[-1] ^ 1]))
+    with pytest.raises(InputError, match=r"not the file export\.json recorded"):
+        requantize_model(d)
+    assert main(["export", str(d), "--requantize"]) == 2
+    (d / "export.json").unlink()
+    assert main(["export", str(d), "--requantize"]) == 2
+
+
+def test_oracle_sequence_recorded_from_a_dataset(pipeline, tmp_path):
+    """tools/record_nn_sequences.py --from-dataset: the Parquet's episodes in order, unchanged,
+    until --steps rows; the shipped models' own training dataset is refused."""
+    import importlib.util
+
+    from ground.learned import SHIPPED_MODELS
+
+    path = Path(__file__).resolve().parents[1] / "tools" / "record_nn_sequences.py"
+    spec = importlib.util.spec_from_file_location("record_nn_sequences", path)
+    rec = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rec)
+    ds = load_dataset(pipeline["ds"])
+    rows, seed = rec.from_dataset(pipeline["ds"], len(ds.x[0]) + 1)  # takes two episodes
+    assert len(rows) == 2 and seed == 0
+    for got, want in zip(rows, ds.x[:2], strict=True):
+        np.testing.assert_array_equal(got, want)
+    out = tmp_path / "oracle.npz"
+    rec.save(out, rows, seed, "oracle")
+    z = np.load(out)
+    assert list(z["episode_start"]) == [0, len(ds.x[0])] and str(z["flown_by"]) == "oracle"
+    bad = tmp_path / "ds"
+    shutil.copytree(pipeline["ds"], bad)
+    man = json.loads((bad / "dataset.json").read_text())
+    trained_on = json.loads((SHIPPED_MODELS / "lstm" / "train.json").read_text())
+    (bad / "dataset.json").write_text(json.dumps(
+        {**man, "campaign_id": trained_on["dataset_manifest"]["campaign_id"]}))
+    with pytest.raises(SystemExit, match="training dataset of the shipped"):
+        rec.from_dataset(bad, 10)
 
 
 def test_the_exported_model_flies(pipeline, tmp_path):
