@@ -37,6 +37,17 @@ def test_the_breakdown_adds_up(runs):
     assert runs[False].dv_breakdown["n_coast_burns"] == 0
 
 
+def test_replans_continue_the_old_plans_plane_change(runs):
+    """With the old plan's M4 phase handed to the planner (PlanRequest::hybrid_phase_hint_rad)
+    a re-plan no longer opens with a new ~0.07 m/s normal arc: the 16 re-plans cost 1.24 m/s
+    before and 0.34 m/s after (seed 1, alpha = 0; docs/closed-loop.md "dv budget")."""
+    for r in runs.values():
+        b = r.dv_breakdown
+        print(f"re-plans {b['replans']}, replan_delta {b['replan_delta']:.3f} m/s")
+        assert b["replans"] >= 8
+        assert b["replan_delta"] < 0.03 * b["replans"]
+
+
 def test_phase_keeping_takes_the_coast_drift_off_the_trims(runs):
     """Without it the along-track drift after the last re-plan (drag, the a estimate) reaches
     the trim reserve, where one day is left to close it (measured: trims 1.22 -> 0.39 m/s,

@@ -81,7 +81,8 @@ void bind_planner(py::module_& m) {
            py::arg("initial"), py::arg("target"), py::arg("window_s"))
       .def_readwrite("initial", &PlanRequest::initial)
       .def_readwrite("target", &PlanRequest::target)
-      .def_readwrite("window_s", &PlanRequest::window_s);
+      .def_readwrite("window_s", &PlanRequest::window_s)
+      .def_readwrite("hybrid_phase_hint_rad", &PlanRequest::hybrid_phase_hint_rad);
 
   py::class_<BurnArc>(m, "BurnArc", "One thrust arc (finite) or impulse")
       .def_readonly("maneuver", &BurnArc::maneuver, "0..3 = M1..M4")

@@ -353,6 +353,13 @@ Status FlightSoftware::replan(const std::int64_t t_ns) noexcept {
   }
   req.target = tm;
   req.window_s = ns_to_seconds(window_end_ns_ - t_ns) - cfg_.trim_reserve_s;
+  // Continue the plane change the old plan set up (PlanRequest::hybrid_phase_hint_rad): with
+  // the planner's own choice every re-plan moved ~1e-5 rad of RAAN between the M4 share and
+  // the drift and opened with a normal arc of 0.065-0.093 m/s (docs/planner.md "Re-plans").
+  const ManeuverSummary& m4 = plan_.maneuvers[kPlanManeuvers - 1];
+  if (plan_.transfer.hybrid && m4.n_arcs > 0 && next_arc_ <= m4.first_arc) {
+    req.hybrid_phase_hint_rad = m4.phase_rad;
+  }
   PlannerConfig pc = cfg_.planner;
   pc.mass_kg = mass_kg_;  // the onboard estimate after the arcs flown so far
   s = planner_.init(pc);

@@ -489,6 +489,8 @@ struct Context {
   double cos_f{0.0};
   double v_f{0.0};
   double lin_det{0.0};
+  // PlanRequest::hybrid_phase_hint_rad (NaN: none).
+  double phase_hint{kNaN};
 };
 
 double accel_of(const Context& cx, const double mass) { return cx.cfg->thrust_n / mass; }
@@ -1180,6 +1182,12 @@ Status prepare(const PlanRequest& req, const PlannerConfig& cfg, Context* cx, Pr
   cx->f0 = state_from(pp->df, pp->ef);
   cx->tau = req.window_s;
   cx->d_raan = wrap_pi(pp->df.raan - pp->d0.raan);
+  // NaN: no hint; anything else must be an admissible arc phase.
+  if (!std::isnan(req.hybrid_phase_hint_rad) &&
+      !(std::fabs(req.hybrid_phase_hint_rad) <= kPlanMaxSplitPhase)) {
+    return Status::kPlanBadAngle;
+  }
+  cx->phase_hint = req.hybrid_phase_hint_rad;
   cx->impulsive = cfg.mode == ThrustMode::kImpulsive;
   st = rates_of(cx->f0, &cx->rates_f);
   if (!ok(st)) return st;
@@ -1432,7 +1440,18 @@ Status solve(const Context& cx, Planner::ArcCoeffs* coeffs, Plan* out) {
   Choice ch;
   Status st = best_candidates(cx, &ch);
   if (!ok(st)) return st;
-  const bool hybrid_first = ch.hybrid_first();
+  bool hybrid_first = ch.hybrid_first();
+  if (std::isfinite(cx.phase_hint) && ch.has_hybrid && cx.phase_hint != 0.0) {
+    // A re-plan continues the old plan's plane change (PlanRequest::hybrid_phase_hint_rad):
+    // M4 at the old phase, M2 at the same |psi| with split_phases' sign convention
+    // (phase_m = sign(di_m) psi). The closed form's a_t, i_t stay as Newton's first guess.
+    Candidate& h = ch.hybrid;
+    const double di2 = h.i_t - cx.s0.i, di4 = cx.f0.i - h.i_t;
+    const double psi = di4 == 0.0 ? cx.phase_hint : sign_of(di4) * cx.phase_hint;
+    h.phase4 = di4 == 0.0 ? 0.0 : sign_of(di4) * psi;
+    h.phase2 = di2 == 0.0 ? 0.0 : sign_of(di2) * psi;
+    hybrid_first = true;
+  }
   st = solve_candidate(cx, hybrid_first ? ch.hybrid : ch.pure, coeffs, out);
   if (!ok(st) && hybrid_first && ch.has_pure) {
     st = solve_candidate(cx, ch.pure, coeffs, out);

@@ -51,7 +51,7 @@ const char* status_message(Status s) {
     case Status::kTcBadValue: return "telecommand value out of range: doubles must be finite (NaN never; +inf only for the NIS gate), window_s > 0, t0_ns >= 0, flags 0 or 1, corrector 0..1, mode 0..2, the shutdown key must match";
     case Status::kTcModeRefused: return "telecommand refused in this mode: loads only in SAFE (target after a configuration), STANDBY and MANEUVER need a valid plan, MANEUVER only from STANDBY, ticks not in SAFE";
     case Status::kTcBadSegment: return "blob segment: total_size 1..524288 octets, segments of at most 1024 octets in order (first at offset 0, each at the bytes received so far), the last completing total_size";
-    case Status::kPlanBadAngle: return "plan request angles: |u| and |raan| of the initial and target mean elements must be <= kPlanMaxAngleRad = 1e6 rad";
+    case Status::kPlanBadAngle: return "plan request angles: |u| and |raan| of the initial and target mean elements must be <= kPlanMaxAngleRad = 1e6 rad, and hybrid_phase_hint_rad NaN (none) or within +-kPlanMaxSplitPhase = 80 deg";
     case Status::kCount: break;
   }
   return "unknown status";

@@ -45,6 +45,7 @@
 
 #include <array>
 #include <cstdint>
+#include <limits>
 
 #include "cubecorr/constants.hpp"
 #include "cubecorr/elements.hpp"
@@ -127,6 +128,16 @@ struct PlanRequest {
   MeanElements initial{};  // spacecraft, first-order mean elements at the epoch
   MeanElements target{};   // target slot, first-order mean elements at the epoch
   double window_s{0.0};    // tau [s] > 0
+  // Re-plans (fsw_tick.cpp): the M4 arc phase of the plan being replaced [rad] (its
+  // ManeuverSummary::phase_rad), or NaN (default: the planner chooses). When finite and the
+  // hybrid sequence is feasible, the hybrid is flown with M4 centred at this phase (M2 at the
+  // same |psi|, signed by its di) instead of best_split's: the closed form's split is the
+  // optimum of a linearised model and misses the full model's by ~1 % of the RAAN share, so a
+  // re-plan from a state on the old plan's path would otherwise move that 1e-5 rad between the
+  // M4 share and the drift and pay for it with a new M2 arc of ~0.07 m/s that grows as
+  // 1 / tau (measured: docs/planner.md "Re-plans"). With the old phase the old plan's
+  // remainder solves the new request exactly (Newton keeps the phases and solves a_t, i_t).
+  double hybrid_phase_hint_rad{std::numeric_limits<double>::quiet_NaN()};
 };
 
 // --- Plan ----------------------------------------------------------------------------------------

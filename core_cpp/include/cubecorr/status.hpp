@@ -58,7 +58,7 @@ enum class Status : std::uint8_t {
   kTcBadValue,           // telecommand field non-finite or out of range
   kTcModeRefused,        // not allowed in the current mode, or before the needed load
   kTcBadSegment,         // blob segment out of order, too large or inconsistent
-  kPlanBadAngle,         // plan request |u| or |raan| above kPlanMaxAngleRad
+  kPlanBadAngle,         // plan request |u| or |raan| above kPlanMaxAngleRad, or bad phase hint
   kCount
 };
 
