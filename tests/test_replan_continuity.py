@@ -71,7 +71,7 @@ def test_a_replan_on_the_plans_own_path_gives_back_its_remainder(first, t_days):
 
 
 def test_a_bad_phase_hint_is_refused(first):
-    sc, plan, window = first
+    sc, _plan, window = first
     req = _core.PlanRequest(sc.initial.elements, sc.target.elements, window)
     req.hybrid_phase_hint_rad = math.radians(85.0)
     with pytest.raises(InputError, match="hybrid_phase_hint_rad"):
