@@ -93,6 +93,11 @@ class SimulationSettings:
     #: retarget_raan, coast_phase_keeping; docs/closed-loop.md "dv budget").
     retarget_raan: bool = True
     coast_phase_keeping: bool = True
+    #: feedback: spread each re-targeting correction over the rest of its manoeuvre's arcs
+    #: (corrector.hpp FeedbackConfig::spread_corrections; docs/closed-loop.md "dv budget").
+    spread_corrections: bool = True
+    #: feedback: also re-target the plan-end e-vector (FeedbackConfig::retarget_e)
+    retarget_e: bool = False
     #: The run ends with status "reentry" when the truth's altitude above the equatorial
     #: radius falls below this [m] (100 km: the Karman line, where a CubeSat re-enters).
     altitude_floor_m: float = 100e3
@@ -270,6 +275,8 @@ def make_corrector(name: str, settings: SimulationSettings, truth: TruthModel | 
         cfg.trim_weight_time_s = settings.trim_weight_time_s
         cfg.retarget_raan = settings.retarget_raan
         cfg.coast_phase_keeping = settings.coast_phase_keeping
+        cfg.spread_corrections = settings.spread_corrections
+        cfg.retarget_e = settings.retarget_e
         return _core.FeedbackCorrector(cfg)
     if name in LATER_CONTROLLERS:
         raise InputError(f"controller {name!r} is not built yet (this increment flies "

@@ -43,7 +43,8 @@ void bind_fsw(py::module_& m) {
       .def_readwrite("retarget_e", &FeedbackConfig::retarget_e)
       .def_readwrite("coast_phase_keeping", &FeedbackConfig::coast_phase_keeping)
       .def_readwrite("coast_keep_min_time_s", &FeedbackConfig::coast_keep_min_time_s)
-      .def_readwrite("coast_keep_min_dv_mps", &FeedbackConfig::coast_keep_min_dv_mps);
+      .def_readwrite("coast_keep_min_dv_mps", &FeedbackConfig::coast_keep_min_dv_mps)
+      .def_readwrite("spread_corrections", &FeedbackConfig::spread_corrections);
 
   py::class_<Corrector, PyCorrector>(m, "Corrector",
                                      "Low-level corrector interface (decide at each epoch); "

@@ -59,6 +59,29 @@ Status extra_rates(const MeanElements& m, double* du_dot, double* draan_dot) {
   return Status::kOk;
 }
 
+// Rows 3, 4 of g: the plan-end e-vector gain of an impulse at `arc`'s centre, a de per dv [m
+// per m/s] (D'Amico 2010 eq. 2.38, below), turned at the target's argp_dot from the arc's centre
+// to the plan's end.
+Status end_e_gain(const DecisionInput& in, const BurnArc& arc, Eigen::Matrix<double, 5, 3>* g) {
+  J2Rates r{};
+  const Status s = j2_secular_rates(in.target.a, std::hypot(in.target.ex, in.target.ey),
+                                    in.target.i, &r);
+  if (!ok(s)) return s;
+  const double a = in.target.a;
+  const double v = std::sqrt(kMuEarth / a);
+  const double c = std::cos(arc.u_anchor_rad), sn = std::sin(arc.u_anchor_rad);
+  const double w = r.argp_dot * (in.plan->window_s - arc.t_center_s);
+  const double cw = std::cos(w), sw = std::sin(w);
+  Eigen::Matrix<double, 2, 3> b;
+  b << sn, 2.0 * c, 0.0, -c, 2.0 * sn, 0.0;
+  b *= a / v;
+  for (int j = 0; j < 3; ++j) {
+    (*g)(3, j) = cw * b(0, j) - sw * b(1, j);
+    (*g)(4, j) = sw * b(0, j) + cw * b(1, j);
+  }
+  return g->allFinite() ? Status::kOk : Status::kNonFinite;
+}
+
 // The e-vector rows of the re-targeting (FeedbackConfig::retarget_e): rows 3, 4 of g [m per
 // m/s] and err [m]. The relative e-vector of the estimate against the target slot (whose mean
 // e-vector librates about the frozen point it shares with the spacecraft, so the difference
@@ -93,12 +116,8 @@ Status end_e_rows(const DecisionInput& in, const BurnArc& next, Eigen::Matrix<do
     const BurnArc& arc = plan.arcs[static_cast<std::size_t>(k)];
     de += turn(t_end - arc.t_center_s, jump(arc) * arc.dv_rtn_mps);
   }
-  const Eigen::Matrix<double, 2, 3> bn = jump(next);
-  for (int j = 0; j < 3; ++j) {
-    const Eigen::Vector2d col = turn(t_end - next.t_center_s, bn.col(j));
-    (*g)(3, j) = col(0);
-    (*g)(4, j) = col(1);
-  }
+  Status gs = end_e_gain(in, next, g);
+  if (!ok(gs)) return gs;
   (*err)(3) = de(0);
   (*err)(4) = de(1);
   if (!err->allFinite() || !g->allFinite()) return Status::kNonFinite;
@@ -384,7 +403,31 @@ Status FeedbackCorrector::decide(const DecisionInput& in, Adjustment* out) noexc
   const double v_circ = std::sqrt(kMuEarth / in.planned.a);
   const double gain_ref = 2.0 * in.planned.a / v_circ;
   const double lambda = (cfg_.damping_fraction * gain_ref) * (cfg_.damping_fraction * gain_ref);
-  const Mat5 m5 = g * g.transpose() + lambda * Mat5::Identity();
+  Mat5 m5 = g * g.transpose() + lambda * Mat5::Identity();
+  if (cfg_.spread_corrections) {
+    // The later arcs of the same manoeuvre (FeedbackConfig::spread_corrections): their a, i
+    // (and, where the next arc has it, plan-end RAAN) rows at their own centres, weighted by
+    // their size relative to the next arc's. Bounded by kPlanMaxArcs.
+    const double dv0 = arc.dv_rtn_mps.norm();
+    const bool raan_row = g.row(2).squaredNorm() > 0.0;
+    for (int k = in.arc_index + 1; k < in.plan->n_arcs && dv0 > 0.0; ++k) {
+      const BurnArc& later = in.plan->arcs[static_cast<std::size_t>(k)];
+      if (later.maneuver != arc.maneuver) break;
+      QnsElements osc{};
+      Mat63 b{};
+      s = plan_control_matrix(*in.plan, later.t_center_s, &osc, &b);
+      if (!ok(s)) return s;
+      Mat53 gk = Mat53::Zero();
+      gk.row(0) = b.row(0);
+      gk.row(1) = osc.a * b.row(3);
+      if (raan_row) gk.row(2) = osc.a * std::sin(osc.i) * b.row(4);
+      if (cfg_.retarget_e && in.have_target) {
+        s = end_e_gain(in, later, &gk);
+        if (!ok(s)) return s;
+      }
+      m5 += (later.dv_rtn_mps.norm() / dv0) * gk * gk.transpose();
+    }
+  }
   const Eigen::LDLT<Mat5> ldlt(m5);
   if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return Status::kFswBadArgument;
   Vec3 dv = -g.transpose() * ldlt.solve(err);

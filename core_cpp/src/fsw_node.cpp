@@ -412,6 +412,7 @@ Status FswNode::on_load_config(const SpacePacketView& p) noexcept {
     fb.coast_phase_keeping = c.fb_coast_phase_keeping != 0;
     fb.coast_keep_min_time_s = c.fb_coast_keep_min_time_s;
     fb.coast_keep_min_dv_mps = c.fb_coast_keep_min_dv_mps;
+    fb.spread_corrections = c.fb_spread_corrections != 0;
     s = feedback_.init(fb);
     if (!ok(s)) return s;
     corrector = &feedback_;

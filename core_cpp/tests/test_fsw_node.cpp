@@ -128,6 +128,7 @@ LoadConfigPayload default_config() {
   p.fb_coast_phase_keeping = fb.coast_phase_keeping ? 1 : 0;
   p.fb_coast_keep_min_time_s = fb.coast_keep_min_time_s;
   p.fb_coast_keep_min_dv_mps = fb.coast_keep_min_dv_mps;
+  p.fb_spread_corrections = fb.spread_corrections ? 1 : 0;
   p.trim_reserve_s = c.trim_reserve_s;
   p.trim_interval_s = c.trim_interval_s;
   p.trim_end_margin_s = c.trim_end_margin_s;

@@ -154,7 +154,9 @@ TEST_CASE("feedback: an a error is cancelled by a tangential correction of -da /
   const Plan& plan = f->plan();
   REQUIRE(plan.arcs[0].axis == ArcAxis::kTransverse);
   FeedbackCorrector fb;
-  REQUIRE(fb.init(FeedbackConfig{}) == Status::kOk);
+  FeedbackConfig one_arc;
+  one_arc.spread_corrections = false;  // the whole correction on the next arc (below: spread)
+  REQUIRE(fb.init(one_arc) == Status::kOk);
   DecisionInput in;
   in.before_arc = true;
   in.arc_index = 0;
@@ -195,6 +197,62 @@ TEST_CASE("feedback: an a error is cancelled by a tangential correction of -da /
   REQUIRE(fb.decide(in, &adj) == Status::kOk);
   CHECK(adj.dv_correction_rtn_mps.norm() ==
         doctest::Approx(plan.arcs[static_cast<std::size_t>(k_n)].dv_rtn_mps.norm() + 0.1));
+}
+
+TEST_CASE("feedback: spread_corrections shares an a error among the manoeuvre's later arcs") {
+  auto f = std::make_unique<FlightSoftware>();
+  OpenLoopCorrector open;
+  REQUIRE(f->init(default_config(), &open) == Status::kOk);
+  const PlanRequest req = default_request();
+  REQUIRE(f->start(req, initial_state(req), initial_cov(), 0) == Status::kOk);
+  const Plan& plan = f->plan();
+  // The first arc of M2 (normal, at the nodes or +-psi) and the M2 arcs after it.
+  int k0 = 0;
+  while (plan.arcs[static_cast<std::size_t>(k0)].maneuver != 1) ++k0;
+  const int first = plan.maneuvers[1].first_arc, n = plan.maneuvers[1].n_arcs;
+  REQUIRE(k0 == first);
+  REQUIRE(n >= 4);
+  double sum_dv = 0.0;
+  for (int k = first; k < first + n; ++k) {
+    sum_dv += plan.arcs[static_cast<std::size_t>(k)].dv_rtn_mps.norm();
+  }
+  DecisionInput in;
+  in.before_arc = true;
+  in.plan = &plan;
+  auto decide_at = [&](const int k, const bool spread) {
+    FeedbackConfig c;
+    c.spread_corrections = spread;
+    FeedbackCorrector fb;
+    REQUIRE(fb.init(c) == Status::kOk);
+    in.arc_index = k;
+    in.t_plan_s = plan.arcs[static_cast<std::size_t>(k)].t_start_s;
+    in.time_to_window_end_s = plan.window_s - in.t_plan_s;
+    REQUIRE(propagate_plan(plan, in.t_plan_s, &in.planned) == Status::kOk);
+    in.estimate = in.planned;
+    in.estimate.a += 50.0;  // 50 m high
+    Adjustment adj;
+    REQUIRE(fb.decide(in, &adj) == Status::kOk);
+    return adj.dv_correction_rtn_mps;
+  };
+  const double v = std::sqrt(kMuEarth / plan.arcs[static_cast<std::size_t>(k0)].waypoint.a);
+  const double a = plan.arcs[static_cast<std::size_t>(k0)].waypoint.a;
+  const double whole = -50.0 / (2.0 * a / v);  // Gauss: da = 2a/v dv_T
+  const Vec3 c_one = decide_at(k0, false);
+  const Vec3 c_spread = decide_at(k0, true);
+  CHECK(c_one(1) == doctest::Approx(whole).epsilon(0.02));
+  // Equal a gains (2a/v at every arc of a near-circular orbit) and weights |dv_k| / |dv_0|:
+  // the minimum-weighted-norm share of the next arc is |dv_0| / sum_k |dv_k|.
+  const double share = plan.arcs[static_cast<std::size_t>(k0)].dv_rtn_mps.norm() / sum_dv;
+  CHECK(c_spread(1) == doctest::Approx(whole * share).epsilon(0.03));
+  // Folded into the normal arc the spread correction costs ~share^2 of the one-arc one.
+  const Vec3 dv0 = plan.arcs[static_cast<std::size_t>(k0)].dv_rtn_mps;
+  const double cost_one = (dv0 + c_one).norm() - dv0.norm();
+  const double cost_spread = (dv0 + c_spread).norm() - dv0.norm();
+  CHECK(cost_spread < 1.5 * share * share * cost_one);
+  // The manoeuvre's last arc has no later arc of its own manoeuvre: the whole correction.
+  const Vec3 c_last = decide_at(first + n - 1, true);
+  const Vec3 c_last_one = decide_at(first + n - 1, false);
+  CHECK((c_last - c_last_one).norm() < 1e-12);
 }
 
 TEST_CASE("feedback: phase keeping cancels a plan-end phase error through the drift of a") {

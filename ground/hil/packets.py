@@ -133,7 +133,8 @@ LAYOUTS: dict[Apid, tuple[tuple[str, str], ...]] = {
         [("have_target_e_center", "B"), ("target_e_center_ex", "d"),
          ("target_e_center_ey", "d")],
         [("fb_retarget_raan", "B"), ("fb_retarget_e", "B"), ("fb_coast_phase_keeping", "B"),
-         ("fb_coast_keep_min_time_s", "d"), ("fb_coast_keep_min_dv_mps", "d")]),
+         ("fb_coast_keep_min_time_s", "d"), ("fb_coast_keep_min_dv_mps", "d"),
+         ("fb_spread_corrections", "B")]),
     Apid.TC_LOAD_TARGET: _chain(
         _series(["init_" + n for n in _EL], "d"), _series(["tgt_" + n for n in _EL], "d"),
         [("window_s", "d")], [("x0", "d")] * 9, [("p0", "d")] * 81, [("t0_ns", "q")]),

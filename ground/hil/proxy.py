@@ -94,6 +94,7 @@ def config_fields(cfg: _core.FswConfig, corrector: _core.Corrector) -> dict:
         "fb_coast_phase_keeping": int(fb.coast_phase_keeping),
         "fb_coast_keep_min_time_s": fb.coast_keep_min_time_s,
         "fb_coast_keep_min_dv_mps": fb.coast_keep_min_dv_mps,
+        "fb_spread_corrections": int(fb.spread_corrections),
     }
 
 

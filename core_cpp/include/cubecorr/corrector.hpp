@@ -141,6 +141,15 @@ struct FeedbackConfig {
   bool coast_phase_keeping{true};
   double coast_keep_min_time_s{86400.0};
   double coast_keep_min_dv_mps{1e-3};
+  // Spread each re-targeting correction over the remaining arcs of the same manoeuvre instead
+  // of folding all of it into the next arc (docs/closed-loop.md "dv budget"). A correction c
+  // perpendicular to an arc of |dv| costs ~|c|^2 / (2 |dv|) when folded into it, so the same
+  // error taken out by N equal arcs costs 1/N as much; the least-weighted-norm solution
+  //   min sum_k |c_k|^2 / w_k  s.t.  sum_k G_k c_k = -err,   w_k = |dv_k| / |dv_next|,
+  // is c_next = -G_next^T (sum_k w_k G_k G_k^T + lambda I)^-1 err, and only c_next is flown
+  // (the next decision solves again: a receding horizon). Only the arcs of the next arc's own
+  // manoeuvre take part: a later manoeuvre is weeks away (the a error would drift the phase).
+  bool spread_corrections{true};
 };
 
 // `feedback`: linearised-GVE re-targeting of the next waypoint from the EKF's mean elements,

@@ -262,6 +262,8 @@ struct LoadConfigPayload {
   // Feedback's end-state re-targeting and coast phase keeping (corrector.hpp).
   std::uint8_t fb_retarget_raan{0}, fb_retarget_e{0}, fb_coast_phase_keeping{0};
   double fb_coast_keep_min_time_s{0.0}, fb_coast_keep_min_dv_mps{0.0};
+  // Feedback's correction spreading over the manoeuvre's remaining arcs (corrector.hpp).
+  std::uint8_t fb_spread_corrections{0};
 };
 template <class V, class P>
 void visit(V& v, P& p, LoadConfigPayload*) {
@@ -321,6 +323,7 @@ void visit(V& v, P& p, LoadConfigPayload*) {
   v.u8("fb_coast_phase_keeping", p.fb_coast_phase_keeping);
   v.f64("fb_coast_keep_min_time_s", p.fb_coast_keep_min_time_s);
   v.f64("fb_coast_keep_min_dv_mps", p.fb_coast_keep_min_dv_mps);
+  v.u8("fb_spread_corrections", p.fb_spread_corrections);
 }
 
 // Load target: the plan request (mean elements of the spacecraft and of the target slot at the
