@@ -129,6 +129,9 @@ struct FeedbackConfig {
   // Off by default: the one-arc least squares pays for it in full-size tangential corrections
   // instead of imbalancing the plan's tangential pairs (seeds 1-3, alpha = 20 deg: trims
   // -1.5 m/s, corrections +5.9 m/s; alpha = 0: +0.4 m/s net); docs/closed-loop.md "dv budget".
+  // With spread_corrections its e rows go on every remaining arc of the manoeuvre (the pairs
+  // imbalanced): still dearer (10 runs: 1.131 -> 1.175 x plan at 10 deg, trims -0.7 m/s,
+  // corrections +1.8 m/s; docs/closed-loop.md "Session 4").
   bool retarget_e{false};
   // Phase keeping (docs/closed-loop.md "dv budget"): at a coast decision that does not
   // re-plan, a tangential burn that cancels the along-track error predicted at the plan's end,
