@@ -32,6 +32,7 @@ DATA_FILE = "dataset.parquet"
 NORM_FILE = "normalization.json"
 MANIFEST_FILE = "dataset.json"
 LABELS: tuple[str, ...] = ("dv_r_mps", "dv_t_mps", "dv_n_mps", "shift_s")
+LABEL_KINDS: tuple[str, ...] = ("residual", "oracle")
 FEATURES: tuple[str, ...] = tuple(_core.NN_FEATURE_NAMES)
 EPISODE_COLUMNS: tuple[str, ...] = ("alpha_deg", "alt_km", "cd", "cr", "misalignment_deg",
                                     "magnitude_sigma", "gnss_pos_sigma_m", "gnss_vel_sigma_mps",
@@ -51,6 +52,13 @@ class DatasetConfig:
     magnitude_sigma: tuple[float, float] = (0.0, 0.02)
     gnss_pos_sigma_m: tuple[float, float] = (2.0, 10.0)
     gnss_vel_sigma_mps: tuple[float, float] = (0.02, 0.1)
+    #: "residual": feedback-flown episodes (or a residual model's: policy_model_dir) labelled
+    #: with the expected residual on feedback (ground/residual_labels.py), for the residual
+    #: lstm / gru; "oracle": oracle-flown episodes with the clairvoyant oracle's corrections
+    #: (the direct form, format of the first shipped models).
+    labels: str = "residual"
+    draws: int = 4  #: residual: fresh execution-error draws per label (K)
+    policy_model_dir: str = ""  #: residual: fly this residual model instead of feedback
 
     def validate(self) -> None:
         if not (isinstance(self.episodes, int) and 1 <= self.episodes <= 100_000):
@@ -64,6 +72,13 @@ class DatasetConfig:
             if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo <= hi):
                 raise InputError(f"dataset.{name} must be a finite range 0 <= lo <= hi "
                                  f"(got {lo!r}, {hi!r})")
+        if self.labels not in LABEL_KINDS:
+            raise InputError(f"--labels must be one of {', '.join(LABEL_KINDS)} "
+                             f"(got {self.labels!r})")
+        if not (isinstance(self.draws, int) and 1 <= self.draws <= 64):
+            raise InputError(f"--draws must be an integer in [1, 64] (got {self.draws!r})")
+        if self.policy_model_dir and self.labels != "residual":
+            raise InputError("--policy-model-dir needs --labels residual")
         if self.alpha_deg[1] > 90.0:
             raise InputError(f"dataset.alpha_deg must lie in [0, 90] (got {self.alpha_deg})")
 
@@ -81,7 +96,8 @@ def episode_params(cfg: DatasetConfig, k: int, scenario_doc: dict) -> dict:
             "misalignment_deg": draw(cfg.misalignment_deg),
             "magnitude_sigma": draw(cfg.magnitude_sigma),
             "gnss_pos_sigma_m": draw(cfg.gnss_pos_sigma_m),
-            "gnss_vel_sigma_mps": draw(cfg.gnss_vel_sigma_mps)}
+            "gnss_vel_sigma_mps": draw(cfg.gnss_vel_sigma_mps),
+            "labels": cfg.labels, "draws": cfg.draws, "policy_model_dir": cfg.policy_model_dir}
 
 
 def episode_scenario(params: dict):
@@ -103,11 +119,36 @@ def episode_scenario(params: dict):
 
 
 def episode_run(params: dict) -> dict:
-    """One oracle-flown episode (run kind ``oracle_episode``): rows of features and labels."""
-    from ground.simulation import simulate
+    """One episode (run kind ``oracle_episode``): rows of features and labels. ``labels``
+    "oracle": flown and labelled by the clairvoyant oracle; "residual" (absent in the first
+    datasets' members: "oracle"): flown by feedback or the residual policy model and labelled
+    with the expected residual (ground/residual_labels.py)."""
+    from ground.simulation import SimulationSettings, feedback_config, simulate
 
     sc = episode_scenario(params)
-    res = simulate(sc, "oracle", seed=int(params["seed"]), alpha_deg=params["alpha_deg"])
+    seed, alpha = int(params["seed"]), params["alpha_deg"]
+    if params.get("labels", "oracle") == "residual":
+        from ground.learned import is_residual_model, make_learned_corrector
+        from ground.residual_labels import ResidualLabeller
+
+        settings = SimulationSettings()
+        fb_cfg = feedback_config(settings)
+        policy_dir = params.get("policy_model_dir", "")
+        policy = None
+        if policy_dir:
+            if not is_residual_model("lstm", policy_dir):
+                raise InputError(f"--policy-model-dir {policy_dir!r}: not a residual model")
+            policy = make_learned_corrector("lstm", policy_dir, fb_cfg)
+
+        def labeller(truth, scenario):
+            return ResidualLabeller(scenario, truth, fb_cfg, draws=int(params["draws"]),
+                                    seed=seed, policy=policy,
+                                    decision_lead_s=settings.decision_lead_s)
+
+        res = simulate(sc, "feedback", seed=seed, alpha_deg=alpha, settings=settings,
+                       corrector_factory=labeller)
+    else:
+        res = simulate(sc, "oracle", seed=seed, alpha_deg=alpha)
     return {"features": [d.features.tolist() for d in res.decisions],
             "labels": [d.label.tolist() for d in res.decisions],
             "t_s": [d.t_s for d in res.decisions],
@@ -255,6 +296,11 @@ def config_dict(cfg: DatasetConfig) -> dict:
     return asdict(cfg)
 
 
+def label_kind(manifest: dict) -> str:
+    """The dataset's label definition ("oracle" for datasets made before the residual form)."""
+    return str(manifest.get("config", {}).get("labels", "oracle"))
+
+
 __all__ = ["DATA_FILE", "FEATURES", "LABELS", "MANIFEST_FILE", "NORM_FILE", "Dataset",
-           "DatasetConfig", "episode_params", "episode_run", "load_dataset", "normalization",
+           "DatasetConfig", "episode_params", "episode_run", "label_kind", "load_dataset", "normalization",
            "write_dataset"]

@@ -212,7 +212,8 @@ def export_model(model_dir: str | Path) -> dict:
              "max_error_over_range": dict(zip(LABELS, (np.max(err, 0) / out_range).tolist(),
                                               strict=True)),
              "calibration_episodes": len(calib), "inputs_clamped": int(clamps)}
-    info = {"arch": cfg.arch, "onnx_file": ONNX_FILE, "blob_file": BLOB_FILE,
+    info = {"arch": cfg.arch, "policy": model_policy_of_training(d),
+            "onnx_file": ONNX_FILE, "blob_file": BLOB_FILE,
             "output_units": ["m/s", "m/s", "m/s", "ks"],
             "onnx_vs_torch_max_abs": worst, "onnx_tolerance": ONNX_TOL,
             "onnx_vs_trained_unfolded_max_abs": fold,
@@ -220,6 +221,18 @@ def export_model(model_dir: str | Path) -> dict:
             "onnx_sha256": hashlib.sha256(onnx_bytes).hexdigest(), "quantisation": quant}
     (d / EXPORT_FILE).write_text(json.dumps(info, indent=1))
     return info
+
+
+def model_policy_of_training(model_dir: Path) -> str:
+    """export.json "policy" (ground/learned.py): "residual-feedback" for a network trained on
+    residual labels (ground/residual_labels.py), "direct" otherwise."""
+    from ground.dataset import label_kind
+
+    try:
+        manifest = json.loads((model_dir / "train.json").read_text()).get("dataset_manifest", {})
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+        manifest = {}
+    return "residual-feedback" if label_kind(manifest) == "residual" else "direct"
 
 
 def _stack(seqs: list[np.ndarray]) -> np.ndarray:

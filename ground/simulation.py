@@ -37,7 +37,7 @@ from flight import _core, constants
 from flight.ekf import EkfSettings
 from flight.errors import InputError
 from ground.frames import rtn_matrix
-from ground.learned import make_learned_corrector
+from ground.learned import is_residual_model, make_learned_corrector
 from ground.oracle import OracleConfig, OracleCorrector
 from ground.planning import config_from_scenario
 from ground.scenario import Scenario
@@ -47,7 +47,9 @@ from ground.truth import TruthModel
 #: Controllers this loop can fly now.
 CONTROLLERS: tuple[str, ...] = ("open-loop", "feedback", "oracle", "lstm", "gru", "lstm-float")
 #: Controllers that trim in the reserve at the window's end (the others fly the plan to it).
-TRIMMING_CONTROLLERS: tuple[str, ...] = ("feedback",)
+#: The oracle's trims are feedback's (ground/oracle.py: its shooting stops late arcs short of
+#: large errors); the residual lstm / gru (ground/learned.py) join them by their model.
+TRIMMING_CONTROLLERS: tuple[str, ...] = ("feedback", "oracle")
 #: Controllers the scenario schema knows but this increment does not build yet.
 LATER_CONTROLLERS: tuple[str, ...] = ()
 
@@ -258,23 +260,37 @@ def make_corrector(name: str, settings: SimulationSettings, truth: TruthModel | 
         if truth is None or scenario is None:
             raise InputError("controller 'oracle' needs the run's truth model and scenario")
         return OracleCorrector(scenario, truth, settings.oracle or OracleConfig(),
-                               decision_lead_s=settings.decision_lead_s)
+                               decision_lead_s=settings.decision_lead_s,
+                               trim=_core.FeedbackCorrector(feedback_config(settings)))
     if name in ("lstm", "gru", "lstm-float"):
-        return make_learned_corrector(name, settings.model_dir)
+        return make_learned_corrector(name, settings.model_dir, feedback_config(settings))
     if name == "open-loop":
         return _core.OpenLoopCorrector()
     if name == "feedback":
-        cfg = _core.FeedbackConfig()
-        cfg.replan_threshold_m = settings.replan_threshold_m
-        cfg.trim_horizon_s = settings.trim_horizon_s
-        cfg.trim_weight_time_s = settings.trim_weight_time_s
-        cfg.retarget_raan = settings.retarget_raan
-        cfg.coast_phase_keeping = settings.coast_phase_keeping
-        return _core.FeedbackCorrector(cfg)
+        return _core.FeedbackCorrector(feedback_config(settings))
     if name in LATER_CONTROLLERS:
         raise InputError(f"controller {name!r} is not built yet (this increment flies "
                          f"{' and '.join(CONTROLLERS)})")
     raise InputError(f"controller must be one of {', '.join(CONTROLLERS)} (got {name!r})")
+
+
+def feedback_config(settings: SimulationSettings) -> _core.FeedbackConfig:
+    """The ``feedback`` corrector's settings (also the residual lstm / gru's and the oracle's
+    trims)."""
+    cfg = _core.FeedbackConfig()
+    cfg.replan_threshold_m = settings.replan_threshold_m
+    cfg.trim_horizon_s = settings.trim_horizon_s
+    cfg.trim_weight_time_s = settings.trim_weight_time_s
+    cfg.retarget_raan = settings.retarget_raan
+    cfg.coast_phase_keeping = settings.coast_phase_keeping
+    return cfg
+
+
+def flies_as_feedback(controller: str, settings: SimulationSettings) -> bool:
+    """True when the tick must be configured as for ``feedback`` (bias compensation, trim
+    reserve): feedback itself and the residual learned correctors built on it."""
+    return controller == "feedback" or (controller in ("lstm", "gru", "lstm-float")
+                                        and is_residual_model(controller, settings.model_dir))
 
 
 def fsw_config(scenario: Scenario, settings: SimulationSettings,
@@ -291,14 +307,15 @@ def fsw_config(scenario: Scenario, settings: SimulationSettings,
     cfg.min_replan_window_s = settings.min_replan_window_s
     cfg.min_replan_interval_s = settings.min_replan_interval_s
     # open-loop flies the plan as is; the bias feedback is part of the feedback controller.
-    cfg.compensate_bias = settings.compensate_bias and controller == "feedback"
+    as_feedback = flies_as_feedback(controller, settings)
+    cfg.compensate_bias = settings.compensate_bias and as_feedback
     cfg.dry_mass_kg = sc.dry_mass_kg
     # The thruster's execution accuracy is a spec the flight software knows (the paper's
     # alpha): it widens the EKF's velocity covariance at each arc's end. 1 deg at least.
     er = scenario.errors
     cfg.arc_execution_sigma_rad = max(math.hypot(er.pointing_sigma_rad, er.misalignment_rad,
                                                  er.magnitude_sigma), math.radians(1.0))
-    if controller in TRIMMING_CONTROLLERS and settings.trim_reserve_s > 0.0:
+    if (controller in TRIMMING_CONTROLLERS or as_feedback) and settings.trim_reserve_s > 0.0:
         if not settings.trim_reserve_s < scenario.window_s:
             raise InputError(f"simulation.trim_reserve_s must be shorter than the window "
                              f"({scenario.window_s} s; got {settings.trim_reserve_s})")
@@ -355,8 +372,13 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
              alpha_deg: float | None = None, settings: SimulationSettings | None = None,
              on_progress: Callable[[float], None] | None = None,
              fsw_factory: Callable[[_core.FswConfig, _core.Corrector], Any] | None = None,
+             corrector_factory: Callable[[TruthModel, Scenario], _core.Corrector] | None = None,
              ) -> SimulationResult:
     """Fly one mission; ``on_progress`` gets the simulated fraction of the window (0..1).
+
+    ``corrector_factory(truth, scenario)`` replaces the corrector ``controller`` names (the
+    tick is still configured for ``controller``): the dataset's labelling corrector
+    (ground/residual_labels.py) flies feedback this way.
 
     ``fsw_factory(config, corrector)`` builds the flight software the loop drives (default
     ``_core.FlightSoftware``). The HIL run passes one that returns a proxy with the same methods
@@ -376,7 +398,8 @@ def simulate(scenario: Scenario, controller: str, seed: int | None = None,
     rng_thrust, rng_gnss, rng_init = (np.random.default_rng(s)
                                       for s in np.random.SeedSequence(seed).spawn(3))
     truth = TruthModel(sc, rng_thrust)
-    corrector = make_corrector(controller, settings, truth=truth, scenario=sc)
+    corrector = (corrector_factory(truth, sc) if corrector_factory is not None
+                 else make_corrector(controller, settings, truth=truth, scenario=sc))
     slot = slot_propagator(sc)
     gn = sc.gnss
     window_s = sc.window_s

@@ -68,6 +68,16 @@ void bind_fsw(py::module_& m) {
              return f;
            }),
            py::arg("config") = FeedbackConfig{})
+      // For the ground's composite correctors (the oracle's trims, lstm-float's residual form,
+      // the dataset's labeller): feedback's answer to one decision.
+      .def(
+          "decide",
+          [](FeedbackCorrector& c, const DecisionInput& in) {
+            Adjustment a;
+            raise_if_error(c.decide(in, &a), "FeedbackCorrector.decide");
+            return a;
+          },
+          py::arg("inp"))
       .def_property_readonly("config", &FeedbackCorrector::config);
 
   m.def(

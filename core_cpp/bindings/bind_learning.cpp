@@ -37,6 +37,9 @@ void bind_learning(py::module_& m) {
       .def_readwrite("time_to_window_end_s", &DecisionInput::time_to_window_end_s)
       .def_readwrite("before_arc", &DecisionInput::before_arc)
       .def_readwrite("replan_allowed", &DecisionInput::replan_allowed)
+      .def_readwrite("trim", &DecisionInput::trim)
+      .def_readwrite("trim_interval_s", &DecisionInput::trim_interval_s)
+      .def_readwrite("trim_last_start_s", &DecisionInput::trim_last_start_s)
       .def_readwrite("arc_index", &DecisionInput::arc_index)
       .def_property(
           "plan",
@@ -78,7 +81,9 @@ void bind_learning(py::module_& m) {
   py::class_<NnCorrectorConfig>(m, "NnCorrectorConfig", "learned corrector settings")
       .def(py::init<>())
       .def_readwrite("cap_fraction", &NnCorrectorConfig::cap_fraction)
-      .def_readwrite("cap_abs_mps", &NnCorrectorConfig::cap_abs_mps);
+      .def_readwrite("cap_abs_mps", &NnCorrectorConfig::cap_abs_mps)
+      .def_readwrite("residual", &NnCorrectorConfig::residual)
+      .def_readwrite("feedback", &NnCorrectorConfig::feedback);
 
   py::class_<NnCorrector, Corrector>(m, "NnCorrector",
                                      "lstm / gru: the flight blob's fixed-point network behind "
@@ -101,6 +106,7 @@ void bind_learning(py::module_& m) {
             return a;
           },
           py::arg("inp"))
+      .def_property_readonly("residual", &NnCorrector::residual)
       .def_property_readonly("steps", [](const NnCorrector& c) {
         return c.network().counters().steps;
       })

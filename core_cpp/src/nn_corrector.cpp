@@ -15,8 +15,12 @@ Status NnCorrector::init(const std::uint8_t* const blob, const std::size_t n,
         std::isfinite(cfg.cap_abs_mps) && cfg.cap_abs_mps >= 0.0)) {
     return Status::kFswBadConfig;
   }
-  const Status s = net_.load(blob, n);
+  Status s = net_.load(blob, n);
   if (!ok(s)) return s;
+  if (cfg.residual) {
+    s = feedback_.init(cfg.feedback);
+    if (!ok(s)) return s;
+  }
   if (net_.header().input_size != kNnFeatures || net_.header().output_size != kNnOutputs) {
     return Status::kNnBadShape;
   }
@@ -35,10 +39,16 @@ Status NnCorrector::decide(const DecisionInput& in, Adjustment* const out) noexc
   if (out == nullptr || in.plan == nullptr) return Status::kFswBadArgument;
   *out = Adjustment{};
   if (!ready_) return Status::kNnNotLoaded;
-  if (!in.before_arc || in.arc_index < 0 || in.arc_index >= in.plan->n_arcs) {
+  Status s = Status::kOk;
+  if (cfg_.residual) {
+    // feedback's answer first: at coast and trim decisions it is the whole answer.
+    s = feedback_.decide(in, out);
+    if (!ok(s)) return s;
+  }
+  if (!in.before_arc || in.trim || in.arc_index < 0 || in.arc_index >= in.plan->n_arcs) {
     return Status::kOk;
   }
-  Status s = nn_features(in, x_);
+  s = nn_features(in, x_);
   if (!ok(s)) return s;
   s = net_.step(x_, kNnFeatures, y_, kNnOutputs);
   if (!ok(s)) return s;
@@ -48,8 +58,10 @@ Status NnCorrector::decide(const DecisionInput& in, Adjustment* const out) noexc
       cfg_.cap_abs_mps;
   const double size = dv.norm();
   if (size > cap) dv *= cap / size;
-  out->dv_correction_rtn_mps = dv;
-  out->timing_shift_s = y_[3] * kSecondsPerKs;
+  // Residual: feedback's correction plus the network's (out holds feedback's answer; zero in
+  // the direct form), so a zero network output leaves feedback's answer bit for bit.
+  out->dv_correction_rtn_mps += dv;
+  out->timing_shift_s += y_[3] * kSecondsPerKs;
   return Status::kOk;
 }
 

@@ -251,3 +251,98 @@ TEST_CASE("NnCorrector: a corrupted blob or a network of the wrong shape is refu
   in.plan = &plan;
   CHECK(nn->decide(in, &adj) == Status::kNnNotLoaded);
 }
+
+namespace {
+
+// The residual form against its definition: at every decision of a closed loop it asks the
+// residual NnCorrector, a FeedbackCorrector and a direct NnCorrector of the same blob (its own
+// recurrent state, stepped at the same decisions), and checks residual == feedback + direct.
+// Flies feedback's answer, so the loop is the feedback loop.
+class ResidualCheck final : public Corrector {
+ public:
+  ResidualCheck(NnCorrector* residual, FeedbackCorrector* fb, NnCorrector* direct)
+      : residual_(residual), fb_(fb), direct_(direct) {}
+  Status decide(const DecisionInput& in, Adjustment* out) noexcept override {
+    Adjustment r{}, d{};
+    Status s = residual_->decide(in, &r);
+    if (!ok(s)) return s;
+    s = fb_->decide(in, out);
+    if (!ok(s)) return s;
+    s = direct_->decide(in, &d);
+    if (!ok(s)) return s;
+    ++decisions;
+    if (in.before_arc && !in.trim) ++arc_decisions;
+    const Vec3 want = out->dv_correction_rtn_mps + d.dv_correction_rtn_mps;
+    if (!(r.dv_correction_rtn_mps == want) ||
+        r.timing_shift_s != out->timing_shift_s + d.timing_shift_s ||
+        r.request_replan != out->request_replan || r.coast_burn != out->coast_burn ||
+        r.predicted_miss_m != out->predicted_miss_m) {
+      ++mismatches;
+    }
+    if (in.before_arc && d.dv_correction_rtn_mps.norm() > 0.0) ++network_nonzero;
+    return Status::kOk;
+  }
+  const char* name() const noexcept override { return "residual-check"; }
+  int decisions{0}, arc_decisions{0}, mismatches{0}, network_nonzero{0};
+
+ private:
+  NnCorrector* residual_;
+  FeedbackCorrector* fb_;
+  NnCorrector* direct_;
+};
+
+}  // namespace
+
+TEST_CASE("NnCorrector residual: feedback's answer plus the network's, no heap in a closed loop") {
+  const std::vector<std::uint8_t> blob = shipped_blob("lstm");
+  REQUIRE(!blob.empty());
+  auto residual = std::make_unique<NnCorrector>();
+  auto direct = std::make_unique<NnCorrector>();
+  auto fb = std::make_unique<FeedbackCorrector>();
+  auto f = std::make_unique<FlightSoftware>();
+  NnCorrectorConfig rc;
+  rc.residual = true;
+  rc.feedback.replan_threshold_m = 400.0;  // a non-default setting reaches the owned feedback
+  FeedbackConfig fc = rc.feedback;
+  long allocs = cubecorr_test::count_allocations([&] {
+    REQUIRE(residual->init(blob.data(), blob.size(), rc) == Status::kOk);
+    REQUIRE(direct->init(blob.data(), blob.size(), NnCorrectorConfig{}) == Status::kOk);
+    REQUIRE(fb->init(fc) == Status::kOk);
+  });
+  CHECK(allocs == 0);
+  CHECK(residual->residual());
+  CHECK(!direct->residual());
+  CHECK(std::string(residual->name()) == "lstm");
+  ResidualCheck check(residual.get(), fb.get(), direct.get());
+  // (The trims in the reserve need the ground's target model: tests/test_residual.py flies
+  // them, zero network == feedback bit for bit.)
+  const FswConfig cfg = config();
+  allocs = cubecorr_test::count_allocations([&] {
+    REQUIRE(f->init(cfg, &check) == Status::kOk);
+    const PlanRequest req = request();
+    QnsElements osc;
+    REQUIRE(mean_to_osculating(req.initial, &osc) == Status::kOk);
+    CartesianState cs;
+    REQUIRE(qns_to_cartesian(osc, kMuEarth, &cs) == Status::kOk);
+    EkfVec x = EkfVec::Zero();
+    x.segment<3>(0) = cs.r_eci;
+    x.segment<3>(3) = cs.v_eci;
+    x(8) = 1.0;
+    EkfVec d;
+    d << 25, 25, 25, 2.5e-3, 2.5e-3, 2.5e-3, 3e-4, 3e-4, 0.25;
+    REQUIRE(f->start(req, x, d.asDiagonal(), 0) == Status::kOk);
+    REQUIRE(run_events(f.get()) > 8);
+  });
+  CHECK(allocs == 0);
+  CHECK(f->counters().corrector_failures == 0);
+  CHECK(check.arc_decisions > 8);
+  CHECK(check.decisions > check.arc_decisions);  // coast decisions were compared too
+  CHECK(check.network_nonzero > 0);              // the sum is not feedback + 0
+  CHECK(check.mismatches == 0);
+  CHECK(residual->network().counters().steps == direct->network().counters().steps);
+
+  // A bad feedback setting is refused at init.
+  NnCorrectorConfig bad = rc;
+  bad.feedback.replan_threshold_m = -1.0;
+  CHECK(residual->init(blob.data(), blob.size(), bad) != Status::kOk);
+}

@@ -1,4 +1,5 @@
-"""``cubecorr dataset OUT_DIR``: oracle-labelled episodes for the correction network.
+"""``cubecorr dataset OUT_DIR``: oracle-labelled episodes for the correction network (labels:
+the expected residual on feedback by default, or the clairvoyant oracle's corrections).
 
 Episodes (ground/dataset.py) run as an ``oracle_episode`` campaign (ground/campaign.py) into the
 SQLite store, so the command is parallel (``--workers``), resumable (rerun: finished episodes
@@ -29,6 +30,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--episodes", type=int, default=DatasetConfig.episodes,
                    help="episodes (default %(default)s)")
     p.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
+    p.add_argument("--labels", default=DatasetConfig.labels, choices=("residual", "oracle"),
+                   help="residual: feedback-flown episodes, expected residual on feedback "
+                        "(the residual lstm/gru); oracle: oracle-flown, clairvoyant "
+                        "corrections (default %(default)s)")
+    p.add_argument("--draws", type=int, default=DatasetConfig.draws,
+                   help="residual: execution-error draws per label (default %(default)s)")
+    p.add_argument("--policy-model-dir", default="",
+                   help="residual: fly this residual lstm model dir instead of feedback "
+                        "(DAgger iteration)")
     p.add_argument("--db", default=None,
                    help="SQLite campaign store (default OUT_DIR/campaign.sqlite)")
     p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
@@ -37,7 +47,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
-    cfg = DatasetConfig(episodes=args.episodes, seed=args.seed)
+    cfg = DatasetConfig(episodes=args.episodes, seed=args.seed, labels=args.labels,
+                        draws=args.draws, policy_model_dir=args.policy_model_dir)
     cfg.validate()
     load_scenario(args.scenario)  # a bad scenario fails before any episode runs
     doc = _scenario_doc(args.scenario)
@@ -76,4 +87,4 @@ def run(args: argparse.Namespace) -> dict:
 def render(out: dict) -> str:
     return (f"dataset {out['out_dir']}: {out['episodes']} episodes, {out['rows']} decisions "
             f"({out['runs_completed']} run now, {out['runs_skipped']} from the store, "
-            f"{out['wall_s']:.0f} s); oracle mean miss {out['mean_oracle_miss_m']:.1f} m")
+            f"{out['wall_s']:.0f} s); episodes' mean miss {out['mean_oracle_miss_m']:.1f} m")

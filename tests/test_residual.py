@@ -1,0 +1,198 @@
+"""The residual learned corrector (nn_corrector.hpp NnCorrectorConfig::residual, ground/learned.py
+export.json "policy") and its labels (ground/residual_labels.py, OracleCorrector.
+expected_residual). docs/learning.md, "Residual on feedback".
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import tomllib
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from flight import _core
+from flight.errors import InputError
+from ground.flight_blob import read_fixed_blob, write_fixed_blob
+from ground.learned import SHIPPED_MODELS, make_learned_corrector, model_policy
+from ground.oracle import OracleConfig, OracleCorrector, _Arc
+from ground.residual_labels import ResidualLabeller
+from ground.scenario import scenario_from_dict
+from ground.simulation import SimulationSettings, feedback_config, simulate
+from tests.scenarios import SHORT_J2J6_MISSION
+
+ALPHA_DEG = 5.0
+
+
+@pytest.fixture(scope="module")
+def short():
+    return scenario_from_dict(tomllib.loads(SHORT_J2J6_MISSION))
+
+
+def _model_dir(root, blob: bytes, policy: str):
+    d = root / "lstm"
+    d.mkdir(parents=True)
+    (d / "flight.blob").write_bytes(blob)
+    (d / "export.json").write_text(json.dumps({"arch": "lstm", "policy": policy}))
+    return root
+
+
+def test_zero_network_residual_is_feedback_bit_for_bit(short, tmp_path):
+    # The shipped LSTM with its head zeroed: the network runs but outputs exactly 0.
+    model = read_fixed_blob((SHIPPED_MODELS / "lstm" / "flight.blob").read_bytes())
+    model = replace(model, head_w=np.zeros_like(model.head_w),
+                    head_b=np.zeros_like(model.head_b))
+    root = _model_dir(tmp_path / "zero", write_fixed_blob(model), "residual-feedback")
+    st = SimulationSettings(model_dir=str(root))
+    res = simulate(short, "lstm", seed=3, alpha_deg=ALPHA_DEG, settings=st)
+    fb = simulate(short, "feedback", seed=3, alpha_deg=ALPHA_DEG)
+    assert res.fsw_counters["corrector_failures"] == 0
+    assert res.fsw_counters["trims"] > 0 and res.arcs_flown > 2  # trims and arcs were flown
+    assert res.final_r_eci_m == fb.final_r_eci_m
+    assert res.miss_distance_m == fb.miss_distance_m and res.dv_used_mps == fb.dv_used_mps
+    assert res.fsw_counters == fb.fsw_counters
+    # The same zero network in the direct form is open loop, not feedback.
+    direct = _model_dir(tmp_path / "direct", write_fixed_blob(model), "direct")
+    ol = simulate(short, "lstm", seed=3, alpha_deg=ALPHA_DEG,
+                  settings=SimulationSettings(model_dir=str(direct)))
+    assert ol.fsw_counters["dv_corrections_mps"] == 0.0 and ol.fsw_counters["trims"] == 0
+
+
+def test_residual_adds_the_network_to_feedback(short, tmp_path):
+    """At every decision of a feedback-flown loop: residual == feedback + direct network, with
+    the shipped (direct) LSTM's blob; lstm-float's residual form likewise with ONNX."""
+    blob = (SHIPPED_MODELS / "lstm" / "flight.blob").read_bytes()
+    fb_cfg = feedback_config(SimulationSettings())
+    rc = _core.NnCorrectorConfig()
+    rc.residual, rc.feedback = True, fb_cfg
+    residual, direct = _core.NnCorrector(blob, rc), _core.NnCorrector(blob)
+    feedback = _core.FeedbackCorrector(fb_cfg)
+    root = tmp_path / "float"
+    shutil.copytree(SHIPPED_MODELS / "lstm", root / "lstm")
+    meta = json.loads((root / "lstm" / "export.json").read_text())
+    (root / "lstm" / "export.json").write_text(json.dumps({**meta,
+                                                           "policy": "residual-feedback"}))
+    flt = make_learned_corrector("lstm-float", root, fb_cfg)
+    flt_direct = make_learned_corrector("lstm-float", SHIPPED_MODELS)
+    seen = {"arc": 0, "coast": 0, "nonzero": 0}
+
+    class Check(_core.Corrector):
+        def __init__(self) -> None:
+            super().__init__("check")
+
+        def decide(self, inp):
+            r, f, d = residual.decide(inp), feedback.decide(inp), direct.decide(inp)
+            rf, df = flt.decide(inp), flt_direct.decide(inp) or _core.Adjustment()
+            arc = inp.before_arc and not inp.trim
+            seen["arc" if arc else "coast"] += 1
+            dv_d = np.asarray(d.dv_correction_rtn_mps)
+            seen["nonzero"] += bool(arc and np.any(dv_d != 0.0))
+            np.testing.assert_array_equal(np.asarray(r.dv_correction_rtn_mps),
+                                          np.asarray(f.dv_correction_rtn_mps) + dv_d)
+            assert r.timing_shift_s == f.timing_shift_s + d.timing_shift_s
+            assert (r.request_replan, r.coast_burn) == (f.request_replan, f.coast_burn)
+            np.testing.assert_allclose(np.asarray(rf.dv_correction_rtn_mps),
+                                       np.asarray(f.dv_correction_rtn_mps)
+                                       + np.asarray(df.dv_correction_rtn_mps), atol=1e-12)
+            return f
+
+    out = simulate(short, "feedback", seed=4, alpha_deg=ALPHA_DEG,
+                   corrector_factory=lambda truth, sc: Check())
+    assert out.fsw_counters["corrector_failures"] == 0
+    assert seen["arc"] > 2 and seen["coast"] > 2 and seen["nonzero"] > 0
+
+
+def test_policy_is_read_from_export_json(tmp_path):
+    blob = (SHIPPED_MODELS / "lstm" / "flight.blob").read_bytes()
+    assert model_policy("lstm", _model_dir(tmp_path / "a", blob, "residual-feedback")) \
+        == "residual-feedback"
+    assert make_learned_corrector("lstm", tmp_path / "a").residual
+    assert not make_learned_corrector("lstm", SHIPPED_MODELS).residual
+    with pytest.raises(InputError, match="policy must be one of"):
+        model_policy("lstm", _model_dir(tmp_path / "b", blob, "bogus"))
+
+
+def _state_at_first_arc(short):
+    """A labeller's shadow and the first arc decision's inputs, from a feedback-flown run."""
+    got = {}
+
+    class Grab(_core.Corrector):
+        def __init__(self, truth) -> None:
+            super().__init__("grab")
+            self.truth = truth
+            self.fb = _core.FeedbackCorrector(feedback_config(SimulationSettings()))
+
+        def decide(self, inp):
+            adj = self.fb.decide(inp)
+            if inp.before_arc and not inp.trim and inp.arc_index >= 0 and not got:
+                off = inp.t_ns / 1e9 - inp.t_plan_s
+                got["arcs"] = [_Arc(a.t_start_s + off, np.asarray(a.dv_rtn_mps))
+                               for a in inp.plan.arcs[inp.arc_index:]]
+                got["mass"], got["t"] = inp.mass_kg, inp.t_ns / 1e9
+                got["base"] = np.array([*adj.dv_correction_rtn_mps, adj.timing_shift_s])
+                got["truth_state"] = self.truth.state()
+                got["rng"] = self.truth.rng.bit_generator.state
+                got["mass_true"] = self.truth.mass_kg
+            return adj
+
+    simulate(short, "feedback", seed=5, alpha_deg=15.0,
+             corrector_factory=lambda truth, sc: Grab(truth))
+    return got
+
+
+def test_expected_residual_is_a_function_of_the_state_and_lowers_the_mean_miss(short):
+    from ground.simulation import with_alpha
+    from ground.truth import TruthModel
+
+    got = _state_at_first_arc(short)
+    sc = with_alpha(short, 15.0)
+    sc = replace(sc, errors=replace(sc.errors, misalignment_rad=0.0))
+    labels = []
+    for truth_seed in (1, 2):  # two different futures of the truth, the same state now
+        truth = TruthModel(sc, np.random.default_rng(truth_seed))
+        truth.propagator.reset(got["truth_state"], got["t"])
+        truth.force.mass_kg = got["mass_true"]
+        oracle = OracleCorrector(sc, truth, OracleConfig())
+        seeds = [(9, 0, k) for k in range(3)]
+        r, m0, m1, flights = oracle.expected_residual(got["arcs"], got["mass"], got["t"],
+                                                      got["base"], seeds)
+        labels.append(r)
+        assert flights == 3 + 4
+    np.testing.assert_array_equal(labels[0], labels[1])  # not the truth's own future
+    # The label lowers the miss averaged over the draws it was computed for (flown, not
+    # predicted), and the linear prediction m1 agrees with the flown mean within 20 %.
+    flown = [oracle._fly(got["arcs"], got["base"] + labels[0], got["mass"], got["t"], s)
+             for s in seeds]
+    before = [oracle._fly(got["arcs"], got["base"], got["mass"], got["t"], s) for s in seeds]
+    after_m, before_m = (float(np.linalg.norm(np.mean(a, 0))) for a in (flown, before))
+    assert math.isclose(before_m, m0, rel_tol=1e-12)
+    assert after_m < 0.5 * before_m
+    assert abs(after_m - m1) <= 0.2 * before_m
+    # Other draws give another label: the draws, not the truth, are the randomness.
+    r_other, *_ = oracle.expected_residual(got["arcs"], got["mass"], got["t"], got["base"],
+                                           [(10, 0, k) for k in range(3)])
+    assert not np.array_equal(r_other, labels[0])
+
+
+def test_labeller_flies_feedback_and_records_residual_labels(short):
+    fb_cfg = feedback_config(SimulationSettings())
+    lab = {}
+
+    def make(truth, sc):
+        lab["c"] = ResidualLabeller(sc, truth, fb_cfg, draws=2, seed=7)
+        return lab["c"]
+
+    res = simulate(short, "feedback", seed=6, alpha_deg=ALPHA_DEG, corrector_factory=make)
+    fb = simulate(short, "feedback", seed=6, alpha_deg=ALPHA_DEG)
+    assert res.final_r_eci_m == fb.final_r_eci_m  # labelling does not change the flight
+    decs = lab["c"].decisions
+    c = res.fsw_counters
+    # One label per decision before an arc.
+    assert len(decs) == c["decisions"] - c["coast_decisions"] - c["trim_decisions"] > 2
+    assert all(d.label.shape == (4,) and np.all(np.isfinite(d.label)) for d in decs)
+    assert all(d.flights == 2 + 4 for d in decs)
+    with pytest.raises(InputError, match="draws"):
+        ResidualLabeller(short, None, fb_cfg, draws=0)
