@@ -302,5 +302,5 @@ def label_kind(manifest: dict) -> str:
 
 
 __all__ = ["DATA_FILE", "FEATURES", "LABELS", "MANIFEST_FILE", "NORM_FILE", "Dataset",
-           "DatasetConfig", "episode_params", "episode_run", "label_kind", "load_dataset", "normalization",
-           "write_dataset"]
+           "DatasetConfig", "episode_params", "episode_run", "label_kind", "load_dataset",
+           "normalization", "write_dataset"]

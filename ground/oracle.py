@@ -25,9 +25,13 @@ planned from the true state:
   second for a few hundred metres.
 
 In the trim reserve at the window's end (``trim``, a FeedbackCorrector; the loop configures
-the reserve for the oracle as for feedback) the oracle trims as feedback does: its regularised
-shooting leaves the last arcs short of a large error (5.7 km at alpha = 20 deg, seed 1002,
-without the trims; docs/learning.md), which the trims close.
+the reserve for the oracle as for feedback) the oracle offers feedback's trim to its shadow
+and fires it only when the shadow, flying it with the truth's own next draw and coasting to
+the window end, ends closer to the slot than without it (one or two shadow flights of at most
+the reserve). Its regularised shooting can leave the last arcs short of a large error (5.7 km
+at alpha = 20 deg, seed 1002; docs/learning.md), which the trims close; ungated, feedback's
+trims of the EKF's estimate error would spoil a near-perfect arrival (3-day J2-J6 mission,
+alpha = 5 deg, seed 3: 0.0 m without trims, 32.9 m with every trim fired).
 
 :meth:`OracleCorrector.expected_residual` is the dataset's residual label
 (ground/residual_labels.py): the correction added to a given base (feedback's) that minimises
@@ -127,6 +131,8 @@ class OracleCorrector(_core.Corrector):
     decisions: list[OracleDecision] = field(default_factory=list)
     #: the trims in the reserve (module docstring); None: no change at trim decisions
     trim: _core.FeedbackCorrector | None = None
+    trims_offered: int = 0  #: trim decisions with a non-zero feedback trim
+    trims_taken: int = 0  #: of which the shadow accepted
 
     def __post_init__(self) -> None:
         _core.Corrector.__init__(self, "oracle")
@@ -261,10 +267,26 @@ class OracleCorrector(_core.Corrector):
         return (r, float(np.linalg.norm(m_mean)), float(np.linalg.norm(m_mean + jac @ r)),
                 len(draw_seeds) + 4)
 
+    def _gated_trim(self, inp: _core.DecisionInput) -> _core.Adjustment:
+        """feedback's trim if the shadow says it lowers the true miss, else none (docstring)."""
+        adj = self.trim.decide(inp)
+        dv = np.asarray(adj.dv_correction_rtn_mps, float)
+        if not float(np.linalg.norm(dv)) > 0.0:
+            return adj
+        t_now = inp.t_ns / _NS
+        u0 = np.zeros(4)
+        without = float(np.linalg.norm(self._fly([], u0, inp.mass_kg, t_now)))
+        with_trim = float(np.linalg.norm(self._fly([_Arc(t_now, dv)], u0, inp.mass_kg, t_now)))
+        self.trims_offered += 1
+        if with_trim < without:
+            self.trims_taken += 1
+            return adj
+        return _core.Adjustment()
+
     # --- the Corrector interface -------------------------------------------------------------
     def decide(self, inp: _core.DecisionInput) -> _core.Adjustment | None:
         if inp.trim:
-            return self.trim.decide(inp) if self.trim is not None else None
+            return self._gated_trim(inp) if self.trim is not None else None
         if not inp.before_arc or inp.arc_index < 0:
             return None
         t_now = inp.t_ns / _NS

@@ -7,7 +7,8 @@ function of what it sees: at each decision before an arc of an episode flown by 
 (feedback, or a residual model: DAgger, Ross et al. 2011, so that the labelled states are those
 the learned corrector visits), the label is
 
-    r* = argmin_r  |E_k m_k(u_fb + r)|^2 / miss_scale^2 + |r_dv|^2 / dv_scale^2 + (r_t / shift_scale)^2
+    r* = argmin_r |E_k m_k(u_fb + r)|^2 / miss_scale^2 + |r_dv|^2 / dv_scale^2
+                  + (r_t / shift_scale)^2
 
 with u_fb feedback's correction at that decision and m_k the end-of-window miss of a shadow of
 the truth (the true state and force model now) that flies the next arc with u_fb + r and the

@@ -10,8 +10,9 @@ Data: the dataset's episodes are sequences (one step per arc decision). A fixed 
 episodes (``holdout_fraction``, chosen by the seed) is held out: it is the test set and the
 quantiser's calibration data (``cubecorr export``). The rest goes through k-fold
 cross-validation (per-fold and mean +- std metrics), then one final model is trained on all of
-it for the same number of epochs. Inputs and labels are standardised with the dataset's
-statistics inside the model (``NormalisedRnn``), which the export folds into the weights.
+it for ``final_epochs`` (default: the folds' median best epoch). Inputs and labels are
+standardised with the dataset's statistics inside the model (``NormalisedRnn``), which the
+export folds into the weights.
 """
 
 from __future__ import annotations
@@ -50,12 +51,17 @@ class TrainConfig:
     holdout_fraction: float = 0.2
     loss_weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 0.25)
     seed: int = 0
+    #: epochs of the final model; 0: the median over the CV folds of the epoch with the
+    #: lowest validation loss (early stopping chosen by cross-validation: on the default 24
+    #: episodes the validation loss is lowest after a few epochs and rises after)
+    final_epochs: int = 0
 
     def validate(self) -> None:
         if self.arch not in ("lstm", "gru"):
             raise InputError(f"--arch must be lstm or gru (got {self.arch!r})")
         for name, lo, hi in (("layers", 1, 3), ("hidden", 1, 128), ("batch", 1, 4096),
-                             ("epochs", 1, 100_000), ("folds", 2, 20)):
+                             ("epochs", 1, 100_000), ("folds", 2, 20),
+                             ("final_epochs", 0, 100_000)):
             v = getattr(self, name)
             if not (isinstance(v, int) and lo <= v <= hi):
                 raise InputError(f"--{name} must be an integer in [{lo}, {hi}] (got {v!r})")
@@ -174,8 +180,9 @@ class FitResult:
 
 
 def fit(cfg: TrainConfig, norm: dict, train: _Batches, val: _Batches | None, dev,
-        on_epoch=None) -> FitResult:
-    """Adam on eq. 14 with gradient clipping, minibatches of ``batch`` episodes."""
+        on_epoch=None, epochs: int | None = None) -> FitResult:
+    """Adam on eq. 14 with gradient clipping, minibatches of ``batch`` episodes, for
+    ``epochs`` (default cfg.epochs)."""
     import torch
 
     torch.manual_seed(cfg.seed)
@@ -185,7 +192,7 @@ def fit(cfg: TrainConfig, norm: dict, train: _Batches, val: _Batches | None, dev
     n = train.xn.shape[1]
     gen = torch.Generator().manual_seed(cfg.seed)
     out = FitResult(model)
-    for _ in range(cfg.epochs):
+    for _ in range(cfg.epochs if epochs is None else epochs):
         t0 = time.perf_counter()
         model.train()
         total, batches = 0.0, 0
@@ -299,13 +306,15 @@ def train_model(ds: Dataset, cfg: TrainConfig, out_dir: Path, dataset_path: str,
                              **label_metrics(res.model, val, norm)})
         curves.append((f"fold {k}", res.train_loss, res.val_loss))
     rest = np.concatenate(folds)
+    final_epochs = cfg.final_epochs or int(np.median([f["best_epoch"] for f in fold_metrics]))
     final = fit(cfg, norm, _tensors(ds, rest, norm, dev), _tensors(ds, hold, norm, dev), dev,
-                progress)
+                progress, epochs=final_epochs)
     model = final.model
     test = _tensors(ds, hold, norm, dev)
     vals = np.array([f["val_loss"] for f in fold_metrics])
     metrics = {
         "arch": cfg.arch, "device": str(dev), "episodes": len(ds.x), "rows": ds.n_rows,
+        "final_epochs": final_epochs,
         "folds": fold_metrics,
         "cv_val_loss_mean": float(vals.mean()), "cv_val_loss_std": float(vals.std(ddof=1)),
         "cv_rmse_mean": {lab: float(np.mean([f["rmse"][lab] for f in fold_metrics]))

@@ -53,6 +53,11 @@ def test_every_file_loads(pipeline):
     assert net.info.input_size == _core.NN_FEATURES and net.info.output_size == 4
     export = json.loads((d / "export.json").read_text())
     assert export["onnx_vs_torch_max_abs"] <= 1e-5
+    # The default labels are the residual on feedback, so the model is the residual form.
+    assert ds.manifest["config"]["labels"] == "residual"
+    assert export["policy"] == "residual-feedback"
+    assert make_learned_corrector("lstm", pipeline["models"]).residual
+    assert metrics["final_epochs"] == 1  # the folds' median best epoch of a 1-epoch run
 
 
 def test_the_exported_model_flies(pipeline, tmp_path):

@@ -43,12 +43,12 @@ DATA_DIR = Path(__file__).resolve().parents[1] / "tests" / "data"
 class RecordingCorrector(OnnxCorrector):
     """The float ONNX corrector, keeping every feature vector it stepped the network on."""
 
-    def __init__(self, onnx_path: Path) -> None:
-        super().__init__(onnx_path)
+    def __init__(self, onnx_path: Path, feedback: _core.FeedbackCorrector | None = None) -> None:
+        super().__init__(onnx_path, feedback=feedback)
         self.features: list[np.ndarray] = []
 
     def decide(self, inp: _core.DecisionInput) -> _core.Adjustment | None:
-        if inp.before_arc and inp.arc_index >= 0:
+        if inp.before_arc and not inp.trim and inp.arc_index >= 0:
             self.features.append(np.asarray(_core.nn_features(inp), dtype=np.float64))
         return super().decide(inp)
 
@@ -57,10 +57,14 @@ def record_episode(params: dict, onnx_path: Path) -> np.ndarray:
     """One closed-loop episode (the conditions of ground/dataset.py episode_run, the float
     model of the cell in the loop) -> its (T, n_features) feature rows."""
     from ground.dataset import episode_scenario
-    from ground.simulation import simulate
+    from ground.learned import is_residual_model
+    from ground.simulation import SimulationSettings, feedback_config, simulate
 
     sc = episode_scenario(params)
-    rec = RecordingCorrector(onnx_path)
+    # A residual model flies on feedback (nn_corrector.hpp), as the lstm-float corrector does.
+    residual = is_residual_model(onnx_path.parent.name, onnx_path.parent)
+    fb = _core.FeedbackCorrector(feedback_config(SimulationSettings())) if residual else None
+    rec = RecordingCorrector(onnx_path, fb)
 
     def factory(cfg: _core.FswConfig, _corrector: _core.Corrector) -> _core.FlightSoftware:
         return _core.FlightSoftware(cfg, rec)

@@ -35,6 +35,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--grad-clip", type=float, default=d.grad_clip)
     p.add_argument("--epochs", type=int, default=d.epochs)
     p.add_argument("--folds", type=int, default=d.folds)
+    p.add_argument("--final-epochs", type=int, default=d.final_epochs,
+                   help="epochs of the final model; 0: the CV folds' median best epoch "
+                        "(default %(default)s)")
     p.add_argument("--loss-weights", default=",".join(str(w) for w in d.loss_weights),
                    help="eq. 14 lambdas for dv_r, dv_t, dv_n, shift (default %(default)s)")
     p.add_argument("--seed", type=int, default=d.seed)
@@ -66,6 +69,7 @@ def run(args: argparse.Namespace) -> dict:
     cfgs = {a: TrainConfig(arch=a, layers=args.layers, hidden=args.hidden, lr=args.lr,
                            batch=args.batch, dropout=args.dropout, grad_clip=args.grad_clip,
                            epochs=args.epochs, folds=args.folds,
+                           final_epochs=args.final_epochs,
                            loss_weights=_weights(args.loss_weights), seed=args.seed)
             for a in arches}
     for c in cfgs.values():
@@ -75,7 +79,7 @@ def run(args: argparse.Namespace) -> dict:
     ds = load_dataset(args.dataset)
     from tqdm import tqdm
 
-    total = sum((c.folds + 1) * c.epochs for c in cfgs.values())
+    total = sum((c.folds + 1) * c.epochs for c in cfgs.values())  # final fit: at most epochs
     bar = tqdm(total=total, desc="train", unit="epoch", file=sys.stderr, leave=False,
                disable=not sys.stderr.isatty())
     out_root = Path(args.out)
