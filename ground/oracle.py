@@ -33,11 +33,6 @@ at alpha = 20 deg, seed 1002; docs/learning.md), which the trims close; ungated,
 trims of the EKF's estimate error would spoil a near-perfect arrival (3-day J2-J6 mission,
 alpha = 5 deg, seed 3: 0.0 m without trims, 32.9 m with every trim fired).
 
-:meth:`OracleCorrector.expected_residual` is the dataset's residual label
-(ground/residual_labels.py): the correction added to a given base (feedback's) that minimises
-the cost averaged over fresh draws of the future execution errors -- a function of the state,
-not of the truth's own future.
-
 Cost: (5 + newton_steps) shadow flights over the remaining window per arc decision, about
 8 x 23 flights of half a window on average per 30-day mission (measured in docs/learning.md).
 """
@@ -152,18 +147,14 @@ class OracleCorrector(_core.Corrector):
         self._mdot = th.thrust_n / self._ve
 
     # --- the shadow flight -------------------------------------------------------------------
-    def _fly(self, arcs: list[_Arc], u: np.ndarray, mass0_kg: float, t_now_s: float,
-             draw_seed: tuple[int, ...] | None = None) -> np.ndarray:
-        """End-of-window miss vector [m] with correction u on arcs[0], the rest as planned.
-        ``draw_seed``: the shadow draws its execution errors from a fresh generator of that
-        seed instead of the truth's stream (expected_residual)."""
+    def _fly(self, arcs: list[_Arc], u: np.ndarray, mass0_kg: float, t_now_s: float
+             ) -> np.ndarray:
+        """End-of-window miss vector [m] with correction u on arcs[0], the rest as planned."""
         sh = self._shadow
         sh.propagator.reset(self.truth.state(), self.truth.t_s)
         sh.force.mass_kg = self.truth.mass_kg
         sh.burns.clear()
-        if draw_seed is not None:
-            sh.rng.bit_generator.state = np.random.default_rng(draw_seed).bit_generator.state
-        elif self.config.know_future_execution:
+        if self.config.know_future_execution:
             sh.rng.bit_generator.state = self.truth.rng.bit_generator.state
         m_onboard = mass0_kg
         for k, arc in enumerate(arcs):
@@ -229,43 +220,6 @@ class OracleCorrector(_core.Corrector):
                     break
             u, m, cost = trial, m_trial, c_trial
         return u, float(np.linalg.norm(m0)), float(np.linalg.norm(m)), flights
-
-    def expected_residual(self, arcs: list[_Arc], mass0_kg: float, t_now_s: float,
-                          base: np.ndarray, draw_seeds: list[tuple[int, ...]]
-                          ) -> tuple[np.ndarray, float, float, int]:
-        """(r, |mean miss| with base, predicted |mean miss| with base + r, flights).
-
-        The residual r = (dv_r, dv_t, dv_n, shift) added to ``base`` on arcs[0] that minimises
-        the regularised cost of the *mean* miss over K = len(draw_seeds) fresh draws of the
-        execution errors, ``|E_k m_k(base + r)|^2 / miss_scale^2 + |r_dv|^2 / dv_scale^2 +
-        (r_shift / shift_scale)^2``, in one Gauss-Newton step on the forward-difference
-        Jacobian of the first draw. With m linear in r over the draws (they share the state
-        and the plan; only the errors differ) this is the mean over the draws of each draw's
-        own solution, i.e. a K-sample estimate of the conditional expectation of the
-        clairvoyant correction given the present state: what an MSE regression on the
-        onboard features can learn (the clairvoyant label, drawn from the truth's own future,
-        is not a function of them: hold-out R^2 <= 0, docs/learning.md). Cost K + 4 flights.
-        """
-        c = self.config
-        if not draw_seeds:
-            raise InputError("oracle.expected_residual: draw_seeds must not be empty")
-        base = np.asarray(base, float)
-        ms = [self._fly(arcs, base, mass0_kg, t_now_s, seed) for seed in draw_seeds]
-        m_mean = np.mean(ms, 0)
-        steps = np.array([c.fd_dv_mps] * 3 + [c.fd_shift_s])
-        jac = np.zeros((3, 4))
-        for j in range(4):
-            du = np.zeros(4)
-            du[j] = steps[j]
-            jac[:, j] = (self._fly(arcs, base + du, mass0_kg, t_now_s, draw_seeds[0])
-                         - ms[0]) / steps[j]
-        w_m = 1.0 / c.miss_scale_m**2
-        reg = np.diag([1.0 / c.dv_scale_mps**2] * 3 + [1.0 / c.shift_scale_s**2])
-        r = np.linalg.solve(w_m * jac.T @ jac + reg, -w_m * jac.T @ m_mean)
-        total = self._cap(base + r, arcs[0].dv_rtn_mps)  # what the tick can fly
-        r = total - base
-        return (r, float(np.linalg.norm(m_mean)), float(np.linalg.norm(m_mean + jac @ r)),
-                len(draw_seeds) + 4)
 
     def _gated_trim(self, inp: _core.DecisionInput) -> _core.Adjustment:
         """feedback's trim if the shadow says it lowers the true miss, else none (docstring)."""

@@ -2,26 +2,37 @@
 on feedback").
 
 The residual ``lstm`` / ``gru`` (nn_corrector.hpp, ``NnCorrectorConfig::residual``) fly
-feedback's answer plus the network's output. The network is trained on labels that are a
-function of what it sees: at each decision before an arc of an episode flown by the policy
-(feedback, or a residual model: DAgger, Ross et al. 2011, so that the labelled states are those
-the learned corrector visits), the label is
+feedback's answer plus the network's output. Feedback re-targets, at each arc, the waypoint
+after it in a and i with a linearised GVE gain from the EKF estimate; it cannot know the
+execution errors the arc will draw and uses a first-order model. The label is what should be
+added to feedback's correction so that the arc reaches that waypoint *on average*: at each
+decision before an arc of an episode flown by the policy (feedback, or a residual model: DAgger,
+Ross et al. 2011, so that the labelled states are those the learned corrector visits),
 
-    r* = argmin_r |E_k m_k(u_fb + r)|^2 / miss_scale^2 + |r_dv|^2 / dv_scale^2
+    r* = argmin_r |E_k w_k(u_fb + r)|^2 / miss_scale^2 + |r_dv|^2 / dv_scale^2
                   + (r_t / shift_scale)^2
 
-with u_fb feedback's correction at that decision and m_k the end-of-window miss of a shadow of
-the truth (the true state and force model now) that flies the next arc with u_fb + r and the
-rest of the plan as planned, with the k-th of K *fresh* draws of the execution errors
-(ground/oracle.py ``OracleCorrector.expected_residual``). The mean over draws makes r* a K-sample
-estimate of the conditional expectation of the clairvoyant correction given the present state
--- the target an MSE regression can learn -- instead of the clairvoyant oracle's label, which
-pre-compensates the truth's own future draws and is not a function of the features.
+with u_fb feedback's correction at that decision and w_k = (da, a di) [m] the drift-consistent
+mean a and i of a shadow of the truth (the true state, mass and force model now) after it
+flies the arc with u_fb + r and the k-th of K *fresh* draws of the execution errors, minus the
+plan's waypoint (``DecisionInput.next_waypoint``; a and i do not drift under the plan's
+secular model, so the comparison holds at the arc's end). One Gauss-Newton step on the
+forward-difference Jacobian of the first draw: with w linear in r over the draws this is the
+mean of each draw's own solution, a K-sample estimate of the conditional expectation given the
+present state -- what an MSE regression on the onboard features can learn. Cost: K + 4 shadow
+flights of one arc each (the clairvoyant oracle's labels cost 7-9 flights of the whole
+remaining window and are not a function of the features: hold-out R^2 <= 0).
 
-Simplifications (measured effects in docs/learning.md): the shadow flies the later arcs as
-planned, not with feedback's later corrections; and it flies without the fixed misalignment,
-because the tick flying feedback compensates the EKF's estimate of it (fsw_tick.cpp
-``compensate_bias``), so the misalignment left is the estimate's error, not the full angle.
+Why this horizon: the label respects what feedback does next. A label against the end of the
+window with the rest of the plan flown open loop (the oracle's shooting) asks the one arc to
+cancel the whole remaining model error, which feedback's later arcs and re-plans cancel again:
+measured on the first two feedback-flown episodes of the default dataset (73 arcs each), such
+residuals were 0.28-0.87 m/s rms per axis with the timing at a clamp on 55-77 % of the arcs,
+and cost 584 flights of up to 29 days per episode.
+
+Simplification: the shadow flies without the fixed misalignment, because the tick flying
+feedback compensates the EKF's estimate of it (fsw_tick.cpp ``compensate_bias``); the
+misalignment left is the estimate's error.
 """
 
 from __future__ import annotations
@@ -31,13 +42,25 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from flight import _core
+from flight import _core, constants
 from flight.errors import InputError
-from ground.oracle import OracleConfig, OracleCorrector, OracleDecision, _Arc
+from ground.oracle import OracleDecision, _Arc
 from ground.scenario import Scenario
 from ground.truth import TruthModel
 
 _NS = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class LabelConfig:
+    """The residual label's cost scales and finite-difference steps (SI)."""
+
+    miss_scale_m: float = 10.0  #: waypoint error that costs as much as ...
+    dv_scale_mps: float = 0.2  #: ... this much residual dv, and ...
+    shift_scale_s: float = 300.0  #: ... this much residual timing shift
+    fd_dv_mps: float = 1e-3
+    fd_shift_s: float = 5.0
+    cap_abs_mps: float = 0.5  #: largest |u_fb + r| = |dv_arc| + cap_abs_mps (the oracle's)
 
 
 @dataclass
@@ -51,8 +74,9 @@ class ResidualLabeller(_core.Corrector):
     draws: int = 4  #: K fresh draws of the execution errors per label
     seed: int = 0  #: draws of decision n use the generators (seed, n, k)
     policy: _core.Corrector | None = None  #: the flown corrector; None: feedback
-    oracle: OracleConfig = field(default_factory=OracleConfig)
-    decision_lead_s: float = 10.0
+    config: LabelConfig = field(default_factory=LabelConfig)
+    decision_lead_s: float = 10.0  #: the tick's clamp of the timing shift, low side [s]
+    max_timing_shift_s: float = 300.0  #: and high side [s]
     decisions: list[OracleDecision] = field(default_factory=list)
 
     def __post_init__(self) -> None:
@@ -63,9 +87,63 @@ class ResidualLabeller(_core.Corrector):
         # The shadow: the truth's scenario without the fixed misalignment (module docstring).
         shadow_sc = replace(self.scenario, errors=replace(self.scenario.errors,
                                                           misalignment_rad=0.0))
-        self._shadow = OracleCorrector(shadow_sc, self.truth,
-                                       replace(self.oracle, know_future_execution=True),
-                                       decision_lead_s=self.decision_lead_s)
+        self._shadow = TruthModel(shadow_sc, np.random.default_rng(0))
+        th = self.scenario.thruster
+        self._ve = th.isp_s * constants.G0
+        self._mdot = th.thrust_n / self._ve
+
+    def waypoint_error(self, arc: _Arc, u: np.ndarray, mass0_kg: float, t_now_s: float,
+                       waypoint: _core.MeanElements, draw_seed: tuple[int, ...]) -> np.ndarray:
+        """(da, a di) [m] after the shadow flies ``arc`` with correction u (module docstring)."""
+        sh = self._shadow
+        sh.propagator.reset(self.truth.state(), self.truth.t_s)
+        sh.force.mass_kg = self.truth.mass_kg
+        sh.burns.clear()
+        sh.rng.bit_generator.state = np.random.default_rng(draw_seed).bit_generator.state
+        dv = arc.dv_rtn_mps + u[:3]
+        start = arc.start_s + float(np.clip(u[3], -self.decision_lead_s,
+                                            self.max_timing_shift_s))
+        sh.coast_to(max(start, t_now_s, sh.t_s))
+        size = float(np.linalg.norm(dv))
+        if size > 0.0:
+            m1 = mass0_kg * math.exp(-size / self._ve)
+            sh.burn((mass0_kg - m1) / self._mdot, dv / size)
+        s = sh.state()
+        mean = _core.osculating_to_mean(_core.cartesian_to_qns(s))
+        d, _ = _core.plan_drift_elements(mean, 6)
+        return np.array([d.a - waypoint.a, waypoint.a * (d.i - waypoint.i)])
+
+    def label(self, arc: _Arc, mass0_kg: float, t_now_s: float, base: np.ndarray,
+              waypoint: _core.MeanElements, draw_seeds: list[tuple[int, ...]]
+              ) -> tuple[np.ndarray, float, float, int]:
+        """(r, |mean w| with base, predicted |mean w| with base + r, flights)."""
+        c = self.config
+        if not draw_seeds:
+            raise InputError("residual label: draw_seeds must not be empty")
+        base = np.asarray(base, float)
+        ws = [self.waypoint_error(arc, base, mass0_kg, t_now_s, waypoint, sd)
+              for sd in draw_seeds]
+        w_mean = np.mean(ws, 0)
+        steps = np.array([c.fd_dv_mps] * 3 + [c.fd_shift_s])
+        jac = np.zeros((2, 4))
+        for j in range(4):
+            du = np.zeros(4)
+            du[j] = steps[j]
+            jac[:, j] = (self.waypoint_error(arc, base + du, mass0_kg, t_now_s, waypoint,
+                                             draw_seeds[0]) - ws[0]) / steps[j]
+        w_m = 1.0 / c.miss_scale_m**2
+        reg = np.diag([1.0 / c.dv_scale_mps**2] * 3 + [1.0 / c.shift_scale_s**2])
+        r = np.linalg.solve(w_m * jac.T @ jac + reg, -w_m * jac.T @ w_mean)
+        # What the tick can fly: |u_fb + r| capped like the oracle's, the shift clamped.
+        total = base + r
+        cap = float(np.linalg.norm(arc.dv_rtn_mps)) + c.cap_abs_mps
+        size = float(np.linalg.norm(total[:3]))
+        if size > cap:
+            total[:3] *= cap / size
+        total[3] = float(np.clip(total[3], -self.decision_lead_s, self.max_timing_shift_s))
+        r = total - base
+        return (r, float(np.linalg.norm(w_mean)), float(np.linalg.norm(w_mean + jac @ r)),
+                len(draw_seeds) + 4)
 
     def decide(self, inp: _core.DecisionInput) -> _core.Adjustment | None:
         fb = self._feedback.decide(inp)
@@ -76,17 +154,15 @@ class ResidualLabeller(_core.Corrector):
         if abs(t_now - self.truth.t_s) > 1e-6:
             raise RuntimeError(f"residual labeller: truth at {self.truth.t_s} s, decision at "
                                f"{t_now} s (the loop must coast the truth to each event)")
-        offset_s = t_now - inp.t_plan_s
-        arcs = [_Arc(a.t_start_s + offset_s, np.asarray(a.dv_rtn_mps))
-                for a in inp.plan.arcs[inp.arc_index:]]
+        a = inp.plan.arcs[inp.arc_index]
+        arc = _Arc(a.t_start_s + t_now - inp.t_plan_s, np.asarray(a.dv_rtn_mps))
         base = np.array([*np.asarray(fb.dv_correction_rtn_mps), fb.timing_shift_s], float)
         n = len(self.decisions)
         seeds = [(int(self.seed), n, k) for k in range(self.draws)]
-        r, miss0, miss1, flights = self._shadow.expected_residual(arcs, inp.mass_kg, t_now,
-                                                                  base, seeds)
-        if not np.all(np.isfinite(r)) or not math.isfinite(miss1):
+        r, w0, w1, flights = self.label(arc, inp.mass_kg, t_now, base, inp.next_waypoint, seeds)
+        if not np.all(np.isfinite(r)) or not math.isfinite(w1):
             raise RuntimeError(f"residual labeller: non-finite label at t = {t_now} s")
         self.decisions.append(OracleDecision(
             t_s=t_now, arc_index=inp.arc_index, features=np.asarray(_core.nn_features(inp)),
-            label=r, miss_before_m=miss0, miss_after_m=miss1, flights=flights))
+            label=r, miss_before_m=w0, miss_after_m=w1, flights=flights))
         return adj

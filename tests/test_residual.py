@@ -18,7 +18,7 @@ from flight import _core
 from flight.errors import InputError
 from ground.flight_blob import read_fixed_blob, write_fixed_blob
 from ground.learned import SHIPPED_MODELS, make_learned_corrector, model_policy
-from ground.oracle import OracleConfig, OracleCorrector, _Arc
+from ground.oracle import _Arc
 from ground.residual_labels import ResidualLabeller
 from ground.scenario import scenario_from_dict
 from ground.simulation import SimulationSettings, feedback_config, simulate
@@ -115,8 +115,8 @@ def test_policy_is_read_from_export_json(tmp_path):
         model_policy("lstm", _model_dir(tmp_path / "b", blob, "bogus"))
 
 
-def _state_at_first_arc(short):
-    """A labeller's shadow and the first arc decision's inputs, from a feedback-flown run."""
+def _state_at_first_arc(short, alpha_deg: float):
+    """The first arc decision of a feedback-flown run: its input's pieces and the truth."""
     got = {}
 
     class Grab(_core.Corrector):
@@ -128,53 +128,65 @@ def _state_at_first_arc(short):
         def decide(self, inp):
             adj = self.fb.decide(inp)
             if inp.before_arc and not inp.trim and inp.arc_index >= 0 and not got:
-                off = inp.t_ns / 1e9 - inp.t_plan_s
-                got["arcs"] = [_Arc(a.t_start_s + off, np.asarray(a.dv_rtn_mps))
-                               for a in inp.plan.arcs[inp.arc_index:]]
+                a = inp.plan.arcs[inp.arc_index]
+                got["arc"] = _Arc(a.t_start_s + inp.t_ns / 1e9 - inp.t_plan_s,
+                                  np.asarray(a.dv_rtn_mps))
                 got["mass"], got["t"] = inp.mass_kg, inp.t_ns / 1e9
                 got["base"] = np.array([*adj.dv_correction_rtn_mps, adj.timing_shift_s])
+                got["waypoint"] = inp.next_waypoint
                 got["truth_state"] = self.truth.state()
-                got["rng"] = self.truth.rng.bit_generator.state
                 got["mass_true"] = self.truth.mass_kg
             return adj
 
-    simulate(short, "feedback", seed=5, alpha_deg=15.0,
+    simulate(short, "feedback", seed=5, alpha_deg=alpha_deg,
              corrector_factory=lambda truth, sc: Grab(truth))
     return got
 
 
-def test_expected_residual_is_a_function_of_the_state_and_lowers_the_mean_miss(short):
+def _labeller_at(short, got, alpha_deg: float, truth_seed: int, **kw) -> ResidualLabeller:
     from ground.simulation import with_alpha
     from ground.truth import TruthModel
 
-    got = _state_at_first_arc(short)
-    sc = with_alpha(short, 15.0)
-    sc = replace(sc, errors=replace(sc.errors, misalignment_rad=0.0))
+    sc = with_alpha(short, alpha_deg)
+    truth = TruthModel(sc, np.random.default_rng(truth_seed))
+    truth.propagator.reset(got["truth_state"], got["t"])
+    truth.force.mass_kg = got["mass_true"]
+    return ResidualLabeller(sc, truth, feedback_config(SimulationSettings()), **kw)
+
+
+def test_residual_label_is_a_function_of_the_state_and_reaches_the_waypoint(short):
+    alpha = 15.0
+    got = _state_at_first_arc(short, alpha)
+    seeds = [(9, 0, k) for k in range(3)]
+    args = (got["arc"], got["mass"], got["t"], got["base"], got["waypoint"])
     labels = []
     for truth_seed in (1, 2):  # two different futures of the truth, the same state now
-        truth = TruthModel(sc, np.random.default_rng(truth_seed))
-        truth.propagator.reset(got["truth_state"], got["t"])
-        truth.force.mass_kg = got["mass_true"]
-        oracle = OracleCorrector(sc, truth, OracleConfig())
-        seeds = [(9, 0, k) for k in range(3)]
-        r, m0, m1, flights = oracle.expected_residual(got["arcs"], got["mass"], got["t"],
-                                                      got["base"], seeds)
+        lab = _labeller_at(short, got, alpha, truth_seed)
+        r, w0, w1, flights = lab.label(*args, seeds)
         labels.append(r)
         assert flights == 3 + 4
     np.testing.assert_array_equal(labels[0], labels[1])  # not the truth's own future
-    # The label lowers the miss averaged over the draws it was computed for (flown, not
-    # predicted), and the linear prediction m1 agrees with the flown mean within 20 %.
-    flown = [oracle._fly(got["arcs"], got["base"] + labels[0], got["mass"], got["t"], s)
-             for s in seeds]
-    before = [oracle._fly(got["arcs"], got["base"], got["mass"], got["t"], s) for s in seeds]
-    after_m, before_m = (float(np.linalg.norm(np.mean(a, 0))) for a in (flown, before))
-    assert math.isclose(before_m, m0, rel_tol=1e-12)
-    assert after_m < 0.5 * before_m
-    assert abs(after_m - m1) <= 0.2 * before_m
+    # Flown (not predicted): the label brings the draws' mean waypoint error (da, a di) down,
+    # and the linear prediction w1 agrees with the flown mean to a tenth of the start.
+    def mean_err(u):
+        return float(np.linalg.norm(np.mean(
+            [lab.waypoint_error(got["arc"], u, got["mass"], got["t"], got["waypoint"], sd)
+             for sd in seeds], 0)))
+
+    before, after = mean_err(got["base"]), mean_err(got["base"] + labels[0])
+    print(f"mean waypoint error: feedback {before:.1f} m, + label {after:.1f} m "
+          f"(predicted {w1:.1f} m); label {np.round(labels[0], 4)}")
+    assert math.isclose(before, w0, rel_tol=1e-12)
+    assert after < 0.5 * before
+    assert abs(after - w1) <= 0.1 * before
     # Other draws give another label: the draws, not the truth, are the randomness.
-    r_other, *_ = oracle.expected_residual(got["arcs"], got["mass"], got["t"], got["base"],
-                                           [(10, 0, k) for k in range(3)])
+    r_other, *_ = lab.label(*args, [(10, 0, k) for k in range(3)])
     assert not np.array_equal(r_other, labels[0])
+    # Without execution errors feedback's own target is the label's: the residual is what its
+    # linear model misses, small next to the arc (an independent check of the sign and scale).
+    quiet = _labeller_at(short, got, 0.0, 1)
+    quiet_r, *_ = quiet.label(*args, seeds)
+    assert np.linalg.norm(quiet_r[:3]) < 0.2 * np.linalg.norm(got["arc"].dv_rtn_mps)
 
 
 def test_labeller_flies_feedback_and_records_residual_labels(short):
