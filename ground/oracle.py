@@ -24,14 +24,11 @@ planned from the true state:
   regularisation keeps late arcs, whose leverage on the miss is small, from burning metres per
   second for a few hundred metres.
 
-In the trim reserve at the window's end (``trim``, a FeedbackCorrector; the loop configures
-the reserve for the oracle as for feedback) the oracle offers feedback's trim to its shadow
-and fires it only when the shadow, flying it with the truth's own next draw and coasting to
-the window end, ends closer to the slot than without it (one or two shadow flights of at most
-the reserve). Its regularised shooting can leave the last arcs short of a large error (5.7 km
-at alpha = 20 deg, seed 1002; docs/learning.md), which the trims close; ungated, feedback's
-trims of the EKF's estimate error would spoil a near-perfect arrival (3-day J2-J6 mission,
-alpha = 5 deg, seed 3: 0.0 m without trims, 32.9 m with every trim fired).
+The last ``last_arcs`` arcs can be given a lighter dv weight (``dv_scale_last_mps``): the
+regularised cost otherwise stops late arcs short of a large error (docs/learning.md). A variant
+that also trimmed in feedback's reserve (each trim fired only when the shadow said it lowered
+the true miss) was measured worse and removed: 1.6 km / 6.1 km mean miss at alpha = 10 / 20 deg
+against 0.1 m / 1.9 km without the reserve (3 runs each, seeds 1000-1002).
 
 Cost: (5 + newton_steps) shadow flights over the remaining window per arc decision, about
 8 x 23 flights of half a window on average per 30-day mission (measured in docs/learning.md).
@@ -63,6 +60,10 @@ class OracleConfig:
     fd_shift_s: float = 5.0  #: forward-difference step of the timing shift [s]
     miss_scale_m: float = 100.0  #: miss that costs as much as ...
     dv_scale_mps: float = 0.2  #: ... this much dv correction, and ...
+    #: the dv scale of the last ``last_arcs`` arcs of the plan [m/s]: a lighter dv weight lets
+    #: late arcs, whose leverage on the miss is small, close a large error (default: the same)
+    dv_scale_last_mps: float = 0.2
+    last_arcs: int = 0
     shift_scale_s: float = 300.0  #: ... this much timing shift
     cap_abs_mps: float = 0.5  #: largest |correction| = |dv_arc| + cap_abs_mps
 
@@ -70,7 +71,11 @@ class OracleConfig:
         if not (isinstance(self.newton_steps, int) and 0 <= self.newton_steps <= 5):
             raise InputError(f"oracle.newton_steps must be an integer in 0..5 "
                              f"(got {self.newton_steps!r})")
+        if not (isinstance(self.last_arcs, int) and 0 <= self.last_arcs <= 1000):
+            raise InputError(f"oracle.last_arcs must be an integer in 0..1000 "
+                             f"(got {self.last_arcs!r})")
         for name in ("fd_dv_mps", "fd_shift_s", "miss_scale_m", "dv_scale_mps",
+                     "dv_scale_last_mps",
                      "shift_scale_s", "cap_abs_mps"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
@@ -124,10 +129,6 @@ class OracleCorrector(_core.Corrector):
     decision_lead_s: float = 10.0  #: the tick's clamp of the timing shift, low side [s]
     max_timing_shift_s: float = 300.0  #: and high side [s]
     decisions: list[OracleDecision] = field(default_factory=list)
-    #: the trims in the reserve (module docstring); None: no change at trim decisions
-    trim: _core.FeedbackCorrector | None = None
-    trims_offered: int = 0  #: trim decisions with a non-zero feedback trim
-    trims_taken: int = 0  #: of which the shadow accepted
 
     def __post_init__(self) -> None:
         _core.Corrector.__init__(self, "oracle")
@@ -173,9 +174,9 @@ class OracleCorrector(_core.Corrector):
         sh.coast_to(self.scenario.window_s)
         return _curvilinear_miss(np.asarray(sh.state().r_eci), self._r_slot_end, self._frame)
 
-    def _cost(self, m: np.ndarray, u: np.ndarray) -> float:
+    def _cost(self, m: np.ndarray, u: np.ndarray, dv_scale: float) -> float:
         c = self.config
-        return float(m @ m / c.miss_scale_m**2 + u[:3] @ u[:3] / c.dv_scale_mps**2
+        return float(m @ m / c.miss_scale_m**2 + u[:3] @ u[:3] / dv_scale**2
                      + (u[3] / c.shift_scale_s)**2)
 
     def _cap(self, u: np.ndarray, arc_dv: np.ndarray) -> np.ndarray:
@@ -202,45 +203,28 @@ class OracleCorrector(_core.Corrector):
         flights = 5
         # Normal equations of the regularised cost in scaled variables.
         w_m = 1.0 / c.miss_scale_m**2
-        reg = np.diag([1.0 / c.dv_scale_mps**2] * 3 + [1.0 / c.shift_scale_s**2])
+        dv_scale = c.dv_scale_last_mps if len(arcs) <= c.last_arcs else c.dv_scale_mps
+        reg = np.diag([1.0 / dv_scale**2] * 3 + [1.0 / c.shift_scale_s**2])
         lhs = w_m * jac.T @ jac + reg
-        u, m, cost = u0, m0, self._cost(m0, u0)
+        u, m, cost = u0, m0, self._cost(m0, u0, dv_scale)
         for _ in range(c.newton_steps):
             rhs = -(w_m * jac.T @ m + reg @ u)
             trial = self._cap(u + np.linalg.solve(lhs, rhs), arcs[0].dv_rtn_mps)
             m_trial = self._fly(arcs, trial, mass0_kg, t_now_s)
             flights += 1
-            c_trial = self._cost(m_trial, trial)
+            c_trial = self._cost(m_trial, trial, dv_scale)
             if not c_trial < cost:  # one halved step, then stop
                 trial = self._cap(0.5 * (u + trial), arcs[0].dv_rtn_mps)
                 m_trial = self._fly(arcs, trial, mass0_kg, t_now_s)
                 flights += 1
-                c_trial = self._cost(m_trial, trial)
+                c_trial = self._cost(m_trial, trial, dv_scale)
                 if not c_trial < cost:
                     break
             u, m, cost = trial, m_trial, c_trial
         return u, float(np.linalg.norm(m0)), float(np.linalg.norm(m)), flights
 
-    def _gated_trim(self, inp: _core.DecisionInput) -> _core.Adjustment:
-        """feedback's trim if the shadow says it lowers the true miss, else none (docstring)."""
-        adj = self.trim.decide(inp)
-        dv = np.asarray(adj.dv_correction_rtn_mps, float)
-        if not float(np.linalg.norm(dv)) > 0.0:
-            return adj
-        t_now = inp.t_ns / _NS
-        u0 = np.zeros(4)
-        without = float(np.linalg.norm(self._fly([], u0, inp.mass_kg, t_now)))
-        with_trim = float(np.linalg.norm(self._fly([_Arc(t_now, dv)], u0, inp.mass_kg, t_now)))
-        self.trims_offered += 1
-        if with_trim < without:
-            self.trims_taken += 1
-            return adj
-        return _core.Adjustment()
-
     # --- the Corrector interface -------------------------------------------------------------
     def decide(self, inp: _core.DecisionInput) -> _core.Adjustment | None:
-        if inp.trim:
-            return self._gated_trim(inp) if self.trim is not None else None
         if not inp.before_arc or inp.arc_index < 0:
             return None
         t_now = inp.t_ns / _NS

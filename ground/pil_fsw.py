@@ -123,6 +123,9 @@ class FswGolden:
     planner_config: object  #: _core.PlannerConfig
     fsw_config: object  #: _core.FswConfig
     blob: bytes
+    #: _core.NnCorrectorConfig of the host's corrector (the residual form and its feedback
+    #: settings come from the shipped model's export.json, ground/learned.py)
+    nn_config: object
     x0: np.ndarray
     p0: np.ndarray
     t_ns: np.ndarray
@@ -198,12 +201,25 @@ def golden_fsw(stream_ticks: int = STREAM_TICKS, outage_ticks: int = OUTAGE_TICK
             break
     counters = [int(getattr(fsw.counters, n)) for n in COUNTERS]
     return FswGolden(plan_request=req, planner_config=pcfg, fsw_config=cfg,
-                     blob=model_path(CONTROLLER).read_bytes(), x0=stream.x0, p0=stream.p0,
+                     blob=model_path(CONTROLLER).read_bytes(), nn_config=_nn_config(),
+                     x0=stream.x0, p0=stream.p0,
                      t_ns=np.asarray(ts, dtype=np.int64), fixes=np.asarray(zs),
                      plan=plan_values(plan), plan_ints=[int(_get(plan, f)) for f in PLAN_INTS],
                      x=np.asarray(xs), cmds=cmds, counters=counters,
                      p_final=np.array(fsw.ekf.covariance, dtype=np.float64), classes=classes,
                      chunk_s=chunk_s)
+
+
+def _nn_config():
+    """The NnCorrectorConfig ``make_corrector(CONTROLLER)`` builds on the host."""
+    from flight import _core
+    from ground.learned import is_residual_model
+    from ground.simulation import SimulationSettings, feedback_config
+
+    c = _core.NnCorrectorConfig()
+    c.residual = is_residual_model(CONTROLLER)
+    c.feedback = feedback_config(SimulationSettings())
+    return c
 
 
 def _fsw_config():
@@ -301,6 +317,11 @@ inline cubecorr::PlanRequest plan_request() {{
 inline cubecorr::FswConfig fsw_config() {{
   cubecorr::FswConfig c;
 {chr(10).join(struct_assignments(g.fsw_config, "c"))}
+  return c;
+}}
+inline cubecorr::NnCorrectorConfig nn_config() {{
+  cubecorr::NnCorrectorConfig c;
+{chr(10).join(struct_assignments(g.nn_config, "c"))}
   return c;
 }}
 inline cubecorr::EkfVec ekf_x0() {{

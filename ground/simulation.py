@@ -47,9 +47,10 @@ from ground.truth import TruthModel
 #: Controllers this loop can fly now.
 CONTROLLERS: tuple[str, ...] = ("open-loop", "feedback", "oracle", "lstm", "gru", "lstm-float")
 #: Controllers that trim in the reserve at the window's end (the others fly the plan to it).
-#: The oracle's trims are feedback's (ground/oracle.py: its shooting stops late arcs short of
-#: large errors); the residual lstm / gru (ground/learned.py) join them by their model.
-TRIMMING_CONTROLLERS: tuple[str, ...] = ("feedback", "oracle")
+#: The residual lstm / gru (ground/learned.py) join them by their model. Not the oracle: with
+#: the reserve and its gated trims it missed by 1.6 km / 6.1 km at alpha = 10 / 20 deg against
+#: 0.1 m / 1.9 km without (3 runs each, the same seeds; docs/learning.md).
+TRIMMING_CONTROLLERS: tuple[str, ...] = ("feedback",)
 #: Controllers the scenario schema knows but this increment does not build yet.
 LATER_CONTROLLERS: tuple[str, ...] = ()
 
@@ -260,8 +261,7 @@ def make_corrector(name: str, settings: SimulationSettings, truth: TruthModel | 
         if truth is None or scenario is None:
             raise InputError("controller 'oracle' needs the run's truth model and scenario")
         return OracleCorrector(scenario, truth, settings.oracle or OracleConfig(),
-                               decision_lead_s=settings.decision_lead_s,
-                               trim=_core.FeedbackCorrector(feedback_config(settings)))
+                               decision_lead_s=settings.decision_lead_s)
     if name in ("lstm", "gru", "lstm-float"):
         return make_learned_corrector(name, settings.model_dir, feedback_config(settings))
     if name == "open-loop":

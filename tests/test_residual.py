@@ -18,6 +18,7 @@ from flight import _core
 from flight.errors import InputError
 from ground.flight_blob import read_fixed_blob, write_fixed_blob
 from ground.learned import SHIPPED_MODELS, make_learned_corrector, model_policy
+from ground.onnx_corrector import OnnxCorrector
 from ground.oracle import _Arc
 from ground.residual_labels import ResidualLabeller
 from ground.scenario import scenario_from_dict
@@ -63,7 +64,7 @@ def test_zero_network_residual_is_feedback_bit_for_bit(short, tmp_path):
 
 def test_residual_adds_the_network_to_feedback(short, tmp_path):
     """At every decision of a feedback-flown loop: residual == feedback + direct network, with
-    the shipped (direct) LSTM's blob; lstm-float's residual form likewise with ONNX."""
+    the shipped LSTM's blob; lstm-float's residual form likewise with ONNX."""
     blob = (SHIPPED_MODELS / "lstm" / "flight.blob").read_bytes()
     fb_cfg = feedback_config(SimulationSettings())
     rc = _core.NnCorrectorConfig()
@@ -75,8 +76,9 @@ def test_residual_adds_the_network_to_feedback(short, tmp_path):
     meta = json.loads((root / "lstm" / "export.json").read_text())
     (root / "lstm" / "export.json").write_text(json.dumps({**meta,
                                                            "policy": "residual-feedback"}))
+    assert make_learned_corrector("lstm-float", root, fb_cfg)._feedback is not None
     flt = make_learned_corrector("lstm-float", root, fb_cfg)
-    flt_direct = make_learned_corrector("lstm-float", SHIPPED_MODELS)
+    flt_direct = OnnxCorrector(SHIPPED_MODELS / "lstm" / "model.onnx")
     seen = {"arc": 0, "coast": 0, "nonzero": 0}
 
     class Check(_core.Corrector):
@@ -110,7 +112,12 @@ def test_policy_is_read_from_export_json(tmp_path):
     assert model_policy("lstm", _model_dir(tmp_path / "a", blob, "residual-feedback")) \
         == "residual-feedback"
     assert make_learned_corrector("lstm", tmp_path / "a").residual
-    assert not make_learned_corrector("lstm", SHIPPED_MODELS).residual
+    assert not make_learned_corrector("lstm", _model_dir(tmp_path / "d", blob, "direct")).residual
+    (tmp_path / "e" / "lstm").mkdir(parents=True)  # no export.json: a first-form model
+    (tmp_path / "e" / "lstm" / "flight.blob").write_bytes(blob)
+    assert model_policy("lstm", tmp_path / "e") == "direct"
+    # The shipped models are the residual form (ground/data/models/README.md).
+    assert model_policy("lstm") == model_policy("gru") == "residual-feedback"
     with pytest.raises(InputError, match="policy must be one of"):
         model_policy("lstm", _model_dir(tmp_path / "b", blob, "bogus"))
 

@@ -100,7 +100,7 @@ int run_ticks() {
   FlightSoftware& fsw = *new (g_fsw_storage) FlightSoftware();
   pil::Timing t_init, t_start, t_tick;
   std::uint32_t t0 = pil::now();
-  cubecorr::Status s = nn.init(pil_fsw::kBlob, pil_fsw::kBlobSize, cubecorr::NnCorrectorConfig{});
+  cubecorr::Status s = nn.init(pil_fsw::kBlob, pil_fsw::kBlobSize, pil_fsw::nn_config());
   if (ok(s)) s = fsw.init(pil_fsw::fsw_config(), &nn);
   t_init.add(pil::elapsed(t0, pil::now()));
   if (!ok(s)) {
