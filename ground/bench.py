@@ -251,23 +251,34 @@ class TickStream:
     p0: np.ndarray
 
 
-def make_flight_software(x0: np.ndarray, p0: np.ndarray,
-                         controller: str = "feedback") -> _core.FlightSoftware:
+def make_flight_software(x0: np.ndarray, p0: np.ndarray, controller: str = "feedback",
+                         direct_nn: bool = False) -> _core.FlightSoftware:
     """FlightSoftware of the default scenario with ``controller``'s corrector (as
-    ``cubecorr simulate`` builds it), started at t = 0."""
+    ``cubecorr simulate`` builds it), started at t = 0. ``direct_nn``: an lstm / gru flies its
+    blob in the direct form (NnCorrectorConfig defaults, the tick configured as for a
+    corrector without feedback: no bias compensation, no trim reserve), whatever its
+    export.json says (the PIL tick case, ground/pil_fsw.py)."""
     from ground.scenario import load_scenario
     from ground.simulation import SimulationSettings, fsw_config, make_corrector
 
     sc = load_scenario(None)
     st = SimulationSettings()
-    corrector = make_corrector(controller, st)
-    fsw = _core.FlightSoftware(fsw_config(sc, st, controller), corrector)
+    if direct_nn and controller in ("lstm", "gru"):
+        from ground.learned import model_path
+
+        corrector = _core.NnCorrector(model_path(controller).read_bytes())
+        cfg = fsw_config(sc, st, "open-loop")  # the direct form's tick configuration
+    else:
+        corrector = make_corrector(controller, st)
+        cfg = fsw_config(sc, st, controller)
+    fsw = _core.FlightSoftware(cfg, corrector)
     fsw.start(_core.PlanRequest(sc.initial.elements, sc.target.elements, sc.window_s),
               x0, p0, 0)
     return fsw  # the binding keeps the corrector alive (keep_alive)
 
 
-def tick_stream(n_ticks: int, seed: int = 1, controller: str = "feedback") -> TickStream:
+def tick_stream(n_ticks: int, seed: int = 1, controller: str = "feedback",
+                direct_nn: bool = False) -> TickStream:
     """Drive the default scenario as ground/simulation.py does (truth with burns, noisy GNSS
     fixes every interval, event ticks at ``next_event_ns``) and record the first n ticks.
     Replay it into ``make_flight_software(..., controller)`` with the same controller."""
@@ -285,7 +296,7 @@ def tick_stream(n_ticks: int, seed: int = 1, controller: str = "feedback") -> Ti
     x0[8] = 1.0
     sig_r, sig_v = max(gn.pos_sigma_m, 1e-3), max(gn.vel_sigma_mps, 1e-6)
     p0 = np.diag([sig_r**2] * 3 + [sig_v**2] * 3 + [math.radians(1.0) ** 2] * 2 + [0.25])
-    fsw = make_flight_software(x0, p0, controller)
+    fsw = make_flight_software(x0, p0, controller, direct_nn)
     interval_ns = round(gn.interval_s * _NS)
     ts: list[int] = []
     zs: list[np.ndarray] = []
