@@ -24,11 +24,11 @@ planned from the true state:
   regularisation keeps late arcs, whose leverage on the miss is small, from burning metres per
   second for a few hundred metres.
 
-The last ``last_arcs`` arcs can be given a lighter dv weight (``dv_scale_last_mps``): the
-regularised cost otherwise stops late arcs short of a large error (docs/learning.md). A variant
-that also trimmed in feedback's reserve (each trim fired only when the shadow said it lowered
-the true miss) was measured worse and removed: 1.6 km / 6.1 km mean miss at alpha = 10 / 20 deg
-against 0.1 m / 1.9 km without the reserve (3 runs each, seeds 1000-1002).
+The last ``last_arcs`` (4) arcs get a lighter dv weight (``dv_scale_last_mps``, 1 m/s): with
+the one weight the regularised cost stopped late arcs short of a large error
+(docs/learning.md). A variant that trimmed in feedback's reserve instead (each trim fired only
+when the shadow said it lowered the true miss) was measured worse and removed: 1.6 km / 6.1 km
+mean miss at alpha = 10 / 20 deg (3 runs, seeds 1000-1002), the plain oracle 0.65 km at 10 deg.
 
 Cost: (5 + newton_steps) shadow flights over the remaining window per arc decision, about
 8 x 23 flights of half a window on average per 30-day mission (measured in docs/learning.md).
@@ -60,10 +60,11 @@ class OracleConfig:
     fd_shift_s: float = 5.0  #: forward-difference step of the timing shift [s]
     miss_scale_m: float = 100.0  #: miss that costs as much as ...
     dv_scale_mps: float = 0.2  #: ... this much dv correction, and ...
-    #: the dv scale of the last ``last_arcs`` arcs of the plan [m/s]: a lighter dv weight lets
-    #: late arcs, whose leverage on the miss is small, close a large error (default: the same)
-    dv_scale_last_mps: float = 0.2
-    last_arcs: int = 0
+    #: the dv scale of the last ``last_arcs`` arcs of the plan [m/s]: a 5x lighter dv weight
+    #: (25x in the cost) lets late arcs, whose leverage on the miss is small, close a large
+    #: error (alpha = 20 deg, default TOML scenario, seeds 1000-1002: 0.0 m each; docs/learning.md)
+    dv_scale_last_mps: float = 1.0
+    last_arcs: int = 4
     shift_scale_s: float = 300.0  #: ... this much timing shift
     cap_abs_mps: float = 0.5  #: largest |correction| = |dv_arc| + cap_abs_mps
 

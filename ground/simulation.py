@@ -48,8 +48,8 @@ from ground.truth import TruthModel
 CONTROLLERS: tuple[str, ...] = ("open-loop", "feedback", "oracle", "lstm", "gru", "lstm-float")
 #: Controllers that trim in the reserve at the window's end (the others fly the plan to it).
 #: The residual lstm / gru (ground/learned.py) join them by their model. Not the oracle: with
-#: the reserve and its gated trims it missed by 1.6 km / 6.1 km at alpha = 10 / 20 deg against
-#: 0.1 m / 1.9 km without (3 runs each, the same seeds; docs/learning.md).
+#: the reserve and gated trims it missed by 1.6 km at alpha = 10 deg against 0.65 km without
+#: (3 runs each, the same seeds; ground/oracle.py).
 TRIMMING_CONTROLLERS: tuple[str, ...] = ("feedback",)
 #: Controllers the scenario schema knows but this increment does not build yet.
 LATER_CONTROLLERS: tuple[str, ...] = ()
