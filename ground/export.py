@@ -208,7 +208,8 @@ def export_model(model_dir: str | Path) -> dict:
                            f"(> {ONNX_TOL:g} m/s or ks)")
     (d / ONNX_FILE).write_bytes(onnx_bytes)
     (d / FLOAT_BLOB_FILE).write_bytes(write_float_blob(weights_from_onnx(onnx_bytes)))
-    info = {"arch": cfg.arch, "onnx_file": ONNX_FILE, "blob_file": BLOB_FILE,
+    info = {"arch": cfg.arch, "policy": model_policy_of_training(d),
+            "onnx_file": ONNX_FILE, "blob_file": BLOB_FILE,
             "output_units": ["m/s", "m/s", "m/s", "ks"],
             "onnx_vs_torch_max_abs": worst, "onnx_tolerance": ONNX_TOL,
             "onnx_vs_trained_unfolded_max_abs": fold,
@@ -283,6 +284,18 @@ def _quantise_to_blob(d: Path, onnx_bytes: bytes, sess,
              "bias_correction": EXPORT_QUANT.bias_correction}
     return {"blob_bytes": len(blob), "blob_sha256": hashlib.sha256(blob).hexdigest(),
             "quantisation": quant}
+
+
+def model_policy_of_training(model_dir: Path) -> str:
+    """export.json "policy" (ground/learned.py): "residual-feedback" for a network trained on
+    residual labels (ground/residual_labels.py), "direct" otherwise."""
+    from ground.dataset import label_kind
+
+    try:
+        manifest = json.loads((model_dir / "train.json").read_text()).get("dataset_manifest", {})
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+        manifest = {}
+    return "residual-feedback" if label_kind(manifest) == "residual" else "direct"
 
 
 def _stack(seqs: list[np.ndarray]) -> np.ndarray:

@@ -24,6 +24,12 @@ planned from the true state:
   regularisation keeps late arcs, whose leverage on the miss is small, from burning metres per
   second for a few hundred metres.
 
+The last ``last_arcs`` (4) arcs get a lighter dv weight (``dv_scale_last_mps``, 1 m/s): with
+the one weight the regularised cost stopped late arcs short of a large error
+(docs/learning.md). A variant that trimmed in feedback's reserve instead (each trim fired only
+when the shadow said it lowered the true miss) was measured worse and removed: 1.6 km / 6.1 km
+mean miss at alpha = 10 / 20 deg (3 runs, seeds 1000-1002), the plain oracle 0.65 km at 10 deg.
+
 Cost: (5 + newton_steps) shadow flights over the remaining window per arc decision, about
 8 x 23 flights of half a window on average per 30-day mission (measured in docs/learning.md).
 """
@@ -54,6 +60,11 @@ class OracleConfig:
     fd_shift_s: float = 5.0  #: forward-difference step of the timing shift [s]
     miss_scale_m: float = 100.0  #: miss that costs as much as ...
     dv_scale_mps: float = 0.2  #: ... this much dv correction, and ...
+    #: the dv scale of the last ``last_arcs`` arcs of the plan [m/s]: a 5x lighter dv weight
+    #: (25x in the cost) lets late arcs, whose leverage on the miss is small, close a large
+    #: error (alpha = 20 deg, default TOML scenario, seeds 1000-1002: 0.0 m each; docs/learning.md)
+    dv_scale_last_mps: float = 1.0
+    last_arcs: int = 4
     shift_scale_s: float = 300.0  #: ... this much timing shift
     cap_abs_mps: float = 0.5  #: largest |correction| = |dv_arc| + cap_abs_mps
 
@@ -61,7 +72,11 @@ class OracleConfig:
         if not (isinstance(self.newton_steps, int) and 0 <= self.newton_steps <= 5):
             raise InputError(f"oracle.newton_steps must be an integer in 0..5 "
                              f"(got {self.newton_steps!r})")
+        if not (isinstance(self.last_arcs, int) and 0 <= self.last_arcs <= 1000):
+            raise InputError(f"oracle.last_arcs must be an integer in 0..1000 "
+                             f"(got {self.last_arcs!r})")
         for name in ("fd_dv_mps", "fd_shift_s", "miss_scale_m", "dv_scale_mps",
+                     "dv_scale_last_mps",
                      "shift_scale_s", "cap_abs_mps"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
@@ -134,7 +149,8 @@ class OracleCorrector(_core.Corrector):
         self._mdot = th.thrust_n / self._ve
 
     # --- the shadow flight -------------------------------------------------------------------
-    def _fly(self, arcs: list[_Arc], u: np.ndarray, mass0_kg: float, t_now_s: float) -> np.ndarray:
+    def _fly(self, arcs: list[_Arc], u: np.ndarray, mass0_kg: float, t_now_s: float
+             ) -> np.ndarray:
         """End-of-window miss vector [m] with correction u on arcs[0], the rest as planned."""
         sh = self._shadow
         sh.propagator.reset(self.truth.state(), self.truth.t_s)
@@ -159,9 +175,9 @@ class OracleCorrector(_core.Corrector):
         sh.coast_to(self.scenario.window_s)
         return _curvilinear_miss(np.asarray(sh.state().r_eci), self._r_slot_end, self._frame)
 
-    def _cost(self, m: np.ndarray, u: np.ndarray) -> float:
+    def _cost(self, m: np.ndarray, u: np.ndarray, dv_scale: float) -> float:
         c = self.config
-        return float(m @ m / c.miss_scale_m**2 + u[:3] @ u[:3] / c.dv_scale_mps**2
+        return float(m @ m / c.miss_scale_m**2 + u[:3] @ u[:3] / dv_scale**2
                      + (u[3] / c.shift_scale_s)**2)
 
     def _cap(self, u: np.ndarray, arc_dv: np.ndarray) -> np.ndarray:
@@ -188,20 +204,21 @@ class OracleCorrector(_core.Corrector):
         flights = 5
         # Normal equations of the regularised cost in scaled variables.
         w_m = 1.0 / c.miss_scale_m**2
-        reg = np.diag([1.0 / c.dv_scale_mps**2] * 3 + [1.0 / c.shift_scale_s**2])
+        dv_scale = c.dv_scale_last_mps if len(arcs) <= c.last_arcs else c.dv_scale_mps
+        reg = np.diag([1.0 / dv_scale**2] * 3 + [1.0 / c.shift_scale_s**2])
         lhs = w_m * jac.T @ jac + reg
-        u, m, cost = u0, m0, self._cost(m0, u0)
+        u, m, cost = u0, m0, self._cost(m0, u0, dv_scale)
         for _ in range(c.newton_steps):
             rhs = -(w_m * jac.T @ m + reg @ u)
             trial = self._cap(u + np.linalg.solve(lhs, rhs), arcs[0].dv_rtn_mps)
             m_trial = self._fly(arcs, trial, mass0_kg, t_now_s)
             flights += 1
-            c_trial = self._cost(m_trial, trial)
+            c_trial = self._cost(m_trial, trial, dv_scale)
             if not c_trial < cost:  # one halved step, then stop
                 trial = self._cap(0.5 * (u + trial), arcs[0].dv_rtn_mps)
                 m_trial = self._fly(arcs, trial, mass0_kg, t_now_s)
                 flights += 1
-                c_trial = self._cost(m_trial, trial)
+                c_trial = self._cost(m_trial, trial, dv_scale)
                 if not c_trial < cost:
                     break
             u, m, cost = trial, m_trial, c_trial

@@ -1,0 +1,217 @@
+"""The residual learned corrector (nn_corrector.hpp NnCorrectorConfig::residual, ground/learned.py
+export.json "policy") and its labels (ground/residual_labels.py, OracleCorrector.
+expected_residual). docs/learning.md, "Residual on feedback".
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import tomllib
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from flight import _core
+from flight.errors import InputError
+from ground.flight_blob import read_fixed_blob, write_fixed_blob
+from ground.learned import SHIPPED_MODELS, make_learned_corrector, model_policy
+from ground.onnx_corrector import OnnxCorrector
+from ground.oracle import _Arc
+from ground.residual_labels import ResidualLabeller
+from ground.scenario import scenario_from_dict
+from ground.simulation import SimulationSettings, feedback_config, simulate
+from tests.scenarios import SHORT_J2J6_MISSION
+
+ALPHA_DEG = 5.0
+
+
+@pytest.fixture(scope="module")
+def short():
+    return scenario_from_dict(tomllib.loads(SHORT_J2J6_MISSION))
+
+
+def _model_dir(root, blob: bytes, policy: str):
+    d = root / "lstm"
+    d.mkdir(parents=True)
+    (d / "flight.blob").write_bytes(blob)
+    (d / "export.json").write_text(json.dumps({"arch": "lstm", "policy": policy}))
+    return root
+
+
+def test_zero_network_residual_is_feedback_bit_for_bit(short, tmp_path):
+    # The shipped LSTM with its head zeroed: the network runs but outputs exactly 0.
+    model = read_fixed_blob((SHIPPED_MODELS / "lstm" / "flight.blob").read_bytes())
+    model = replace(model, head_w=np.zeros_like(model.head_w),
+                    head_b=np.zeros_like(model.head_b))
+    root = _model_dir(tmp_path / "zero", write_fixed_blob(model), "residual-feedback")
+    st = SimulationSettings(model_dir=str(root))
+    res = simulate(short, "lstm", seed=3, alpha_deg=ALPHA_DEG, settings=st)
+    fb = simulate(short, "feedback", seed=3, alpha_deg=ALPHA_DEG)
+    assert res.fsw_counters["corrector_failures"] == 0
+    assert res.fsw_counters["trims"] > 0 and res.arcs_flown > 2  # trims and arcs were flown
+    assert res.final_r_eci_m == fb.final_r_eci_m
+    assert res.miss_distance_m == fb.miss_distance_m and res.dv_used_mps == fb.dv_used_mps
+    assert res.fsw_counters == fb.fsw_counters
+    # The same zero network in the direct form is open loop, not feedback.
+    direct = _model_dir(tmp_path / "direct", write_fixed_blob(model), "direct")
+    ol = simulate(short, "lstm", seed=3, alpha_deg=ALPHA_DEG,
+                  settings=SimulationSettings(model_dir=str(direct)))
+    assert ol.fsw_counters["dv_corrections_mps"] == 0.0 and ol.fsw_counters["trims"] == 0
+
+
+def test_residual_adds_the_network_to_feedback(short, tmp_path):
+    """At every decision of a feedback-flown loop: residual == feedback + direct network, with
+    the shipped LSTM's blob; lstm-float's residual form likewise with ONNX."""
+    blob = (SHIPPED_MODELS / "lstm" / "flight.blob").read_bytes()
+    fb_cfg = feedback_config(SimulationSettings())
+    rc = _core.NnCorrectorConfig()
+    rc.residual, rc.feedback = True, fb_cfg
+    residual, direct = _core.NnCorrector(blob, rc), _core.NnCorrector(blob)
+    feedback = _core.FeedbackCorrector(fb_cfg)
+    root = tmp_path / "float"
+    shutil.copytree(SHIPPED_MODELS / "lstm", root / "lstm")
+    meta = json.loads((root / "lstm" / "export.json").read_text())
+    (root / "lstm" / "export.json").write_text(json.dumps({**meta,
+                                                           "policy": "residual-feedback"}))
+    assert make_learned_corrector("lstm-float", root, fb_cfg)._feedback is not None
+    flt = make_learned_corrector("lstm-float", root, fb_cfg)
+    flt_direct = OnnxCorrector(SHIPPED_MODELS / "lstm" / "model.onnx")
+    seen = {"arc": 0, "coast": 0, "nonzero": 0}
+
+    class Check(_core.Corrector):
+        def __init__(self) -> None:
+            super().__init__("check")
+
+        def decide(self, inp):
+            r, f, d = residual.decide(inp), feedback.decide(inp), direct.decide(inp)
+            rf, df = flt.decide(inp), flt_direct.decide(inp) or _core.Adjustment()
+            arc = inp.before_arc and not inp.trim
+            seen["arc" if arc else "coast"] += 1
+            dv_d = np.asarray(d.dv_correction_rtn_mps)
+            seen["nonzero"] += bool(arc and np.any(dv_d != 0.0))
+            np.testing.assert_array_equal(np.asarray(r.dv_correction_rtn_mps),
+                                          np.asarray(f.dv_correction_rtn_mps) + dv_d)
+            assert r.timing_shift_s == f.timing_shift_s + d.timing_shift_s
+            assert (r.request_replan, r.coast_burn) == (f.request_replan, f.coast_burn)
+            np.testing.assert_allclose(np.asarray(rf.dv_correction_rtn_mps),
+                                       np.asarray(f.dv_correction_rtn_mps)
+                                       + np.asarray(df.dv_correction_rtn_mps), atol=1e-12)
+            return f
+
+    out = simulate(short, "feedback", seed=4, alpha_deg=ALPHA_DEG,
+                   corrector_factory=lambda truth, sc: Check())
+    assert out.fsw_counters["corrector_failures"] == 0
+    assert seen["arc"] > 2 and seen["coast"] > 2 and seen["nonzero"] > 0
+
+
+def test_policy_is_read_from_export_json(tmp_path):
+    blob = (SHIPPED_MODELS / "lstm" / "flight.blob").read_bytes()
+    assert model_policy("lstm", _model_dir(tmp_path / "a", blob, "residual-feedback")) \
+        == "residual-feedback"
+    assert make_learned_corrector("lstm", tmp_path / "a").residual
+    assert not make_learned_corrector("lstm", _model_dir(tmp_path / "d", blob, "direct")).residual
+    (tmp_path / "e" / "lstm").mkdir(parents=True)  # no export.json: a first-form model
+    (tmp_path / "e" / "lstm" / "flight.blob").write_bytes(blob)
+    assert model_policy("lstm", tmp_path / "e") == "direct"
+    # The shipped models are the residual form (ground/data/models/README.md).
+    assert model_policy("lstm") == model_policy("gru") == "residual-feedback"
+    with pytest.raises(InputError, match="policy must be one of"):
+        model_policy("lstm", _model_dir(tmp_path / "b", blob, "bogus"))
+
+
+def _state_at_first_arc(short, alpha_deg: float):
+    """The first arc decision of a feedback-flown run: its input's pieces and the truth."""
+    got = {}
+
+    class Grab(_core.Corrector):
+        def __init__(self, truth) -> None:
+            super().__init__("grab")
+            self.truth = truth
+            self.fb = _core.FeedbackCorrector(feedback_config(SimulationSettings()))
+
+        def decide(self, inp):
+            adj = self.fb.decide(inp)
+            if inp.before_arc and not inp.trim and inp.arc_index >= 0 and not got:
+                a = inp.plan.arcs[inp.arc_index]
+                got["arc"] = _Arc(a.t_start_s + inp.t_ns / 1e9 - inp.t_plan_s,
+                                  np.asarray(a.dv_rtn_mps))
+                got["mass"], got["t"] = inp.mass_kg, inp.t_ns / 1e9
+                got["base"] = np.array([*adj.dv_correction_rtn_mps, adj.timing_shift_s])
+                got["waypoint"] = inp.next_waypoint
+                got["truth_state"] = self.truth.state()
+                got["mass_true"] = self.truth.mass_kg
+            return adj
+
+    simulate(short, "feedback", seed=5, alpha_deg=alpha_deg,
+             corrector_factory=lambda truth, sc: Grab(truth))
+    return got
+
+
+def _labeller_at(short, got, alpha_deg: float, truth_seed: int, **kw) -> ResidualLabeller:
+    from ground.simulation import with_alpha
+    from ground.truth import TruthModel
+
+    sc = with_alpha(short, alpha_deg)
+    truth = TruthModel(sc, np.random.default_rng(truth_seed))
+    truth.propagator.reset(got["truth_state"], got["t"])
+    truth.force.mass_kg = got["mass_true"]
+    return ResidualLabeller(sc, truth, feedback_config(SimulationSettings()), **kw)
+
+
+def test_residual_label_is_a_function_of_the_state_and_reaches_the_waypoint(short):
+    alpha = 15.0
+    got = _state_at_first_arc(short, alpha)
+    seeds = [(9, 0, k) for k in range(3)]
+    args = (got["arc"], got["mass"], got["t"], got["base"], got["waypoint"])
+    labels = []
+    for truth_seed in (1, 2):  # two different futures of the truth, the same state now
+        lab = _labeller_at(short, got, alpha, truth_seed)
+        r, w0, w1, flights = lab.label(*args, seeds)
+        labels.append(r)
+        assert flights == 3 + 4
+    np.testing.assert_array_equal(labels[0], labels[1])  # not the truth's own future
+    # Flown (not predicted): the label brings the draws' mean waypoint error (da, a di) down,
+    # and the linear prediction w1 agrees with the flown mean to a tenth of the start.
+    def mean_err(u):
+        return float(np.linalg.norm(np.mean(
+            [lab.waypoint_error(got["arc"], u, got["mass"], got["t"], got["waypoint"], sd)
+             for sd in seeds], 0)))
+
+    before, after = mean_err(got["base"]), mean_err(got["base"] + labels[0])
+    print(f"mean waypoint error: feedback {before:.1f} m, + label {after:.1f} m "
+          f"(predicted {w1:.1f} m); label {np.round(labels[0], 4)}")
+    assert math.isclose(before, w0, rel_tol=1e-12)
+    assert after < 0.5 * before
+    assert abs(after - w1) <= 0.1 * before
+    # Other draws give another label: the draws, not the truth, are the randomness.
+    r_other, *_ = lab.label(*args, [(10, 0, k) for k in range(3)])
+    assert not np.array_equal(r_other, labels[0])
+    # Without execution errors feedback's own target is the label's: the residual is what its
+    # linear model misses, small next to the arc (an independent check of the sign and scale).
+    quiet = _labeller_at(short, got, 0.0, 1)
+    quiet_r, *_ = quiet.label(*args, seeds)
+    assert np.linalg.norm(quiet_r[:3]) < 0.2 * np.linalg.norm(got["arc"].dv_rtn_mps)
+
+
+def test_labeller_flies_feedback_and_records_residual_labels(short):
+    fb_cfg = feedback_config(SimulationSettings())
+    lab = {}
+
+    def make(truth, sc):
+        lab["c"] = ResidualLabeller(sc, truth, fb_cfg, draws=2, seed=7)
+        return lab["c"]
+
+    res = simulate(short, "feedback", seed=6, alpha_deg=ALPHA_DEG, corrector_factory=make)
+    fb = simulate(short, "feedback", seed=6, alpha_deg=ALPHA_DEG)
+    assert res.final_r_eci_m == fb.final_r_eci_m  # labelling does not change the flight
+    decs = lab["c"].decisions
+    c = res.fsw_counters
+    # One label per decision before an arc.
+    assert len(decs) == c["decisions"] - c["coast_decisions"] - c["trim_decisions"] > 2
+    assert all(d.label.shape == (4,) and np.all(np.isfinite(d.label)) for d in decs)
+    assert all(d.flights == 2 + 4 for d in decs)
+    with pytest.raises(InputError, match="draws"):
+        ResidualLabeller(short, None, fb_cfg, draws=0)
