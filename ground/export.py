@@ -11,10 +11,10 @@
    units; the folding's own float32 rounding against the trained module is reported beside it.
 2. **Flight blob**: the quantiser reads the ONNX initialisers (W, R, B of the LSTM/GRU nodes and
    the head; ``ground.flight_blob.weights_from_onnx`` converts the gate order), not the
-   checkpoint. ``ground.quantize.quantize`` calibrates the input ranges, cell scales and
-   bias-correction means on every episode of the dataset (``calibration_all.npz``, training
+   checkpoint. ``ground.quantize.quantize`` calibrates the input ranges and cell scales
+   on every episode of the dataset (``calibration_all.npz``, training
    and held-out, written by ``cubecorr train``) with an input margin of
-   :data:`EXPORT_QUANT` (4: each feature's int16 range is 4x its calibrated half-range). The
+   :data:`EXPORT_QUANT` (8: each feature's int16 range is 8x its calibrated half-range). The
    blob's fixed-point outputs are compared with ONNX Runtime on the held-out sequences
    (``calibration.npz``; error / output range and clamped inputs, reported).
 
@@ -47,13 +47,19 @@ ONNX_TOL = 1e-5  #: max |ORT - PyTorch| in the network's output units (m/s, ks)
 #: Network output units per label unit: dv in m/s, the timing shift in ks (s / 1000), so that
 #: all four outputs are O(0.01-0.3) and one absolute tolerance means the same for each.
 OUTPUT_SCALE = np.array([1.0, 1.0, 1.0, 1e-3])
-#: Quantiser settings of the exported blob. Input margin 4: closed-loop features of episodes
-#: outside the calibration set leave its ranges (by up to 3.7x of the 5 held-out episodes'
-#: half-range), and a clamped input is a different input (errors of tens of % of the output
-#: range), while a coarser int16 step costs nothing measurable: on oracle-flown episodes
-#: outside the calibration set, margins 4 and 8 gave the same max error (0.6 % / 0.9 % of range,
-#: LSTM / GRU), margin 2 left clamps and 5-23 % (docs/inference.md).
-EXPORT_QUANT = QuantConfig(input_margin=4.0)
+#: Quantiser settings of the exported blob (docs/inference.md, "Calibration"). Input margin 8:
+#: closed-loop features of episodes outside the calibration set leave its ranges, and a clamped
+#: input is a different input (errors of tens of % of the output range). The shipped residual
+#: LSTM flying itself reaches 5.5x the calibrated half-range (dv_cmd_r_mps; 3 clamps at margin
+#: 4, float64 with those inputs clamped alone 1.8 % of range off); 8 covers that with headroom,
+#: and the coarser int16 step costs nothing measurable (margins 4, 6, 8, 16 within 0.05 % of
+#: range of each other on every sequence without clamps).
+#: No bias correction: its means are those of the calibration set's feature distribution, and
+#: the flown distribution moves whenever the mission code does (the residual models' held-out
+#: rows are from the feedback of their training; today's feedback spreads its corrections).
+#: Calibrated on both, bias correction gave 1.06 % (GRU dv_t, held-out) and 0.93 % (LSTM dv_n,
+#: feedback-flown seed 3) of range; without it 0.98 % and 0.92 %.
+EXPORT_QUANT = QuantConfig(input_margin=8.0, bias_correction=False)
 
 
 def folded_module(model):

@@ -75,10 +75,10 @@ def test_export_calibrates_on_every_dataset_episode(pipeline):
     lo, hi = rows.min(0), rows.max(0)
     model = read_fixed_blob((d / "flight.blob").read_bytes())
     spread = hi > lo  # constant features get a tiny nonzero scale instead
-    assert EXPORT_QUANT.input_margin == 4.0
+    assert EXPORT_QUANT.input_margin == 8.0
     np.testing.assert_allclose(model.in_offset, (lo + hi) / 2, rtol=1e-6, atol=1e-30)
     np.testing.assert_allclose(model.in_scale[spread],
-                               (4.0 * (hi - lo) / 2 / 32767)[spread], rtol=1e-6)
+                               (8.0 * (hi - lo) / 2 / 32767)[spread], rtol=1e-6)
     q = json.loads((d / "export.json").read_text())["quantisation"]
     assert q["calibrated_on"] == "calibration_all.npz" and q["calibration_sequences"] == 4
     assert q["calibration_rows"] == len(rows) and q["calibration_inputs_clamped"] == 0

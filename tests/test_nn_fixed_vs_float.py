@@ -8,11 +8,10 @@ Two kinds of input:
   flight blob, C++) against the float model of record (model.onnx in ONNX Runtime), 2,000
   consecutive steps with the state carried. One episode has only 21-26 decisions (the network
   decides once per arc), so a sequence is consecutive episodes, the state carried across their
-  boundaries (as onboard over a long mission). The episodes are flown (a) by the oracle, i.e.
-  the closed loop the networks were trained on (the dataset's conditions, seed 3, none of them
-  a training episode; the oracle costs ~1 s per decision here, so this sequence is shorter than
-  2,000 steps, see ORACLE_STEPS), and (b) by the learned corrector itself (its float model in
-  the loop, the dataset's conditions with seed 1, 2,000 steps).
+  boundaries (as onboard over a long mission). The episodes are flown (a) by ``feedback``, i.e.
+  the closed loop the residual networks were trained on (the dataset's conditions, seed 3, none
+  of them a training or calibration episode: those are seed 0), and (b) by the learned
+  corrector itself (feedback + its float model in the loop, seed 1). 2,059 steps each.
 - Synthetic stand-ins (ground/nn_synthetic.py): 3 x 128 networks with PyTorch's default
   initialisation on smooth sequences shaped like the DESIGN feature vector, calibrated on 16
   held-out sequences from the same generator (no input clamps during the evaluation,
@@ -118,47 +117,39 @@ def closed_loop_errors(cell: str, flown_by: str) -> tuple[np.ndarray, np.ndarray
     return rel_max, rel_mean, fixed.counters["inputs_clamped"], len(xs)
 
 
-# Issue 8's target is missed on the episodes the learned correctors fly themselves: there the
-# features leave the training distribution (du_mrad up to ~150x, di_mrad ~12x the range of the
-# dataset's episodes; tools/record_nn_sequences.py), 880 (LSTM) and 971 (GRU) of the 54,000
-# inputs clamp at the calibrated int16 ranges (4x the dataset's half-ranges), and the max
-# error is 32-58 % (LSTM) and 14-37 % (GRU) of the output ranges, mean 2-6 % / 2-4 %.
-# Calibrating on such episodes instead (other seeds) removes most clamps but leaves 8-16 % max
-# (the int16 step of a 150x wider range is too coarse) and breaks the in-distribution case
-# (docs/inference.md). Strict xfail: the day it passes the marker has to go.
+# Issue 8's target is missed by the LSTM on the episodes it flies itself: max 1.006 % of the
+# dv_t range (0.68, 1.01, 0.59, 0.51 %), no clamped input (the export's margin 8; at margin 4
+# three dv_cmd_r inputs clamped and dv_r read 1.31 %). Margins 6 and 16 give 0.97 and 0.98 %:
+# the figure sits on the int8 weights' floor, not on the calibration (docs/inference.md). The
+# GRU meets it (0.65 %). Strict xfail: the day it passes the marker has to go.
 LEARNED_MISS = pytest.mark.xfail(strict=True, raises=AssertionError,
-                                 reason="issue 8 open: fixed vs float 14-58 % of range on "
-                                 "episodes flown by the learned corrector (inputs far outside "
-                                 "the training distribution, clamped)")
-#: What the shipped blobs give there today (max over the outputs: LSTM 0.582, GRU 0.369),
-#: held so that it cannot get worse behind the marker.
-LEARNED_WORST = {"lstm": 0.60, "gru": 0.38}
-
-#: Recorded: 1,008 decisions of 42 episodes (tests/data/nn_closed_loop_oracle.npz).
-ORACLE_STEPS = 1000
+                                 reason="issue 8 open: LSTM fixed vs float 1.006 % of the dv_t "
+                                 "range on the episodes it flies itself")
+#: What the shipped LSTM blob gives there today (max over the outputs 0.01006), held so that it
+#: cannot get worse behind the marker.
+LEARNED_WORST = {"lstm": 0.0105}
 
 
 @pytest.mark.parametrize("cell", ["lstm", "gru"])
-def test_closed_loop_oracle_episodes_within_one_percent(cell):
-    """Episodes of the dataset's conditions (the training distribution), none of them in the
-    calibration set (seed 3; the blobs are calibrated on seed 0's episodes): every input
-    inside its int16 range, max error <= 1 % of each output's range."""
-    rel_max, _, clamped, steps = closed_loop_errors(cell, "oracle")
-    assert steps >= ORACLE_STEPS
+def test_closed_loop_feedback_episodes_within_one_percent(cell):
+    """Feedback-flown episodes of the dataset's conditions (the residual models' training
+    distribution), none of them in the calibration set (seed 3; the blobs are calibrated on
+    seed 0's): every input inside its int16 range, max error <= 1 % of each output's range."""
+    rel_max, _, clamped, steps = closed_loop_errors(cell, "feedback")
+    assert steps >= STEPS
     assert clamped == 0
     assert np.all(rel_max <= 0.01), f"max error / range per output: {rel_max}"
 
 
-@pytest.mark.parametrize("cell", [pytest.param("lstm", marks=LEARNED_MISS),
-                                  pytest.param("gru", marks=LEARNED_MISS)])
+@pytest.mark.parametrize("cell", [pytest.param("lstm", marks=LEARNED_MISS), "gru"])
 def test_closed_loop_learned_episodes_within_one_percent(cell):
-    rel_max, _, _, steps = closed_loop_errors(cell, cell)
+    rel_max, _, clamped, steps = closed_loop_errors(cell, cell)
     assert steps >= STEPS
+    assert clamped == 0
     assert np.all(rel_max <= 0.01), f"max error / range per output: {rel_max}"
 
 
-@pytest.mark.parametrize("cell", ["lstm", "gru"])
-def test_closed_loop_learned_episodes_do_not_regress(cell):
-    rel_max, _, clamped, steps = closed_loop_errors(cell, cell)
-    assert steps >= STEPS and clamped > 0
-    assert rel_max.max() <= LEARNED_WORST[cell]
+def test_closed_loop_learned_episodes_do_not_regress():
+    rel_max, _, clamped, steps = closed_loop_errors("lstm", "lstm")
+    assert steps >= STEPS and clamped == 0
+    assert rel_max.max() <= LEARNED_WORST["lstm"]

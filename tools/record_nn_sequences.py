@@ -22,10 +22,16 @@ the one the shipped models were trained on (checked against their train.json): t
 would be calibration data. ``--from-campaign DB`` does the same from the campaign store of an
 unfinished ``cubecorr dataset`` run.
 
+The residual models (policy "residual-feedback", ground/learned.py) were trained on
+feedback-flown episodes: ``--feedback`` records that closed loop (``feedback`` itself flown,
+ground/feature_tap.py; seed 3 by default, disjoint from the calibration set's seed 0 and the
+learned-flown seed 1) into ``nn_closed_loop_feedback.npz``.
+
 When a new model is shipped, its learned-flown sequences change with it; one command re-records
 both (``--cell lstm,gru``, about 2 x 94 episodes of the 30-day mission; minutes of CPU).
 
 Usage: python tools/record_nn_sequences.py --cell lstm,gru [--steps 2000] [--seed 1]
+       python tools/record_nn_sequences.py --feedback [--steps 2000] [--seed 3]
        python tools/record_nn_sequences.py --from-dataset DIR [--steps 2000] [--out F]
        python tools/record_nn_sequences.py --from-campaign DB [--steps 2000] [--out F]
 """
@@ -41,6 +47,7 @@ from tqdm import tqdm
 
 from flight import _core
 from ground.dataset import DatasetConfig, episode_params
+from ground.feature_tap import feedback_flown_episode
 from ground.learned import ONNX_NAME, model_path
 from ground.onnx_corrector import OnnxCorrector
 
@@ -140,10 +147,18 @@ def main() -> None:
     ap.add_argument("--cell", help="lstm, gru or lstm,gru")
     ap.add_argument("--from-dataset", type=Path, default=None)
     ap.add_argument("--from-campaign", type=Path, default=None)
+    ap.add_argument("--feedback", action="store_true",
+                    help="record feedback-flown episodes (the residual models' closed loop)")
     ap.add_argument("--steps", type=int, default=2000)
-    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--seed", type=int, default=None, help="dataset seed (1; 3 with --feedback)")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
+    if args.feedback:
+        seed = 3 if args.seed is None else args.seed
+        rows = record_rows(feedback_flown_episode, args.steps, seed, "feedback")
+        save(args.out or DATA_DIR / "nn_closed_loop_feedback.npz", rows, seed, "feedback")
+        return
+    seed = 1 if args.seed is None else args.seed
     if args.from_campaign is not None:
         rows, seed = from_campaign(args.from_campaign, args.steps)
         save(args.out or DATA_DIR / "nn_closed_loop_oracle.npz", rows, seed, "oracle")
@@ -154,29 +169,34 @@ def main() -> None:
         return
     cells = (args.cell or "").split(",")
     if not args.cell or any(c not in ("lstm", "gru") for c in cells):
-        ap.error("--cell lstm|gru|lstm,gru, --from-dataset or --from-campaign is required")
+        ap.error("--cell lstm|gru|lstm,gru, --feedback, --from-dataset or --from-campaign is "
+                 "required")
     if args.out is not None and len(cells) > 1:
         ap.error("--out names one file: give one --cell")
     for cell in cells:
-        record_cell(cell, args.steps, args.seed, args.out)
+        onnx_path = model_path(cell, "", ONNX_NAME)
+        rows = record_rows(lambda params, p=onnx_path: record_episode(params, p), args.steps,
+                           seed, cell)
+        save(args.out or DATA_DIR / f"nn_closed_loop_{cell}.npz", rows, seed, cell)
 
 
-def record_cell(cell: str, steps: int, seed: int, out: Path | None) -> None:
+def record_rows(fly, steps: int, seed: int, label: str) -> list[np.ndarray]:
+    """Episodes k = 0, 1, ... of the dataset's conditions (seed), each flown by ``fly(params)``
+    -> its feature rows, until ``steps`` rows."""
     import tomllib
 
     root = Path(__file__).resolve().parents[1]
     doc = tomllib.loads((root / "ground" / "data" / "default_scenario.toml").read_text())
     cfg = DatasetConfig(seed=seed)
-    onnx_path = model_path(cell, "", ONNX_NAME)
     rows: list[np.ndarray] = []
     n = 0
-    with tqdm(total=steps, file=sys.stderr, desc=f"{cell} decisions") as bar:
+    with tqdm(total=steps, file=sys.stderr, desc=f"{label} decisions") as bar:
         while n < steps:
-            xs = record_episode(episode_params(cfg, len(rows), doc), onnx_path)
+            xs = fly(episode_params(cfg, len(rows), doc))
             rows.append(xs)
             n += len(xs)
             bar.update(len(xs))
-    save(out or DATA_DIR / f"nn_closed_loop_{cell}.npz", rows, seed, cell)
+    return rows
 
 
 if __name__ == "__main__":

@@ -1,0 +1,59 @@
+"""Write a shipped model's quantiser calibration set (``calibration_all.npz``) from the
+feature sequences its policy meets today, without the labels (docs/inference.md, "Calibration").
+
+``cubecorr train`` writes ``calibration_all.npz`` from every episode of its dataset. The shipped
+residual models' dataset (ground/data/models/README.md) costs hours to regenerate because of its
+labels (K + 4 shadow flights per arc), and its features would differ from the training rows
+anyway once ``feedback`` changed (session 4: spread corrections). The quantiser needs only the
+inputs: this tool flies the training dataset's episode conditions (``episode_params`` of the
+same seed and count) with the policy that generated them -- ``feedback`` for a residual
+dataset -- and keeps the feature vector of every before-arc decision, the rows the labeller
+would have labelled (ground/feature_tap.py). The 5 held-out
+episodes as trained (``calibration.npz``) are appended, as ``cubecorr train`` does.
+
+The closed-loop test data (tools/record_nn_sequences.py, seed 1) stays disjoint: seed 0 here.
+
+Usage: python tools/calibration_features.py --cell lstm,gru [--seed 0] [--episodes 24]
+       then: cubecorr export ground/data/models/<cell> --requantize
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+from tqdm import tqdm
+
+from ground.dataset import DatasetConfig, episode_params
+from ground.feature_tap import feedback_flown_episode
+from ground.learned import model_path
+from ground.train import CALIB_ALL_FILE, load_calibration
+
+
+def feedback_flown_features(seed: int, episodes: int) -> list[np.ndarray]:
+    """The before-arc feature rows of ``episodes`` feedback-flown dataset episodes."""
+    cfg = DatasetConfig(seed=seed, episodes=episodes)
+    rows = (feedback_flown_episode(episode_params(cfg, k, {}))
+            for k in tqdm(range(episodes), desc="feedback-flown episodes", unit="ep"))
+    return [x for x in rows if len(x)]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cell", default="lstm,gru")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--episodes", type=int, default=24)
+    args = ap.parse_args(argv)
+    seqs = feedback_flown_features(args.seed, args.episodes)
+    for cell in args.cell.split(","):
+        d = model_path(cell, "").parent
+        allseq = seqs + load_calibration(d)
+        np.savez_compressed(d / CALIB_ALL_FILE, **{f"x{i}": x for i, x in enumerate(allseq)})
+        print(f"{d / CALIB_ALL_FILE}: {len(seqs)} flown + {len(allseq) - len(seqs)} held-out "
+              f"episodes, {sum(len(x) for x in allseq)} rows")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
