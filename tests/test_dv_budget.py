@@ -50,14 +50,17 @@ def test_replans_continue_the_old_plans_plane_change(runs):
 
 def test_phase_keeping_takes_the_coast_drift_off_the_trims(runs):
     """Without it the along-track drift after the last re-plan (drag, the a estimate) reaches
-    the trim reserve, where one day is left to close it (measured: trims 1.22 -> 0.39 m/s,
-    dv 38.86 -> 38.39 m/s, misses 64-65 m)."""
+    the trim reserve, where one day is left to close it. Measured before re-plans kept the old
+    plan's M4 phase: trims 1.22 -> 0.39 m/s, dv 38.86 -> 38.39 m/s; since then the re-plans add
+    less drift and keeping saves less: trims 1.04 -> 0.54 m/s, dv 37.70 -> 37.59 m/s, misses
+    65-66 m (docs/closed-loop.md "Session 4"). The bounds hold today's gain with margin: trims
+    at most 60 %, dv at least 0.05 m/s lower."""
     off, on = runs[False], runs[True]
     print(f"trims {off.dv_breakdown['trims']:.2f} -> {on.dv_breakdown['trims']:.2f} m/s, "
           f"coast burns {on.dv_breakdown['coast_burns']:.2f} m/s, dv {off.dv_used_mps:.2f} -> "
           f"{on.dv_used_mps:.2f} m/s, miss {off.miss_distance_m:.0f} -> "
           f"{on.miss_distance_m:.0f} m")
     assert on.dv_breakdown["n_coast_burns"] > 0
-    assert on.dv_breakdown["trims"] < 0.5 * off.dv_breakdown["trims"]
-    assert on.dv_used_mps < off.dv_used_mps - 0.2
+    assert on.dv_breakdown["trims"] < 0.6 * off.dv_breakdown["trims"]
+    assert on.dv_used_mps < off.dv_used_mps - 0.05
     assert on.miss_distance_m < 200.0 and off.miss_distance_m < 200.0
