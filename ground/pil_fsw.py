@@ -254,6 +254,8 @@ def _literal(v) -> str | None:
 def _hex(v: float) -> str:
     if math.isinf(v):
         return ("" if v > 0 else "-") + "std::numeric_limits<double>::infinity()"
+    if math.isnan(v):  # a "not set" field, e.g. PlanRequest::hybrid_phase_hint_rad
+        return "std::numeric_limits<double>::quiet_NaN()"
     return float(v).hex()
 
 
