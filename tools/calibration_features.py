@@ -5,9 +5,9 @@ feature sequences its policy meets today, without the labels (docs/inference.md,
 residual models' dataset (ground/data/models/README.md) is not kept, and regenerated today its
 rows would not be the training rows anyway, since ``feedback`` changed after training (session
 4: spread corrections). The quantiser needs only the inputs, not the labels (K + 4 shadow
-flights per arc): this tool flies the training dataset's episode conditions (``episode_params`` of the
-same seed and count) with the policy that generated them -- ``feedback`` for a residual
-dataset -- and keeps the feature vector of every before-arc decision, the rows the labeller
+flights per arc): this tool flies the training dataset's episode conditions
+(``episode_params`` of the same seed and count) with the policy that generated them --
+``feedback`` for a residual dataset -- and keeps the feature vector of every before-arc decision, the rows the labeller
 would have labelled (ground/feature_tap.py). The 5 held-out
 episodes as trained (``calibration.npz``) are appended, as ``cubecorr train`` does.
 
