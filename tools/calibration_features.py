@@ -7,11 +7,12 @@ rows would not be the training rows anyway, since ``feedback`` changed after tra
 4: spread corrections). The quantiser needs only the inputs, not the labels (K + 4 shadow
 flights per arc): this tool flies the training dataset's episode conditions
 (``episode_params`` of the same seed and count) with the policy that generated them --
-``feedback`` for a residual dataset -- and keeps the feature vector of every before-arc decision, the rows the labeller
-would have labelled (ground/feature_tap.py). The 5 held-out
+``feedback`` for a residual dataset -- and keeps the feature vector of every before-arc
+decision, the rows the labeller would have labelled (ground/feature_tap.py). The 5 held-out
 episodes as trained (``calibration.npz``) are appended, as ``cubecorr train`` does.
 
-The closed-loop test data (tools/record_nn_sequences.py, seed 1) stays disjoint: seed 0 here.
+The closed-loop test data (tools/record_nn_sequences.py: seeds 1 and 3) stays disjoint: seed 0
+here.
 
 Usage: python tools/calibration_features.py --cell lstm,gru [--seed 0] [--episodes 24]
        then: cubecorr export ground/data/models/<cell> --requantize
