@@ -19,6 +19,7 @@
 #include "cubecorr/mean_osc.hpp"
 #include "cubecorr/planner.hpp"
 #include "cubecorr/secular_rates.hpp"
+#include "fsw_test_support.hpp"
 #include "plan_request_builders.hpp"
 
 using namespace cubecorr;
@@ -30,6 +31,8 @@ constexpr double kDay = 86400.0;
 constexpr std::int64_t kSec = 1000000000;
 
 using cubecorr_test::default_request;
+using cubecorr_test::initial_cov;
+using cubecorr_test::run_events;
 
 FswConfig default_config() {
   FswConfig c;
@@ -40,35 +43,9 @@ FswConfig default_config() {
 }
 
 EkfVec initial_state(const PlanRequest& req) {
-  QnsElements osc;
-  REQUIRE(mean_to_osculating(req.initial, &osc) == Status::kOk);
-  CartesianState s;
-  REQUIRE(qns_to_cartesian(osc, kMuEarth, &s) == Status::kOk);
-  EkfVec x = EkfVec::Zero();
-  x.segment<3>(0) = s.r_eci;
-  x.segment<3>(3) = s.v_eci;
-  x(8) = 1.0;
+  EkfVec x;
+  REQUIRE(cubecorr_test::initial_state(req, &x) == Status::kOk);
   return x;
-}
-
-EkfMat initial_cov() {
-  EkfVec d;
-  d << 25, 25, 25, 2.5e-3, 2.5e-3, 2.5e-3, 3e-4, 3e-4, 0.25;
-  return d.asDiagonal();
-}
-
-// Ticks at every event only (no fixes) until the window end; returns the number of commands.
-int run_events(FlightSoftware* f, int max_ticks) {
-  int commands = 0;
-  for (int k = 0; k < max_ticks; ++k) {
-    const std::int64_t t = f->next_event_ns();
-    if (t == std::numeric_limits<std::int64_t>::max()) break;
-    ThrustCommand cmd;
-    REQUIRE(tick_complete(*f, t, nullptr, &cmd) == Status::kOk);
-    if (cmd.fire) ++commands;
-    if (t >= f->window_end_ns()) break;
-  }
-  return commands;
 }
 
 }  // namespace
@@ -536,7 +513,7 @@ TEST_CASE("fsw: terminal trims fly only in the reserve after the plan, and none 
   OpenLoopCorrector open;
   REQUIRE(g->init(cfg, &open) == Status::kOk);
   REQUIRE(g->start(req, initial_state(req), initial_cov(), 0) == Status::kOk);
-  run_events(g.get(), 100000);
+  REQUIRE(run_events(g.get(), 100000) >= 0);
   CHECK(g->counters().trims == 0);
   CHECK(g->counters().trim_decisions > 0);
 }

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "alloc_counter.hpp"
+#include "fsw_test_support.hpp"
 #include "cubecorr/arc_estimate.hpp"
 #include "cubecorr/constants.hpp"
 #include "cubecorr/elements.hpp"
@@ -21,6 +22,7 @@
 #include "cubecorr/nn_features.hpp"
 
 using namespace cubecorr;
+using cubecorr_test::run_events;
 
 namespace {
 
@@ -92,35 +94,8 @@ PlanRequest request() {
 }
 
 Status start(FlightSoftware* f, Corrector* c) {
-  Status s = f->init(config(), c);
-  if (!ok(s)) return s;
-  const PlanRequest req = request();
-  QnsElements osc;
-  s = mean_to_osculating(req.initial, &osc);
-  if (!ok(s)) return s;
-  CartesianState cs;
-  s = qns_to_cartesian(osc, kMuEarth, &cs);
-  if (!ok(s)) return s;
-  EkfVec x = EkfVec::Zero();
-  x.segment<3>(0) = cs.r_eci;
-  x.segment<3>(3) = cs.v_eci;
-  x(8) = 1.0;
-  EkfVec d;
-  d << 25, 25, 25, 2.5e-3, 2.5e-3, 2.5e-3, 3e-4, 3e-4, 0.25;
-  return f->start(req, x, d.asDiagonal(), 0);
-}
-
-int run_events(FlightSoftware* f) {
-  int commands = 0;
-  for (int k = 0; k < 100000; ++k) {
-    const std::int64_t t = f->next_event_ns();
-    if (t == std::numeric_limits<std::int64_t>::max()) break;
-    ThrustCommand cmd;
-    if (!ok(tick_complete(*f, t, nullptr, &cmd))) return -1;
-    if (cmd.fire) ++commands;
-    if (t >= f->window_end_ns()) break;
-  }
-  return commands;
+  const Status s = f->init(config(), c);
+  return ok(s) ? cubecorr_test::start_at(f, request()) : s;
 }
 
 }  // namespace
@@ -319,18 +294,7 @@ TEST_CASE("NnCorrector residual: feedback's answer plus the network's, no heap i
   const FswConfig cfg = config();
   allocs = cubecorr_test::count_allocations([&] {
     REQUIRE(f->init(cfg, &check) == Status::kOk);
-    const PlanRequest req = request();
-    QnsElements osc;
-    REQUIRE(mean_to_osculating(req.initial, &osc) == Status::kOk);
-    CartesianState cs;
-    REQUIRE(qns_to_cartesian(osc, kMuEarth, &cs) == Status::kOk);
-    EkfVec x = EkfVec::Zero();
-    x.segment<3>(0) = cs.r_eci;
-    x.segment<3>(3) = cs.v_eci;
-    x(8) = 1.0;
-    EkfVec d;
-    d << 25, 25, 25, 2.5e-3, 2.5e-3, 2.5e-3, 3e-4, 3e-4, 0.25;
-    REQUIRE(f->start(req, x, d.asDiagonal(), 0) == Status::kOk);
+    REQUIRE(cubecorr_test::start_at(f.get(), request()) == Status::kOk);
     REQUIRE(run_events(f.get()) > 8);
   });
   CHECK(allocs == 0);
