@@ -192,3 +192,26 @@ def test_corrupted_blob_is_refused(pipeline, tmp_path):
     (tmp_path / "flight.blob").write_bytes(bytes(blob[:200]))
     with pytest.raises(InputError, match="NnCorrector"):
         make_learned_corrector("lstm", tmp_path)
+
+
+def test_dagger_dataset_flies_the_residual_policy(pipeline, tmp_path):
+    """``cubecorr dataset --policy-model-dir M`` (DAgger, docs/learning.md): the episodes are
+    flown by the residual model M instead of feedback, so their states, and from the first
+    corrected arc on their features, differ from the feedback-flown dataset's on the same
+    conditions; the first decision (nothing corrected yet) is the same."""
+    ds2 = tmp_path / "dagger"
+    assert main(["dataset", str(ds2), "--scenario", str(pipeline["scenario"]), "--episodes",
+                 "1", "--workers", "1", "--policy-model-dir", str(pipeline["models"] / "lstm"),
+                 "--json"]) == 0
+    dagger, base = load_dataset(ds2), load_dataset(pipeline["ds"])
+    assert dagger.manifest["config"]["policy_model_dir"] == str(pipeline["models"] / "lstm")
+    x_d, x_b = dagger.x[0], base.x[0]
+    np.testing.assert_array_equal(x_d[0], x_b[0])
+    n = min(len(x_d), len(x_b))
+    assert len(x_d) != len(x_b) or not np.array_equal(x_d[:n], x_b[:n])
+
+
+def test_dagger_policy_dir_without_a_model_is_refused(pipeline, tmp_path):
+    assert main(["dataset", str(tmp_path / "d"), "--scenario", str(pipeline["scenario"]),
+                 "--episodes", "1", "--workers", "1", "--policy-model-dir",
+                 str(tmp_path / "nothing"), "--json"]) == 2
