@@ -59,64 +59,64 @@ Status extra_rates(const MeanElements& m, double* du_dot, double* draan_dot) {
   return Status::kOk;
 }
 
-// Rows 3, 4 of g: the plan-end e-vector gain of an impulse at `arc`'s centre, a de per dv [m
-// per m/s] (D'Amico 2010 eq. 2.38, below), turned at the target's argp_dot from the arc's centre
-// to the plan's end.
-Status end_e_gain(const DecisionInput& in, const BurnArc& arc, Eigen::Matrix<double, 5, 3>* g) {
-  J2Rates r{};
-  const Status s = j2_secular_rates(in.target.a, std::hypot(in.target.ex, in.target.ey),
-                                    in.target.i, &r);
-  if (!ok(s)) return s;
-  const double a = in.target.a;
+// The e-vector jump of an impulse at `arc`'s centre, a de per dv [m per m/s] (D'Amico 2010
+// eq. 2.38: a de = (a/v) [sin u dv_R + 2 cos u dv_T, -cos u dv_R + 2 sin u dv_T]).
+Eigen::Matrix<double, 2, 3> e_jump(const double a, const BurnArc& arc) {
   const double v = std::sqrt(kMuEarth / a);
   const double c = std::cos(arc.u_anchor_rad), sn = std::sin(arc.u_anchor_rad);
-  const double w = r.argp_dot * (in.plan->window_s - arc.t_center_s);
-  const double cw = std::cos(w), sw = std::sin(w);
   Eigen::Matrix<double, 2, 3> b;
   b << sn, 2.0 * c, 0.0, -c, 2.0 * sn, 0.0;
   b *= a / v;
-  for (int j = 0; j < 3; ++j) {
-    (*g)(3, j) = cw * b(0, j) - sw * b(1, j);
-    (*g)(4, j) = sw * b(0, j) + cw * b(1, j);
-  }
+  return b;
+}
+
+// A relative e-vector (or the columns of a gain) turned by the angle w: the difference to the
+// target slot turns at argp_dot (fsw_tick.hpp target_second_order_at).
+template <int C>
+Eigen::Matrix<double, 2, C> turn(const double w, const Eigen::Matrix<double, 2, C>& x) {
+  const double cw = std::cos(w), sw = std::sin(w);
+  Eigen::Matrix<double, 2, C> out;
+  out.row(0) = cw * x.row(0) - sw * x.row(1);
+  out.row(1) = sw * x.row(0) + cw * x.row(1);
+  return out;
+}
+
+Status target_rates(const DecisionInput& in, J2Rates* r) {
+  return j2_secular_rates(in.target.a, std::hypot(in.target.ex, in.target.ey), in.target.i, r);
+}
+
+// Rows 3, 4 of g: the plan-end e-vector gain of an impulse at `arc`'s centre [m per m/s], the
+// jump turned from the arc's centre to the plan's end.
+Status end_e_gain(const DecisionInput& in, const BurnArc& arc, Eigen::Matrix<double, 5, 3>* g) {
+  J2Rates r{};
+  const Status s = target_rates(in, &r);
+  if (!ok(s)) return s;
+  g->bottomRows<2>() = turn(r.argp_dot * (in.plan->window_s - arc.t_center_s),
+                            e_jump(in.target.a, arc));
   return g->allFinite() ? Status::kOk : Status::kNonFinite;
 }
 
 // The e-vector rows of the re-targeting (FeedbackConfig::retarget_e): rows 3, 4 of g [m per
-// m/s] and err [m]. The relative e-vector of the estimate against the target slot (whose mean
-// e-vector librates about the frozen point it shares with the spacecraft, so the difference
-// turns at argp_dot; fsw_tick.hpp target_second_order_at) is carried to the plan's end T, with
-// the e-vector jumps of the remaining planned arcs added (impulses at the arc centres, D'Amico
-// 2010 eq. 2.38: a de = (a/v) [sin u dv_R + 2 cos u dv_T, -cos u dv_R + 2 sin u dv_T]), each
-// turned from its arc's centre to T; the next arc's gain is the same matrix turned likewise.
+// m/s] and err [m]. The relative e-vector of the estimate against the target slot is carried to
+// the plan's end T, with the e-vector jumps of the remaining planned arcs added, each turned
+// from its arc's centre to T; the next arc's gain is end_e_gain.
 Status end_e_rows(const DecisionInput& in, const BurnArc& next, Eigen::Matrix<double, 5, 3>* g,
                   Eigen::Matrix<double, 5, 1>* err) {
   const Plan& plan = *in.plan;
   J2Rates r{};
-  const Status s = j2_secular_rates(in.target.a, std::hypot(in.target.ex, in.target.ey),
-                                    in.target.i, &r);
+  const Status s = target_rates(in, &r);
   if (!ok(s)) return s;
   const double a = in.target.a;
-  const double v = std::sqrt(kMuEarth / a);
   const double t_end = plan.window_s;
-  auto turn = [&](const double dt, const Eigen::Vector2d& x) {
-    const double c = std::cos(r.argp_dot * dt), sn = std::sin(r.argp_dot * dt);
-    return Eigen::Vector2d(c * x(0) - sn * x(1), sn * x(0) + c * x(1));
-  };
-  auto jump = [&](const BurnArc& arc) {  // a de per dv [m per m/s], 2 x 3
-    const double c = std::cos(arc.u_anchor_rad), sn = std::sin(arc.u_anchor_rad);
-    Eigen::Matrix<double, 2, 3> b;
-    b << sn, 2.0 * c, 0.0, -c, 2.0 * sn, 0.0;
-    return Eigen::Matrix<double, 2, 3>((a / v) * b);
-  };
-  Eigen::Vector2d de = turn(t_end - in.t_plan_s,
-                            a * Eigen::Vector2d(in.estimate.ex - in.target.ex,
-                                                in.estimate.ey - in.target.ey));
+  Eigen::Vector2d de = turn(r.argp_dot * (t_end - in.t_plan_s),
+                            Eigen::Vector2d(a * Eigen::Vector2d(in.estimate.ex - in.target.ex,
+                                                                in.estimate.ey - in.target.ey)));
   for (int k = in.arc_index; k < plan.n_arcs; ++k) {  // bounded by kPlanMaxArcs
     const BurnArc& arc = plan.arcs[static_cast<std::size_t>(k)];
-    de += turn(t_end - arc.t_center_s, jump(arc) * arc.dv_rtn_mps);
+    de += turn(r.argp_dot * (t_end - arc.t_center_s),
+               Eigen::Vector2d(e_jump(a, arc) * arc.dv_rtn_mps));
   }
-  Status gs = end_e_gain(in, next, g);
+  const Status gs = end_e_gain(in, next, g);
   if (!ok(gs)) return gs;
   (*err)(3) = de(0);
   (*err)(4) = de(1);

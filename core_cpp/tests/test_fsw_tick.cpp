@@ -523,13 +523,29 @@ namespace {
 // An EKF that predicts [t_from, t_to] in FlightSoftware's chunks (chunk_ns: 0.999 x
 // kEkfMaxSubsteps x h_max), each chunk one unbounded Ekf::predict: what one tick did before
 // the catch-up, and the reference of its bit-identity.
-void reference_predict(Ekf* ref, const FswConfig& cfg, std::int64_t t_to) {
-  const auto chunk = static_cast<std::int64_t>(
+std::int64_t chunk_ns(const FswConfig& cfg) {
+  return static_cast<std::int64_t>(
       std::llround(0.999 * kEkfMaxSubsteps * cfg.ekf.h_max_s * 1e9));
+}
+
+void reference_predict(Ekf* ref, const FswConfig& cfg, std::int64_t t_to) {
+  const std::int64_t chunk = chunk_ns(cfg);
   for (int k = 0; k < 100 && ref->time_ns() < t_to; ++k) {
     const std::int64_t t = ref->time_ns();
     REQUIRE(ref->predict(t_to - t > chunk ? t + chunk : t_to, Vec3::Zero()) == Status::kOk);
   }
+}
+
+// f initialised (open loop) and started on the default request, and ref an EKF reset to the
+// same initial state and covariance.
+void start_with_reference(FlightSoftware* f, OpenLoopCorrector* open, const FswConfig& cfg,
+                          Ekf* ref) {
+  REQUIRE(f->init(cfg, open) == Status::kOk);
+  const PlanRequest req = default_request();
+  const EkfVec x0 = initial_state(req);
+  REQUIRE(f->start(req, x0, initial_cov(), 0) == Status::kOk);
+  REQUIRE(ref->init(cfg.ekf) == Status::kOk);
+  REQUIRE(ref->reset(x0, initial_cov(), 0) == Status::kOk);
 }
 
 // Calls of one tick by the catch-up rule (fsw_tick.hpp): kFswSliceSteps substeps per call; the
@@ -552,19 +568,13 @@ TEST_CASE("fsw catch-up: a long gap is served in bounded slices, bit-identical t
   auto f = std::make_unique<FlightSoftware>();
   OpenLoopCorrector open;
   const FswConfig cfg = default_config();
-  REQUIRE(f->init(cfg, &open) == Status::kOk);
-  const PlanRequest req = default_request();
-  const EkfVec x0 = initial_state(req);
-  REQUIRE(f->start(req, x0, initial_cov(), 0) == Status::kOk);
   Ekf ref;
-  REQUIRE(ref.init(cfg.ekf) == Status::kOk);
-  REQUIRE(ref.reset(x0, initial_cov(), 0) == Status::kOk);
+  start_with_reference(f.get(), &open, cfg, &ref);
 
   // The first event (the decision before arc 0) without a fix: hundreds of substeps.
   const std::int64_t t1 = f->next_event_ns();
   REQUIRE(t1 > 1000 * kSec);  // 1,331 s here: 134 substeps
-  const auto chunk = static_cast<std::int64_t>(
-      std::llround(0.999 * kEkfMaxSubsteps * cfg.ekf.h_max_s * 1e9));
+  const std::int64_t chunk = chunk_ns(cfg);
   int substeps = 0;
   for (std::int64_t t = 0; t < t1; t += chunk) {
     substeps += ekf_substeps(cfg.ekf, (t1 - t > chunk ? chunk : t1 - t));
@@ -597,19 +607,14 @@ TEST_CASE("fsw catch-up: the held fix, the deferred decisions, a replaced tick a
   auto f = std::make_unique<FlightSoftware>();
   OpenLoopCorrector open;
   const FswConfig cfg = default_config();
-  REQUIRE(f->init(cfg, &open) == Status::kOk);
-  const PlanRequest req = default_request();
-  const EkfVec x0 = initial_state(req);
-  REQUIRE(f->start(req, x0, initial_cov(), 0) == Status::kOk);
+  Ekf ref;
+  start_with_reference(f.get(), &open, cfg, &ref);
   ThrustCommand cmd;
   // 150 s = 15 substeps: the first call reaches the time but with more than kFswTickSteps
   // substeps, so it holds the fix; the second (no fix given) completes the tick with it.
   static_assert(15 > kFswTickSteps && 15 <= kFswSliceSteps, "the test's gap");
   const std::int64_t t2 = 150 * kSec;
   REQUIRE(t2 < f->next_event_ns());
-  Ekf ref;
-  REQUIRE(ref.init(cfg.ekf) == Status::kOk);
-  REQUIRE(ref.reset(x0, initial_cov(), 0) == Status::kOk);
   reference_predict(&ref, cfg, t2);
   const CartesianState s = ref.cartesian();
   const GnssMeasurement fix{t2, s.r_eci, s.v_eci};
@@ -658,15 +663,10 @@ TEST_CASE("fsw catch-up: the longest accepted gap completes within kFswMaxSlices
   auto f = std::make_unique<FlightSoftware>();
   OpenLoopCorrector open;
   const FswConfig cfg = default_config();
-  REQUIRE(f->init(cfg, &open) == Status::kOk);
-  const PlanRequest req = default_request();
-  REQUIRE(f->start(req, initial_state(req), initial_cov(), 0) == Status::kOk);
-  const auto chunk = static_cast<std::int64_t>(
-      std::llround(0.999 * kEkfMaxSubsteps * cfg.ekf.h_max_s * 1e9));
-  const std::int64_t t = kFswMaxPredictChunks * chunk;  // 64 full chunks: 16,384 substeps
   Ekf ref;
-  REQUIRE(ref.init(cfg.ekf) == Status::kOk);
-  REQUIRE(ref.reset(initial_state(req), initial_cov(), 0) == Status::kOk);
+  start_with_reference(f.get(), &open, cfg, &ref);
+  const std::int64_t chunk = chunk_ns(cfg);
+  const std::int64_t t = kFswMaxPredictChunks * chunk;  // 64 full chunks: 16,384 substeps
   ThrustCommand cmd;
   int slices = 0;
   Status s = Status::kOk;
