@@ -2,8 +2,8 @@
 
 Two engines read the same flight blob format (``docs/flight-blob.md``):
 
-- :class:`FixedNetwork` -- int8 weights, Q0.15 state, integer-only and bit-exact
-  (``core_cpp/include/cubecorr/lstm_fixed.hpp``); this is what flies;
+- :class:`FixedNetwork` -- int8 (or, the option, int16) weights, Q0.15 state, integer-only
+  and bit-exact (``core_cpp/include/cubecorr/lstm_fixed.hpp``); this is what flies;
 - :class:`FloatNetwork` -- float32 reference path (``rnn_float.hpp``).
 
 Usage::
@@ -45,7 +45,7 @@ class NetworkInfo:
     """What the blob header says about the network."""
 
     cell: str  #: "lstm" or "gru"
-    dtype: str  #: "int8" (fixed point) or "float32"
+    dtype: str  #: "int8" or "int16" (fixed point), or "float32"
     layers: int
     input_size: int
     hidden_size: int
@@ -108,7 +108,7 @@ class _Network:
 
 
 class FixedNetwork(_Network):
-    """Fixed-point LSTM/GRU + head from an int8 flight blob (the flight engine)."""
+    """Fixed-point LSTM/GRU + head from an int8 or int16 flight blob (the flight engine)."""
 
     _engine = _core.FixedRnn
 
@@ -117,7 +117,7 @@ class FixedNetwork(_Network):
         return self._core.quantize(np.asarray(x, dtype=np.float64))
 
     def run_quantized(self, xq: np.ndarray) -> np.ndarray:
-        """int16 steps (T, input_size) -> head accumulators int32 (T, output_size)."""
+        """int16 steps (T, input_size) -> head accumulators int64 (T, output_size)."""
         return self._core.run_q(np.ascontiguousarray(xq, dtype=np.int16))
 
     @property
@@ -151,7 +151,7 @@ class FloatNetwork(_Network):
 
 
 def load_network(blob: bytes | bytearray | memoryview | Path | str) -> FixedNetwork | FloatNetwork:
-    """Load a flight blob into the engine its weight type calls for (int8 -> fixed)."""
+    """Load a flight blob into the engine its weight type calls for (int8, int16 -> fixed)."""
     data = _blob_bytes(blob)
     if len(data) > _DTYPE_OFFSET and data[_DTYPE_OFFSET] == _DTYPE_FLOAT32:
         return FloatNetwork(data)

@@ -244,7 +244,7 @@ void bind_nn(py::module_& m) {
       .def_readonly("steps_rejected", &nn::NnCounters::steps_rejected);
 
   py::class_<FixedRnn, std::unique_ptr<FixedRnn>> fixed(
-      m, "FixedRnn", "Fixed-point LSTM/GRU + head (int8 weights, Q0.15 state), flight core");
+      m, "FixedRnn", "Fixed-point LSTM/GRU + head (int8 or int16 weights, Q0.15 state), flight core");
   bind_common_methods<FixedRnn>(fixed, "FixedRnn.load", "FixedRnn.step", "FixedRnn.run",
                                 "FixedRnn.time_steps");
   fixed
@@ -270,7 +270,7 @@ void bind_nn(py::module_& m) {
               throw InputError("FixedRnn.run_q: xq must be int16 of shape (T, input_size)");
             }
             const py::ssize_t steps = xq.shape(0);
-            py::array_t<std::int32_t> a({steps, static_cast<py::ssize_t>(h.output_size)});
+            py::array_t<std::int64_t> a({steps, static_cast<py::ssize_t>(h.output_size)});
             const std::size_t nx = static_cast<std::size_t>(h.input_size);
             const std::size_t ny = static_cast<std::size_t>(h.output_size);
             for (py::ssize_t t = 0; t < steps; ++t) {
@@ -281,7 +281,7 @@ void bind_nn(py::module_& m) {
             return a;
           },
           py::arg("xq"),
-          "Quantised sequence: int16 (T, input_size) -> head accumulators int32 (T, output_size)")
+          "Quantised sequence: int16 (T, input_size) -> head accumulators int64 (T, output_size)")
       .def("h_state", [](const FixedRnn& n) { return state_py<FixedRnn, std::int16_t>(n, false, "h_state"); },
            "h of every layer, int16 Q0.15, shape (layers, hidden)")
       .def("c_state", [](const FixedRnn& n) { return state_py<FixedRnn, std::int16_t>(n, true, "c_state"); },
@@ -299,16 +299,24 @@ void bind_nn(py::module_& m) {
       .def_property(
           "kernel",
           [](const FixedRnn& net) {
-            return net.kernel() == nn::NnKernel::kAvx512Vnni ? "avx512_vnni" : "portable";
+            switch (net.kernel()) {
+              case nn::NnKernel::kAvx512Vnni: return "avx512_vnni";
+              case nn::NnKernel::kAvx2: return "avx2";
+              case nn::NnKernel::kArmDsp: return "arm_dsp";
+              default: return "portable";
+            }
           },
           [](FixedRnn& net, const std::string& k) {
-            if (k != "portable" && k != "avx512_vnni") {
-              throw InputError("FixedRnn.kernel must be 'portable' or 'avx512_vnni'");
+            if (k != "portable" && k != "avx512_vnni" && k != "avx2") {
+              throw InputError("FixedRnn.kernel must be 'portable', 'avx2' or 'avx512_vnni'");
             }
-            net.set_kernel(k == "portable" ? nn::NnKernel::kPortable : nn::NnKernel::kAvx512Vnni);
+            net.set_kernel(k == "portable" ? nn::NnKernel::kPortable
+                           : k == "avx2"   ? nn::NnKernel::kAvx2
+                                           : nn::NnKernel::kAvx512Vnni);
           },
-          "Matvec kernel: 'avx512_vnni' (host SIMD, chosen at load when the CPU has it) or "
-          "'portable' (every other target); both give identical integers");
+          "Matvec kernel: 'avx512_vnni' (host SIMD, chosen at load when the CPU has it and the "
+          "blob is int8), 'avx2' (x86-64 hosts without it), or 'portable' (every other target); "
+          "a request the CPU cannot serve falls back in that order; all give identical integers");
 
   py::class_<FloatRnn, std::unique_ptr<FloatRnn>> flt(
       m, "FloatRnn", "Float32 LSTM/GRU + head, the reference path of the flight core");

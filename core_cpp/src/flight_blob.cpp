@@ -52,14 +52,15 @@ std::size_t blob_payload_size(const BlobHeader& h) {
     n += 4 * (out * hid + out);  // head W, bias (float32)
     return n;
   }
+  const std::size_t wb = h.weight_bytes();
   n += 2 * 4 * in0;  // input offset, scale (float32)
   for (int l = 0; l < h.layers; ++l) {
     const std::size_t nin = static_cast<std::size_t>(h.layer_input(l));
-    n += rows * nin + rows * hid;  // W, R (int8)
+    n += wb * (rows * nin + rows * hid);  // W, R (int8 / int16)
     n += 2 * (4 + 1) * rows;       // mult_x (i32), shift_x (u8), mult_h, shift_h
     n += 2 * 4 * rows;             // bias_x, bias_h (i32)
   }
-  n += out * hid + 4 * out + 4 * out;  // head W (int8), bias (i32), scale (f32)
+  n += wb * out * hid + 4 * out + 4 * out;  // head W (int8 / int16), bias (i32), scale (f32)
   return n;
 }
 
@@ -119,7 +120,6 @@ Status parse_blob_header(const std::uint8_t* data, const std::size_t n, BlobHead
     if ((used && f > kMaxCellFrac) || (!used && f != 0)) return Status::kNnBlobBadDims;
     if (used && k < static_cast<std::size_t>(kMaxLayers)) h.cell_frac[k] = f;
   }
-  if (h.dtype == WeightType::kInt16) return Status::kNnBlobBadKind;  // reserved, see .hpp
   if (kBlobHeaderSize + blob_payload_size(h) + kBlobCrcSize != n) return Status::kNnBlobBadSize;
   *out = h;
   return Status::kOk;

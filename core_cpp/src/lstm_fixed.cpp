@@ -36,9 +36,12 @@ bool finite_all(const double* x, const std::size_t n) {
 #ifndef CUBECORR_NN_ARM_DSP
 // Portable kernel, blocked layout (lstm_fixed.hpp). Per row the int32 sum is exact:
 // |sum| <= 127 * 32768 * kMaxHiddenPad < 2^29, so no overflow and any order gives the same value.
+// out[row] = (kAdd ? out[row] : 0) + rescale(sum, m[row], sh[row] - sh_off): sh_off = 8 and
+// kAdd for an int16 blob's hi plane and lo plane in turn (FixedRnn::matvec), 0 and plain int8.
+template <bool kAdd>
 void matvec_portable(const std::int8_t* w, const int blocks, const int quads,
                      const std::int16_t* x, const std::int32_t* m, const std::uint8_t* sh,
-                     std::int64_t* out) {
+                     const int sh_off, std::int64_t* out) {
   for (int b = 0; b < blocks; ++b) {
     std::int32_t acc[kRowBlock] = {};
     for (int q = 0; q < quads; ++q) {
@@ -51,7 +54,8 @@ void matvec_portable(const std::int8_t* w, const int blocks, const int quads,
     }
     for (int r = 0; r < kRowBlock; ++r) {
       const int row = b * kRowBlock + r;
-      out[row] = rescale(acc[r], m[row], sh[row]);
+      const std::int64_t t = rescale(acc[r], m[row], sh[row] - sh_off);
+      out[row] = kAdd ? out[row] + t : t;
     }
   }
 }
@@ -136,10 +140,14 @@ CUBECORR_DSP_INLINE void matvec_dsp_rows(const std::int8_t* w, const int blocks,
   }
 }
 
+// As matvec_portable (kAdd, sh_off: the int16 planes).
+template <bool kAdd>
 void matvec_dsp(const std::int8_t* w, const int blocks, const int pairs, const std::int16_t* x,
-                const std::int32_t* m, const std::uint8_t* sh, std::int64_t* out) {
+                const std::int32_t* m, const std::uint8_t* sh, const int sh_off,
+                std::int64_t* out) {
   matvec_dsp_rows(w, blocks, pairs, x, [=](const int r, const std::int32_t a) {
-    out[r] = rescale_split(a, m[r], sh[r]);
+    const std::int64_t t = rescale_split(a, m[r], sh[r] - sh_off);
+    out[r] = kAdd ? out[r] + t : t;
   });
 }
 
@@ -418,8 +426,195 @@ bool cpu_has_avx512_vnni() {
   return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
          __builtin_cpu_supports("avx512vnni");
 }
+
+// Host AVX2 kernel (x86-64 without AVX-512 VNNI, e.g. AMD Zen 2/3), on the same blocked layout.
+// VPMADDWD (Intel SDM vol. 2) multiplies int16 pairs and adds each pair into an int32 lane, so
+// a quad of a block's 4 rows (16 weights, sign-extended by VPMOVSXBW) against the quad's 4
+// inputs broadcast to every 64-bit lane gives 8 lanes: two partial sums per row. Every product
+// is <= 128 * 32768 = 2^22 and every partial sum < 2^29 (matvec_portable), so the sums are
+// exact and the integers are the portable kernel's. VPHADDD then adds each row's two partial
+// sums.
+#define CUBECORR_NN_AVX2_TARGET __attribute__((target("avx2")))
+
+CUBECORR_NN_AVX2_TARGET inline __m256i madd_rows4(const std::int8_t* w, const __m256i xv) {
+  const __m256i wv = _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(w)));
+  return _mm256_madd_epi16(wv, xv);
+}
+
+// Rows 0..15 of one block from its 4 accumulators (rows 4k .. 4k+3 in acc[k], two partial sums
+// per row), in row order.
+CUBECORR_NN_AVX2_TARGET inline void store_rows16(const __m256i* acc, std::int32_t* rows) {
+  // VPHADDD works per 128-bit lane: (r0 r1 r4 r5 | r2 r3 r6 r7); the qword permute restores
+  // the order.
+  const __m256i h01 = _mm256_permute4x64_epi64(_mm256_hadd_epi32(acc[0], acc[1]), 0xD8);
+  const __m256i h23 = _mm256_permute4x64_epi64(_mm256_hadd_epi32(acc[2], acc[3]), 0xD8);
+  _mm256_storeu_si256(reinterpret_cast<__m256i*>(rows), h01);
+  _mm256_storeu_si256(reinterpret_cast<__m256i*>(rows + 8), h23);
+}
+
+// Exact int32 row sums of every block into acc (16 rows a block, padded rows 0). One block at
+// a time: the loop-carried chain is VPADDD's single cycle, so four accumulators suffice, and 9
+// live registers leave GCC nothing to spill. (Two blocks at a time, 128 contiguous bytes per
+// quad, measured the same: the loop runs at the L2's ~15 bytes per cycle on this EPYC.)
+CUBECORR_NN_AVX2_TARGET void dot_rows_avx2(const std::int8_t* w, const int blocks, const int quads,
+                                           const std::int16_t* x, std::int32_t* acc) {
+  constexpr std::size_t kQuadBytes = kColQuad * kRowBlock;
+  for (int b = 0; b < blocks; ++b) {
+    const int g0 = b / kBlockGroup * kBlockGroup;
+    const int gsize = blocks - g0 < kBlockGroup ? blocks - g0 : kBlockGroup;
+    const std::size_t stride = static_cast<std::size_t>(gsize) * kQuadBytes;  // quad q -> q + 1
+    const std::int8_t* wp = w + block_quad_offset(b, 0, blocks, quads);
+    __m256i a[4] = {_mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256(),
+                    _mm256_setzero_si256()};
+    for (int q = 0; q < quads; ++q, wp += stride) {
+      std::int64_t xq;
+      std::memcpy(&xq, x + kColQuad * q, sizeof xq);  // four int16 inputs
+      const __m256i xv = _mm256_set1_epi64x(xq);
+      for (int k = 0; k < 4; ++k) a[k] = _mm256_add_epi32(a[k], madd_rows4(wp + 16 * k, xv));
+    }
+    store_rows16(a, acc + b * kRowBlock);
+  }
+}
+
+// As matvec_portable (kAdd, sh_off: the int16 planes).
+template <bool kAdd>
+CUBECORR_NN_AVX2_TARGET void matvec_avx2(const std::int8_t* w, const int blocks, const int quads,
+                                         const std::int16_t* x, const std::int32_t* m,
+                                         const std::uint8_t* sh, const int sh_off,
+                                         std::int32_t* acc, std::int64_t* out) {
+  dot_rows_avx2(w, blocks, quads, x, acc);
+  for (int r = 0; r < blocks * kRowBlock; ++r) {
+    const std::int64_t t = rescale(acc[r], m[r], sh[r] - sh_off);
+    out[r] = kAdd ? out[r] + t : t;
+  }
+}
+
+// pre_fused_avx512 on 8 lanes (the same integers; its comment gives the bounds): for a layer
+// whose shifts are all >= 33, pre = sat16((rescale_hi(ax) + rescale_hi(ah) + b' + 2^7) >> 8)
+// for rows 0 .. rows-1 (rounded up to 16), int32 throughout.
+CUBECORR_NN_AVX2_TARGET inline __m256i rescale_hi8(const std::int32_t* acc, const std::int32_t* m,
+                                                   const std::int32_t* rnd, const std::int32_t* sh) {
+  const __m256i a = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(acc));
+  const __m256i mv = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(m));
+  const __m256i pe = _mm256_mul_epi32(a, mv);  // even lanes' products, int64
+  const __m256i po = _mm256_mul_epi32(_mm256_srli_epi64(a, 32), _mm256_srli_epi64(mv, 32));
+  const __m256i hi = _mm256_blend_epi32(_mm256_srli_epi64(pe, 32), po, 0xAA);
+  return _mm256_srav_epi32(_mm256_add_epi32(hi, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(rnd))),
+                           _mm256_loadu_si256(reinterpret_cast<const __m256i*>(sh)));
+}
+
+struct FusedRows {  // pre_fused_avx2's per-row constants (FixedRnn::load)
+  const std::int32_t *ax, *ah, *mx, *rx, *sx, *mh, *rh, *shh, *b;
+};
+
+CUBECORR_NN_AVX2_TARGET inline __m256i pre_eight_avx2(const FusedRows& f, const int r) {
+  const __m256i v = _mm256_add_epi32(
+      _mm256_add_epi32(rescale_hi8(f.ax + r, f.mx + r, f.rx + r, f.sx + r),
+                       rescale_hi8(f.ah + r, f.mh + r, f.rh + r, f.shh + r)),
+      _mm256_add_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(f.b + r)),
+                       _mm256_set1_epi32(1 << (kSumToPre - 1))));
+  return _mm256_srai_epi32(v, kSumToPre);
+}
+
+CUBECORR_NN_AVX2_TARGET void pre_fused_avx2(const FusedRows& f, const int rows, std::int16_t* pre) {
+  for (int r = 0; r < rows; r += kRowBlock) {
+    // VPACKSSDW saturates to int16 per 128-bit lane; the qword permute restores row order.
+    const __m256i p = _mm256_permute4x64_epi64(
+        _mm256_packs_epi32(pre_eight_avx2(f, r), pre_eight_avx2(f, r + 8)), 0xD8);
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(pre + r), p);
+  }
+}
+
+// table_lookup (fixed_point.hpp) on 8 int32 lanes of Q3.12 values: one VPGATHERDD from the
+// table packed as (T[k+1] - T[k]) << 16 | T[k] (each fits int16: |T| <= 32767, adjacent
+// entries differ by at most 2048, tanh's slope x 2^15 / 16).
+CUBECORR_NN_AVX2_TARGET inline __m256i lookup8(const std::int32_t* packed, const __m256i x) {
+  const __m256i u = _mm256_add_epi32(x, _mm256_set1_epi32(32768));
+  const __m256i k = _mm256_srli_epi32(u, 8);
+  const __m256i t = _mm256_and_si256(u, _mm256_set1_epi32(255));
+  const __m256i v = _mm256_i32gather_epi32(reinterpret_cast<const int*>(packed), k, 4);
+  const __m256i y0 = _mm256_srai_epi32(_mm256_slli_epi32(v, 16), 16);
+  const __m256i dy = _mm256_srai_epi32(v, 16);
+  return _mm256_add_epi32(
+      y0, _mm256_srai_epi32(_mm256_add_epi32(_mm256_mullo_epi32(dy, t), _mm256_set1_epi32(128)), 8));
+}
+
+CUBECORR_NN_AVX2_TARGET inline __m256i clamp16x8(const __m256i v) {
+  return _mm256_max_epi32(_mm256_min_epi32(v, _mm256_set1_epi32(kInt16Max)),
+                          _mm256_set1_epi32(kInt16Min));
+}
+
+CUBECORR_NN_AVX2_TARGET inline __m256i load16x8(const std::int16_t* p) {
+  return _mm256_cvtepi16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
+}
+
+CUBECORR_NN_AVX2_TARGET inline void store16x8(std::int16_t* p, const __m256i v) {  // v in int16
+  const __m256i packed = _mm256_permute4x64_epi64(_mm256_packs_epi32(v, v), 0x08);
+  _mm_storeu_si128(reinterpret_cast<__m128i*>(p), _mm256_castsi256_si128(packed));
+}
+
+// lstm_cells_body from Q3.12 pre-activations, 8 units a step on int32 lanes (its integers: the
+// same products, roundings and clamps; every product < 2^30).
+struct CellConsts {  // per layer, from the cell fraction cf
+  __m128i sc, up, dn;  // shift counts: i g -> 2^-cf; cell -> Q3.12 (cell_to_q12)
+  __m256i rc, rdn;     // their rounding constants
+};
+
+CUBECORR_NN_AVX2_TARGET inline void lstm_eight_avx2(const CellConsts& k, const std::int32_t* sig,
+                                                    const std::int32_t* tnh,
+                                                    const std::int16_t* pi, const std::int16_t* pf,
+                                                    const std::int16_t* pg, const std::int16_t* po,
+                                                    std::int16_t* ck, std::int16_t* hk) {
+  const __m256i half = _mm256_set1_epi32(1 << (kQ15Frac - 1));
+  const __m256i i = lookup8(sig, load16x8(pi));
+  const __m256i f = lookup8(sig, load16x8(pf));
+  const __m256i g = lookup8(tnh, load16x8(pg));
+  const __m256i o = lookup8(sig, load16x8(po));
+  const __m256i fc = _mm256_srai_epi32(_mm256_add_epi32(_mm256_mullo_epi32(f, load16x8(ck)), half),
+                                       kQ15Frac);
+  const __m256i ig = _mm256_sra_epi32(_mm256_add_epi32(_mm256_mullo_epi32(i, g), k.rc), k.sc);
+  const __m256i cn = clamp16x8(_mm256_add_epi32(fc, ig));
+  store16x8(ck, cn);
+  const __m256i cq =
+      clamp16x8(_mm256_sra_epi32(_mm256_add_epi32(_mm256_sll_epi32(cn, k.up), k.rdn), k.dn));
+  const __m256i hv =
+      _mm256_srai_epi32(_mm256_add_epi32(_mm256_mullo_epi32(o, lookup8(tnh, cq)), half), kQ15Frac);
+  store16x8(hk, clamp16x8(hv));
+}
+
+// A tail of fewer than 8 units runs through zero-padded copies.
+CUBECORR_NN_AVX2_TARGET void lstm_cells_avx2(const std::int16_t* pre, const int hid, const int cf,
+                                             const std::int32_t* sig, const std::int32_t* tnh,
+                                             std::int16_t* c, std::int16_t* h) {
+  const int sc = 2 * kQ15Frac - cf;  // in [15, 30]
+  const int up = cf < kPreFrac ? kPreFrac - cf : 0;
+  const int dn = cf > kPreFrac ? cf - kPreFrac : 0;
+  const CellConsts kc{_mm_cvtsi32_si128(sc), _mm_cvtsi32_si128(up), _mm_cvtsi32_si128(dn),
+                      _mm256_set1_epi32(1 << (sc - 1)), _mm256_set1_epi32(dn > 0 ? 1 << (dn - 1) : 0)};
+  int k = 0;
+  for (; k + 8 <= hid; k += 8) {
+    lstm_eight_avx2(kc, sig, tnh, pre + k, pre + hid + k, pre + 2 * hid + k, pre + 3 * hid + k,
+                    c + k, h + k);
+  }
+  if (k < hid) {
+    const int n = hid - k;
+    std::int16_t t[6][8] = {};
+    for (int j = 0; j < n; ++j) {
+      for (int gate = 0; gate < 4; ++gate) t[gate][j] = pre[gate * hid + k + j];
+      t[4][j] = c[k + j];
+    }
+    lstm_eight_avx2(kc, sig, tnh, t[0], t[1], t[2], t[3], t[4], t[5]);
+    for (int j = 0; j < n; ++j) {
+      c[k + j] = t[4][j];
+      h[k + j] = t[5][j];
+    }
+  }
+}
+
+bool cpu_has_avx2() { return __builtin_cpu_supports("avx2"); }
 #elif !defined(CUBECORR_NN_ARM_DSP)
 bool cpu_has_avx512_vnni() { return false; }
+bool cpu_has_avx2() { return false; }
 #endif
 
 // ---- element-wise gate arithmetic --------------------------------------------------------------
@@ -712,7 +907,15 @@ void FixedRnn::set_kernel(const NnKernel k) {
   (void)k;
   kernel_ = NnKernel::kArmDsp;  // the arena holds the DSP layout: no other kernel can read it
 #else
-  kernel_ = (k == NnKernel::kAvx512Vnni && cpu_has_avx512_vnni()) ? k : NnKernel::kPortable;
+  // The VNNI path's fused pre-activations assume one plane per matrix: int16 blobs asking for
+  // it get the AVX2 matvec (plane by plane) where the CPU has it.
+  if (k == NnKernel::kAvx512Vnni && cpu_has_avx512_vnni() && !int16_) {
+    kernel_ = k;
+  } else if ((k == NnKernel::kAvx2 || k == NnKernel::kAvx512Vnni) && cpu_has_avx2()) {
+    kernel_ = NnKernel::kAvx2;
+  } else {
+    kernel_ = NnKernel::kPortable;
+  }
 #endif
 }
 
@@ -722,7 +925,11 @@ bool FixedRnn::place(Mat* m, std::size_t* off, const int rows, const int cols) {
   m->rows = rows;
   m->pairs = pad_to(cols, kColAlign) / 2;
   m->blocks = pad_to(rows, kRowBlock) / kRowBlock;
-  *off += static_cast<std::size_t>(m->blocks) * kRowBlock * 2 * static_cast<std::size_t>(m->pairs);
+  const std::size_t plane =
+      static_cast<std::size_t>(m->blocks) * kRowBlock * 2 * static_cast<std::size_t>(m->pairs);
+  *off += plane;
+  m->off_lo = *off;
+  if (int16_) *off += plane;
   return *off <= kFixedArenaBytes;
 }
 
@@ -745,21 +952,32 @@ std::size_t FixedRnn::arena_index(const int r, const int c, const int pairs, con
 #endif
 }
 
-void FixedRnn::read_matrix(BlobReader* rd, const Mat& m, const int cols) {
-  // Row-major int8 in the blob -> blocked layout (lstm_fixed.hpp).
+bool FixedRnn::read_matrix(BlobReader* rd, const Mat& m, const int cols) {
+  // Row-major int8 / int16 in the blob -> blocked layout (lstm_fixed.hpp), int16 as two planes.
+  bool good = true;
   for (int r = 0; r < m.rows; ++r) {
     std::int32_t sum = 0;
     for (int c = 0; c < cols; ++c) {
-      const std::int8_t v = rd->i8();
-      arena_[m.off + arena_index(r, c, m.pairs, m.blocks)] = v;
-      sum += v;
+      const std::size_t at = arena_index(r, c, m.pairs, m.blocks);
+      if (!int16_) {
+        const std::int8_t v = rd->i8();
+        arena_[m.off + at] = v;
+        sum += v;
+        continue;
+      }
+      const std::int32_t w = rd->i16();
+      good = good && w <= kInt16WeightMax && w >= -kInt16WeightMax;
+      const std::int32_t lo = ((w + 128) & 255) - 128;  // exact: w - lo is a multiple of 256
+      arena_[m.off + at] = static_cast<std::int8_t>((w - lo) / 256);  // |hi| <= 127 when in range
+      arena_[m.off_lo + at] = static_cast<std::int8_t>(lo);
     }
 #ifndef CUBECORR_NN_ARM_DSP
-    wsum_[m.id][r] = -128 * sum;  // |.| <= 128 * 128 * kMaxHiddenPad (matvec_avx512)
+    if (!int16_) wsum_[m.id][r] = -128 * sum;  // |.| <= 128 * 128 * kMaxHiddenPad (matvec_avx512)
 #else
     (void)sum;
 #endif
   }
+  return good;
 }
 
 Status FixedRnn::load(const std::uint8_t* blob, const std::size_t n) {
@@ -767,9 +985,12 @@ Status FixedRnn::load(const std::uint8_t* blob, const std::size_t n) {
   BlobHeader h;
   const Status s = parse_blob_header(blob, n, &h);
   if (!ok(s)) return s;
-  if (h.dtype != WeightType::kInt8) return Status::kNnBlobBadKind;  // float blobs: FloatRnn
+  if (h.dtype != WeightType::kInt8 && h.dtype != WeightType::kInt16) {
+    return Status::kNnBlobBadKind;  // float blobs: FloatRnn
+  }
 
   hdr_ = h;
+  int16_ = h.dtype == WeightType::kInt16;
   const int hid = h.hidden_size;
   const bool gru = h.cell == CellType::kGru;
   rows_ = h.gates() * hid;
@@ -782,7 +1003,9 @@ Status FixedRnn::load(const std::uint8_t* blob, const std::size_t n) {
     fits = fits && place(&L.ra, &off, gru ? 2 * hid : rows_, hid);
     fits = fits && (!gru || place(&L.rb, &off, hid, hid));
   }
-  if (!fits) return Status::kNnBlobBadDims;  // unreachable within the kMax* limits
+  // Unreachable for int8 within the kMax* limits; int16 blobs beyond the planes this build
+  // reserves (kArenaPlanes) end here.
+  if (!fits) return Status::kNnBlobBadDims;
   // Zero padding: padded weights, inputs and multipliers contribute nothing.
   std::memset(arena_, 0, sizeof arena_);
   std::memset(mult_x_, 0, sizeof mult_x_);
@@ -799,6 +1022,16 @@ Status FixedRnn::load(const std::uint8_t* blob, const std::size_t n) {
     sig_lut_[kTableIntervals + k] = static_cast<std::int16_t>(kSigmoidTable[k + 1] - kSigmoidTable[k]);
     tanh_lut_[k] = static_cast<std::int16_t>(kTanhTable[k]);
     tanh_lut_[kTableIntervals + k] = static_cast<std::int16_t>(kTanhTable[k + 1] - kTanhTable[k]);
+    const auto pack = [](const std::int32_t* t, const int j) {
+      const auto lo = static_cast<std::uint32_t>(static_cast<std::uint16_t>(t[j]));
+      const auto d = static_cast<std::uint32_t>(static_cast<std::uint16_t>(t[j + 1] - t[j]));
+      std::int32_t v;
+      const std::uint32_t u = (d << 16) | lo;
+      std::memcpy(&v, &u, sizeof v);
+      return v;
+    };
+    sig_lut32_[k] = pack(kSigmoidTable, k);
+    tanh_lut32_[k] = pack(kTanhTable, k);
   }
 #endif
 
@@ -814,9 +1047,9 @@ Status FixedRnn::load(const std::uint8_t* blob, const std::size_t n) {
   }
   for (int l = 0; l < h.layers; ++l) {
     const Layer& L = layers_[l];
-    read_matrix(&rd, L.w, h.layer_input(l));
-    read_matrix(&rd, L.ra, hid);  // R rows 0 .. ra.rows-1, then (GRU) the n rows
-    if (gru) read_matrix(&rd, L.rb, hid);
+    good = read_matrix(&rd, L.w, h.layer_input(l)) && good;
+    good = read_matrix(&rd, L.ra, hid) && good;  // R rows 0 .. ra.rows-1, then (GRU) the n rows
+    if (gru) good = read_matrix(&rd, L.rb, hid) && good;
     for (int r = 0; r < rows_; ++r) mult_x_[l][r] = rd.i32();
     for (int r = 0; r < rows_; ++r) shift_x_[l][r] = rd.u8();
     for (int r = 0; r < rows_; ++r) mult_h_[l][r] = rd.i32();
@@ -861,14 +1094,19 @@ Status FixedRnn::load(const std::uint8_t* blob, const std::size_t n) {
           b > INT32_MAX ? std::int64_t{INT32_MAX} : (b < INT32_MIN ? std::int64_t{INT32_MIN} : b));
     }
 #endif
+    // int16 blobs: the hi plane's shift, sh - 8, must itself be a valid shift.
+    const int min_shift = int16_ ? kMinShift + kPlaneShift : kMinShift;
     for (int r = 0; r < rows_; ++r) {
-      good = good && mult_x_[l][r] >= 0 && mult_h_[l][r] >= 0 && shift_x_[l][r] >= kMinShift &&
-             shift_x_[l][r] <= kMaxShift && shift_h_[l][r] >= kMinShift &&
+      good = good && mult_x_[l][r] >= 0 && mult_h_[l][r] >= 0 && shift_x_[l][r] >= min_shift &&
+             shift_x_[l][r] <= kMaxShift && shift_h_[l][r] >= min_shift &&
              shift_h_[l][r] <= kMaxShift;
     }
   }
   for (int o = 0; o < h.output_size; ++o) {
-    for (int k = 0; k < hid; ++k) head_w_[o][k] = rd.i8();
+    for (int k = 0; k < hid; ++k) {
+      head_w_[o][k] = int16_ ? rd.i16() : rd.i8();
+      good = good && head_w_[o][k] <= kInt16WeightMax && head_w_[o][k] >= -kInt16WeightMax;
+    }
   }
   for (int o = 0; o < h.output_size; ++o) {
     head_b_[o] = rd.i32();
@@ -917,7 +1155,7 @@ Status FixedRnn::step(const double* x, const std::size_t nx, double* y, const st
   for (std::size_t j = 0; j < nx; ++j) {
     if (quantize_input(x[j], in_offset_[j], in_scale_[j], &x0_[j])) ++counters_.inputs_clamped;
   }
-  std::int32_t yq[kMaxOutput];
+  std::int64_t yq[kMaxOutput];
   advance(x0_, yq);
   for (std::size_t o = 0; o < ny; ++o) {
     y[o] = static_cast<double>(yq[o]) * static_cast<double>(head_scale_[o]);
@@ -925,7 +1163,7 @@ Status FixedRnn::step(const double* x, const std::size_t nx, double* y, const st
   return Status::kOk;
 }
 
-Status FixedRnn::step_q(const std::int16_t* xq, const std::size_t nx, std::int32_t* yq,
+Status FixedRnn::step_q(const std::int16_t* xq, const std::size_t nx, std::int64_t* yq,
                         const std::size_t ny) {
   if (!loaded_) return Status::kNnNotLoaded;
   if (xq == nullptr || yq == nullptr || nx != static_cast<std::size_t>(hdr_.input_size) ||
@@ -944,21 +1182,44 @@ Status FixedRnn::run(const double* xs, const std::size_t steps, const std::size_
 
 void FixedRnn::matvec(const Mat& mat, const std::int16_t* x, const int l, const bool hpart,
                       const int row0, std::int64_t* out) const {
-  const std::int8_t* w = arena_ + mat.off;
   const std::int32_t* m = (hpart ? mult_h_[l] : mult_x_[l]) + row0;
   const std::uint8_t* sh = (hpart ? shift_h_[l] : shift_x_[l]) + row0;
+  if (!int16_) {
+    matvec_plane<false>(mat.off, mat, x, m, sh, 0, l, hpart, row0, out);
+    return;
+  }
+  // int16: t = rescale(W_hi x, m, sh - 8) + rescale(W_lo x, m, sh) (lstm_fixed.hpp); each term
+  // |.| < 2^46 (fixed_point.hpp kMinShift), the sum inside int64.
+  matvec_plane<false>(mat.off, mat, x, m, sh, kPlaneShift, l, hpart, row0, out);
+  matvec_plane<true>(mat.off_lo, mat, x, m, sh, 0, l, hpart, row0, out);
+}
+
+template <bool kAdd>
+void FixedRnn::matvec_plane(const std::size_t off, const Mat& mat, const std::int16_t* x,
+                            const std::int32_t* m, const std::uint8_t* sh, const int sh_off,
+                            const int l, const bool hpart, const int row0,
+                            std::int64_t* out) const {
+  const std::int8_t* w = arena_ + off;
+  (void)l;  // l, hpart and row0 pick the VNNI kernel's per-row constants
+  (void)hpart;
+  (void)row0;
 #ifdef CUBECORR_NN_ARM_DSP
-  matvec_dsp(w, mat.blocks, mat.pairs, x, m, sh, out);
+  matvec_dsp<kAdd>(w, mat.blocks, mat.pairs, x, m, sh, sh_off, out);
 #else
 #ifdef CUBECORR_NN_AVX512
+  // The VNNI kernel serves int8 blobs only (set_kernel): one plane, no offset, no add.
   if (kernel_ == NnKernel::kAvx512Vnni) {
     matvec_avx512(w, mat.blocks, mat.pairs / 2, x, wsum_[mat.id], m,
                   (hpart ? rnd_h_[l] : rnd_x_[l]) + row0, (hpart ? sh64_h_[l] : sh64_x_[l]) + row0,
                   acc_, out);
     return;
   }
+  if (kernel_ == NnKernel::kAvx2) {
+    matvec_avx2<kAdd>(w, mat.blocks, mat.pairs / 2, x, m, sh, sh_off, acc_, out);
+    return;
+  }
 #endif
-  matvec_portable(w, mat.blocks, mat.pairs / 2, x, m, sh, out);
+  matvec_portable<kAdd>(w, mat.blocks, mat.pairs / 2, x, m, sh, sh_off, out);
 #endif
 }
 
@@ -983,8 +1244,9 @@ void FixedRnn::layer_lstm(const int l, const std::int16_t* x) {
   const Layer& L = layers_[l];
 #ifdef CUBECORR_NN_ARM_DSP
   // The same integers, fused for the Cortex-M: the W pass stores tx + bx + bh, the R pass's
-  // epilogue forms the Q3.12 pre-activation, so the cells only look up and combine.
-  if (fast32_[l]) {
+  // epilogue forms the Q3.12 pre-activation, so the cells only look up and combine. int16
+  // blobs (two planes) take the unfused path at the end.
+  if (fast32_[l] && !int16_) {
     // Every shift >= 33: |tx|, |th| < 2^29 (rescale_hi). With saturating int32 adds (QADD),
     // pre = SSAT16(QADD(QADD(QADD(tx, sat32(b)), th), 128) >> 8) equals sat16(round_shift(tx +
     // th + b, 8)): without saturation the sums are exact; once a partial sum saturates at
@@ -1010,7 +1272,7 @@ void FixedRnn::layer_lstm(const int l, const std::int16_t* x) {
     lstm_cells_dsp(pre_, hdr_.hidden_size, hdr_.cell_frac[l], c_[l], h_[l]);
     return;
   }
-  {
+  if (!int16_) {
     const std::int32_t* mx = mult_x_[l];
     const std::uint8_t* sx = shift_x_[l];
     const std::int32_t* mh = mult_h_[l];
@@ -1036,6 +1298,21 @@ void FixedRnn::layer_lstm(const int l, const std::int16_t* x) {
   if (kernel_ == NnKernel::kAvx512Vnni) {
     pre_simd(l, x, rows_);
     lstm_cells_avx512(pre16_, hid, cf, sig_lut_, tanh_lut_, c_[l], h_[l]);
+    return;
+  }
+  if (kernel_ == NnKernel::kAvx2) {
+    if (simd32_[l] && !int16_) {
+      dot_rows_avx2(arena_ + L.w.off, L.w.blocks, L.w.pairs / 2, x, accw_);
+      dot_rows_avx2(arena_ + L.ra.off, L.ra.blocks, L.ra.pairs / 2, h_[l], acc_);
+      pre_fused_avx2({accw_, acc_, mult_x_[l], rnd32_x_[l], sh32_x_[l], mult_h_[l], rnd32_h_[l],
+                      sh32_h_[l], bias_clamp_[l]},
+                     rows_, pre16_);
+    } else {  // a shift < 33 or two planes: the int64 terms, then the same Q3.12 rounding
+      matvec(L.w, x, l, false, 0, tx_);
+      matvec(L.ra, h_[l], l, true, 0, th_);
+      for (int r = 0; r < rows_; ++r) pre16_[r] = static_cast<std::int16_t>(pre_q12(tx_[r] + th_[r] + bias_sum_[l][r]));
+    }
+    lstm_cells_avx2(pre16_, hid, cf, sig_lut32_, tanh_lut32_, c_[l], h_[l]);
     return;
   }
 #endif
@@ -1095,7 +1372,7 @@ void FixedRnn::layer_gru(const int l, const std::int16_t* x) {
   gru_n_portable(tx_ + n0, th_ + n0, bias_x_[l] + n0, bias_h_[l] + n0, rg, zg, hid, lbr, h_[l]);
 }
 
-void FixedRnn::advance(const std::int16_t* xq, std::int32_t* yq) {
+void FixedRnn::advance(const std::int16_t* xq, std::int64_t* yq) {
   const std::int16_t* x = xq;
   for (int l = 0; l < hdr_.layers; ++l) {
     if (hdr_.cell == CellType::kLstm) {
@@ -1107,7 +1384,8 @@ void FixedRnn::advance(const std::int16_t* xq, std::int32_t* yq) {
   }
   const std::int16_t* hl = h_[hdr_.layers - 1];
   for (int o = 0; o < hdr_.output_size; ++o) {
-    std::int32_t a = head_b_[o];  // |a| < 2^31: see kMaxHeadBias
+    // |a| < 2^31 for int8 weights (kMaxHeadBias), < 2^38 for int16 ones.
+    std::int64_t a = head_b_[o];
     for (int k = 0; k < hdr_.hidden_size; ++k) a += head_w_[o][k] * hl[k];
     if (hdr_.head_relu && a < 0) a = 0;
     yq[o] = a;

@@ -54,9 +54,19 @@ void reseal(std::vector<std::uint8_t>& b) {
   put_u32(b, b.size() - 4, crc32(b.data(), b.size() - 4));
 }
 
-// A valid blob with pseudo-random weights (the layout of docs/flight-blob.md).
+void push_i16(std::vector<std::uint8_t>& b, std::int32_t v) {
+  const auto u = static_cast<std::uint16_t>(v);
+  b.push_back(static_cast<std::uint8_t>(u & 0xFF));
+  b.push_back(static_cast<std::uint8_t>(u >> 8));
+}
+
+// A valid blob with pseudo-random weights (the layout of docs/flight-blob.md). int16 blobs:
+// weights over the whole +-kInt16WeightMax range, or with `widened` the int8 blob of the same
+// seed written as int16: every weight x 256, shifts + 8, head bias x 256, head scale / 256, the
+// same real network, so it must give the int8 blob's outputs bit for bit.
 std::vector<std::uint8_t> make_blob(CellType cell, WeightType dtype, int layers, int in, int hid,
-                                    int out, std::uint8_t flags, std::uint32_t seed) {
+                                    int out, std::uint8_t flags, std::uint32_t seed,
+                                    bool widened = false) {
   Lcg rng{seed};
   std::vector<std::uint8_t> b(kBlobHeaderSize, 0);
   std::memcpy(b.data(), kBlobMagic, 4);
@@ -71,7 +81,20 @@ std::vector<std::uint8_t> make_blob(CellType cell, WeightType dtype, int layers,
   put_u16(b, 20, static_cast<std::uint16_t>(out));
   const int g = cell == CellType::kLstm ? 4 : 3;
   const int rows = g * hid;
-  const bool fixed = dtype == WeightType::kInt8;
+  const bool fixed = dtype != WeightType::kFloat32;
+  const bool w16 = dtype == WeightType::kInt16;
+  const bool random16 = w16 && !widened;
+  const int wide = w16 && widened ? 256 : 1;  // int16 value of an int8 weight
+  const int plane = w16 && widened ? kPlaneShift : 0;
+  const auto push_w = [&](std::vector<std::uint8_t>& v) {
+    if (random16) {
+      push_i16(v, rng.range(-kInt16WeightMax, kInt16WeightMax));
+    } else if (w16) {
+      push_i16(v, wide * rng.range(-127, 127));
+    } else {
+      v.push_back(static_cast<std::uint8_t>(rng.range(-127, 127)));
+    }
+  };
   if (fixed && cell == CellType::kLstm) {
     for (int l = 0; l < layers; ++l) b[24 + l] = 12;  // cell in Q3.12
   }
@@ -82,11 +105,13 @@ std::vector<std::uint8_t> make_blob(CellType cell, WeightType dtype, int layers,
   for (int l = 0; l < layers; ++l) {
     const int nin = l == 0 ? in : hid;
     if (fixed) {
-      for (int k = 0; k < rows * (nin + hid); ++k) b.push_back(static_cast<std::uint8_t>(rng.range(-127, 127)));
-      // Multiplier 2^30 * 2^-shift: with shift 44 a full-scale accumulator (2^29) maps to ~0.5.
+      for (int k = 0; k < rows * (nin + hid); ++k) push_w(b);
+      // Multiplier 2^30 * 2^-shift: with shift 44 a full-scale accumulator (2^29) maps to ~0.5
+      // (int16 weights: shift 52, 256 x the weights' scale).
+      const auto shift = static_cast<std::uint8_t>(random16 ? 44 + kPlaneShift : 44 + plane);
       for (int part = 0; part < 2; ++part) {
         for (int r = 0; r < rows; ++r) push_i32(b, 1 << 30);
-        for (int r = 0; r < rows; ++r) b.push_back(44);
+        for (int r = 0; r < rows; ++r) b.push_back(shift);
       }
       for (int r = 0; r < 2 * rows; ++r) push_i32(b, rng.range(-(1 << 19), 1 << 19));
     } else {
@@ -96,9 +121,9 @@ std::vector<std::uint8_t> make_blob(CellType cell, WeightType dtype, int layers,
     }
   }
   if (fixed) {
-    for (int k = 0; k < out * hid; ++k) b.push_back(static_cast<std::uint8_t>(rng.range(-127, 127)));
-    for (int o = 0; o < out; ++o) push_i32(b, rng.range(-1000, 1000));
-    for (int o = 0; o < out; ++o) push_f32(b, 1e-6f);
+    for (int k = 0; k < out * hid; ++k) push_w(b);
+    for (int o = 0; o < out; ++o) push_i32(b, wide * rng.range(-1000, 1000));
+    for (int o = 0; o < out; ++o) push_f32(b, random16 ? 1e-6f / 256.0f : 1e-6f / static_cast<float>(wide));
   } else {
     for (int k = 0; k < out * hid + out; ++k) push_f32(b, static_cast<float>(rng.range(-1000, 1000)) * 1e-4f);
   }
@@ -239,9 +264,9 @@ TEST_CASE("flight blob: a valid blob loads; each corruption is rejected with its
   reseal(kind);
   CHECK(g_fixed.load(kind.data(), kind.size()) == Status::kNnBlobBadKind);
   auto int16 = good;
-  int16[13] = static_cast<std::uint8_t>(WeightType::kInt16);
+  int16[13] = static_cast<std::uint8_t>(WeightType::kInt16);  // an int8 payload: too short
   reseal(int16);
-  CHECK(g_fixed.load(int16.data(), int16.size()) == Status::kNnBlobBadKind);
+  CHECK(g_fixed.load(int16.data(), int16.size()) == Status::kNnBlobBadSize);
 
   auto shift = good;
   // First shift_x byte of layer 0: after offsets, scales, W, R and mult_x.
@@ -314,21 +339,35 @@ TEST_CASE("FixedRnn / FloatRnn: two resets give identical sequences") {
   }
 }
 
-TEST_CASE("FixedRnn: the portable and the SIMD kernel give identical integers") {
-  for (const CellType cell : {CellType::kLstm, CellType::kGru}) {
-    for (const std::uint8_t f : {std::uint8_t{0}, kFlagLinearBeforeReset}) {
-      if (cell == CellType::kLstm && f != 0) continue;
-      // hidden 40: partial 16-row blocks and a GRU n-matrix that does not start on a block.
-      const auto blob = make_blob(cell, WeightType::kInt8, 3, 23, 40, 4, f, 5);
-      REQUIRE(g_fixed.load(blob.data(), blob.size()) == Status::kOk);
-      const auto x = inputs(300, 23, 13);
-      std::vector<double> simd(300 * 4), port(300 * 4);
-      REQUIRE(g_fixed.run(x.data(), 300, 23, simd.data(), 4) == Status::kOk);
-      g_fixed.set_kernel(NnKernel::kPortable);
-      CHECK(g_fixed.kernel() == NnKernel::kPortable);
-      REQUIRE(g_fixed.reset() == Status::kOk);
-      REQUIRE(g_fixed.run(x.data(), 300, 23, port.data(), 4) == Status::kOk);
-      CHECK(simd == port);
+TEST_CASE("FixedRnn: the portable and the SIMD kernels give identical integers") {
+  // Each kernel this CPU has (a request it cannot serve falls back to one it has, so on a host
+  // without AVX-512 VNNI two of the runs use the AVX2 kernel), int8 and int16 blobs.
+  for (const WeightType dt : {WeightType::kInt8, WeightType::kInt16}) {
+    for (const CellType cell : {CellType::kLstm, CellType::kGru}) {
+      for (const std::uint8_t f : {std::uint8_t{0}, kFlagLinearBeforeReset}) {
+        if (cell == CellType::kLstm && f != 0) continue;
+        // hidden 40: partial 16-row blocks and 8-block groups, and a GRU n-matrix that does not
+        // start on a block; 3 blocks per group tail exercise the AVX2 kernel's single block.
+        // hidden 13: the AVX2 cells' 5-unit tail.
+        for (const int hid : {40, 13}) {
+          const auto blob = make_blob(cell, dt, 3, 23, hid, 4, f, 5);
+          REQUIRE(g_fixed.load(blob.data(), blob.size()) == Status::kOk);
+          const auto x = inputs(300, 23, 13);
+          std::vector<double> port(300 * 4);
+          g_fixed.set_kernel(NnKernel::kPortable);
+          CHECK(g_fixed.kernel() == NnKernel::kPortable);
+          REQUIRE(g_fixed.run(x.data(), 300, 23, port.data(), 4) == Status::kOk);
+          for (const NnKernel k : {NnKernel::kAvx2, NnKernel::kAvx512Vnni}) {
+            std::vector<double> simd(300 * 4);
+            g_fixed.set_kernel(k);
+            CAPTURE(static_cast<int>(g_fixed.kernel()));
+            CAPTURE(hid);
+            REQUIRE(g_fixed.reset() == Status::kOk);
+            REQUIRE(g_fixed.run(x.data(), 300, 23, simd.data(), 4) == Status::kOk);
+            CHECK(simd == port);
+          }
+        }
+      }
     }
   }
 }
@@ -381,4 +420,95 @@ TEST_CASE("FixedRnn: networks at every capacity limit load into the arena and st
   const auto big = make_blob(CellType::kLstm, WeightType::kInt8, kMaxLayers, kMaxInput + 1,
                              kMaxHidden, kMaxOutput, 0, 11);
   CHECK(g_fixed.load(big.data(), big.size()) != Status::kOk);
+}
+
+TEST_CASE("FixedRnn int16: the widened int8 network gives the int8 outputs bit for bit") {
+  // 256 x w splits into hi = w, lo = 0, and the hi plane's shift (sh + 8) - 8 is the int8 one,
+  // so every integer of the step is the int8 blob's: this pins the plane split and its shifts.
+  for (const CellType cell : {CellType::kLstm, CellType::kGru}) {
+    for (const std::uint8_t f : {std::uint8_t{0}, kFlagLinearBeforeReset, kFlagHeadRelu}) {
+      if (cell == CellType::kLstm && (f & kFlagLinearBeforeReset)) continue;
+      const auto b8 = make_blob(cell, WeightType::kInt8, 3, 23, 40, 4, f, 21);
+      const auto b16 = make_blob(cell, WeightType::kInt16, 3, 23, 40, 4, f, 21, true);
+      REQUIRE(b16.size() > b8.size());
+      REQUIRE(g_fixed.load(b8.data(), b8.size()) == Status::kOk);
+      REQUIRE(g_fixed2.load(b16.data(), b16.size()) == Status::kOk);
+      CHECK(g_fixed2.header().dtype == WeightType::kInt16);
+      const auto x = inputs(300, 23, 29);
+      std::vector<double> y8(300 * 4), y16(300 * 4);
+      REQUIRE(g_fixed.run(x.data(), 300, 23, y8.data(), 4) == Status::kOk);
+      REQUIRE(g_fixed2.run(x.data(), 300, 23, y16.data(), 4) == Status::kOk);
+      CHECK(y8 == y16);
+      for (int l = 0; l < 3; ++l) {
+        for (int k = 0; k < 40; ++k) REQUIRE(g_fixed.h(l, k) == g_fixed2.h(l, k));
+      }
+    }
+  }
+}
+
+TEST_CASE("FixedRnn int16: loads, steps, resets and rejects out-of-range values") {
+  const auto blob = make_blob(CellType::kLstm, WeightType::kInt16, 2, 5, 8, 3, 0, 1);
+  REQUIRE(g_fixed.load(blob.data(), blob.size()) == Status::kOk);
+  g_fixed.set_kernel(NnKernel::kAvx512Vnni);
+  CHECK(g_fixed.kernel() != NnKernel::kAvx512Vnni);  // the VNNI path is int8-only
+  const auto x = inputs(100, 5, 3);
+  std::vector<double> y1(100 * 3), y2(100 * 3);
+  REQUIRE(g_fixed.run(x.data(), 100, 5, y1.data(), 3) == Status::kOk);
+  REQUIRE(g_fixed.reset() == Status::kOk);
+  REQUIRE(g_fixed.run(x.data(), 100, 5, y2.data(), 3) == Status::kOk);
+  CHECK(y1 == y2);
+  bool moved = false;
+  for (const double v : y1) moved = moved || v != y1[0];
+  CHECK(moved);
+
+  // First weight of layer 0 W: after the header and 5 offsets and 5 scales.
+  const std::size_t w0 = kBlobHeaderSize + 2 * 4 * 5;
+  auto big = blob;
+  put_u16(big, w0, static_cast<std::uint16_t>(kInt16WeightMax + 1));
+  reseal(big);
+  CHECK(g_fixed.load(big.data(), big.size()) == Status::kNnBlobBadValue);
+  auto neg = blob;
+  put_u16(neg, w0, static_cast<std::uint16_t>(-kInt16WeightMax - 1));
+  reseal(neg);
+  CHECK(g_fixed.load(neg.data(), neg.size()) == Status::kNnBlobBadValue);
+  auto edge = blob;
+  put_u16(edge, w0, static_cast<std::uint16_t>(-kInt16WeightMax));
+  reseal(edge);
+  CHECK(g_fixed.load(edge.data(), edge.size()) == Status::kOk);
+  // A shift the hi plane cannot take (kMinShift + 7): after W, R (2 bytes each) and mult_x.
+  const std::size_t rows = 4 * 8;
+  const std::size_t at = w0 + 2 * rows * (5 + 8) + 4 * rows;
+  auto shift = blob;
+  REQUIRE(shift[at] == 44 + kPlaneShift);
+  shift[at] = static_cast<std::uint8_t>(kMinShift + kPlaneShift - 1);
+  reseal(shift);
+  CHECK(g_fixed.load(shift.data(), shift.size()) == Status::kNnBlobBadValue);
+  shift[at] = static_cast<std::uint8_t>(kMinShift + kPlaneShift);
+  reseal(shift);
+  CHECK(g_fixed.load(shift.data(), shift.size()) == Status::kOk);
+  // A head weight out of range (the last weight before the head biases and scales).
+  auto head = blob;
+  put_u16(head, blob.size() - 4 - 3 * 4 - 3 * 4 - 2, 0x8000);  // -32768
+  reseal(head);
+  CHECK(g_fixed.load(head.data(), head.size()) == Status::kNnBlobBadValue);
+  CHECK_FALSE(g_fixed.loaded());
+  CHECK(g_float.load(blob.data(), blob.size()) == Status::kNnBlobBadKind);
+}
+
+TEST_CASE("FixedRnn int16: the largest networks load on hosts and do not allocate") {
+  const auto blob = make_blob(CellType::kLstm, WeightType::kInt16, kMaxLayers, kMaxInput,
+                              kMaxHidden, kMaxOutput, 0, 13);
+  const auto gblob = make_blob(CellType::kGru, WeightType::kInt16, kMaxLayers, kMaxInput,
+                               kMaxHidden, kMaxOutput, 0, 13);
+  static_assert(kArenaPlanes == 2, "the host build reserves both int16 planes");
+  REQUIRE(g_fixed.load(blob.data(), blob.size()) == Status::kOk);
+  REQUIRE(g_fixed2.load(gblob.data(), gblob.size()) == Status::kOk);
+  const auto x = inputs(200, kMaxInput, 5);
+  std::vector<double> y(200 * kMaxOutput);
+  const long n = cubecorr_test::count_allocations([&] {
+    REQUIRE(g_fixed.run(x.data(), 200, kMaxInput, y.data(), kMaxOutput) == Status::kOk);
+    REQUIRE(g_fixed2.run(x.data(), 200, kMaxInput, y.data(), kMaxOutput) == Status::kOk);
+    REQUIRE(g_fixed.load(blob.data(), blob.size()) == Status::kOk);
+  });
+  CHECK(n == 0);
 }

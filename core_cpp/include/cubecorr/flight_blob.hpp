@@ -1,6 +1,6 @@
 // The flight blob: the file that carries a trained LSTM/GRU correction network to the
-// spacecraft. Versioned little-endian header, dimensions, per-row scales, int8 (or float32
-// reference) weights, CRC-32 over everything. Byte layout in docs/flight-blob.md; the writer is
+// spacecraft. Versioned little-endian header, dimensions, per-row scales, int8 (the default),
+// int16 (the option) or float32 (reference) weights, CRC-32 over everything. Byte layout in docs/flight-blob.md; the writer is
 // ground/flight_blob.py, the loaders are FixedRnn::load (lstm_fixed.hpp) and FloatRnn::load
 // (rnn_float.hpp). Everything here is read byte by byte (no casts of the buffer), so the blob
 // may sit at any alignment and the loader is independent of the host's byte order.
@@ -32,9 +32,15 @@ inline constexpr std::size_t kBlobHeaderSize = 64;  // bytes, fixed in version 1
 inline constexpr std::size_t kBlobCrcSize = 4;      // trailing CRC-32 (crc32.hpp)
 
 enum class CellType : std::uint8_t { kLstm = 1, kGru = 2 };
-// Weight storage of a blob. kInt16 is reserved for the int16-weight option (not in version 1's
-// loaders: rejected with kNnBlobBadKind).
+// Weight storage of a blob. kInt16 is the int16-weight option: the same sections as kInt8 with
+// two-byte weights (docs/flight-blob.md). Loaders before session 6 reject it (kNnBlobBadKind).
 enum class WeightType : std::uint8_t { kInt8 = 1, kInt16 = 2, kFloat32 = 3 };
+
+// int16 weights are run as two int8 planes, w = 256 hi + lo (lstm_fixed.hpp), so |w| is held
+// to 127 * 256 + 127, where hi stays in int8; the hi plane's multiplier shift is 8 shorter,
+// so an int16 blob's shifts must be >= kMinShift + 8 (fixed_point.hpp).
+inline constexpr std::int32_t kInt16WeightMax = 32639;
+inline constexpr int kPlaneShift = 8;
 
 inline constexpr std::uint8_t kFlagHeadRelu = 0x01;           // ReLU after the linear head
 inline constexpr std::uint8_t kFlagLinearBeforeReset = 0x02;  // GRU: ONNX linear_before_reset=1
@@ -56,6 +62,8 @@ struct BlobHeader {
 
   int gates() const { return cell == CellType::kLstm ? 4 : 3; }
   int layer_input(int l) const { return l == 0 ? input_size : hidden_size; }
+  // Bytes per stored fixed-point weight (int8 / int16 blobs).
+  std::size_t weight_bytes() const { return dtype == WeightType::kInt16 ? 2 : 1; }
 };
 
 // Payload bytes implied by the header's dimensions and dtype (section list in the .md).
@@ -78,6 +86,13 @@ class BlobReader {
 
   std::uint8_t u8() { return take(1) ? p_[-1] : std::uint8_t{0}; }
   std::int8_t i8() { return static_cast<std::int8_t>(u8()); }
+  std::int16_t i16() {
+    if (!take(2)) return 0;
+    const auto u = static_cast<std::uint16_t>(p_[-2] | (p_[-1] << 8));
+    std::int16_t v;
+    std::memcpy(&v, &u, sizeof v);
+    return v;
+  }
   std::uint32_t u32() {
     if (!take(4)) return 0;
     const std::uint8_t* b = p_ - 4;

@@ -23,8 +23,16 @@
 //   linear_before_reset = 0 (ONNX default): th from R_n (r .* h), r .* h = mul_q15(r, h),
 //                                      pre_n = sat16(round_shift(tx + th + bx + bh, 8))
 //   n = tanh(pre_n), h' = sat16(n + round_shift(z (h - n), 15))
-// Head on the last layer's h: a[o] = sum_k Wo[o,k] h[k] + bo[o] (int32), ReLU optional,
-//   y[o] = double(a[o]) * double(scale_o[o]).
+// Head on the last layer's h: a[o] = sum_k Wo[o,k] h[k] + bo[o] (int64; int32 range for int8
+//   weights), ReLU optional, y[o] = double(a[o]) * double(scale_o[o]).
+//
+// int16 weights (the option, WeightType::kInt16): each matrix is held as two int8 planes,
+// W = 256 W_hi + W_lo with W_lo = ((W + 128) & 255) - 128, and each rescaled term is
+//   t = rescale(W_hi x, m, sh - 8) + rescale(W_lo x, m, sh)
+// so every int8 kernel and its exact int32 sums serve unchanged (two passes, the second on the
+// residual the first plane leaves); the head sums int16 weights in int64. The planes need twice
+// the arena: hosts reserve it (kArenaPlanes), the Cortex-M7 build does not, so there an int16
+// blob loads only where both planes fit the int8 capacity (a 3 x 128 one does not: kNnBlobBadDims).
 //
 // Flight discipline: all storage is inside the object (no heap anywhere; ~420 KB on Armv7E-M,
 // ~520 KB on hosts, whose SIMD kernel keeps per-row constants and scratch, so place it in
@@ -76,21 +84,35 @@ inline constexpr int kRowArray = kMaxRowsPad + kRowBlock;
 // per-row arrays need the extra block, the arena does not; 10,752 B less RAM on the M7,
 // docs/pil.md "Footprint"). load() refuses what does not fit (place()); the capacity doctest
 // loads both cells at every kMax* dimension.
-inline constexpr std::size_t kFixedArenaBytes =
-    static_cast<std::size_t>(kMaxRowsPad) *
-    (kMaxInputPad + (kMaxLayers - 1) * kMaxHiddenPad + kMaxLayers * kMaxHiddenPad);
-
 // Cortex-M cores with the DSP extension (Armv7E-M: M4, M7, M33 with DSP) use the SMLAD kernel
 // and its own weight layout (lstm_fixed.cpp, matvec_dsp); every other build uses the layout above.
 #if defined(__ARM_FEATURE_DSP) && defined(__ARM_FEATURE_SIMD32) && defined(__thumb2__)
 #define CUBECORR_NN_ARM_DSP 1
 #endif
 
+// int8 planes the arena holds at the kMax* dimensions: 2 on hosts (an int16 network of the
+// largest size loads), 1 on the Cortex-M7, whose 512 KB of SRAM the int8 arena already nearly
+// fills (docs/pil.md "Footprint"). Override with -DCUBECORR_NN_ARENA_PLANES=N (1 or 2).
+#ifndef CUBECORR_NN_ARENA_PLANES
+#ifdef CUBECORR_NN_ARM_DSP
+#define CUBECORR_NN_ARENA_PLANES 1
+#else
+#define CUBECORR_NN_ARENA_PLANES 2
+#endif
+#endif
+inline constexpr int kArenaPlanes = CUBECORR_NN_ARENA_PLANES;
+static_assert(kArenaPlanes == 1 || kArenaPlanes == 2, "CUBECORR_NN_ARENA_PLANES must be 1 or 2");
+
+inline constexpr std::size_t kFixedArenaBytes =
+    static_cast<std::size_t>(kArenaPlanes) * static_cast<std::size_t>(kMaxRowsPad) *
+    (kMaxInputPad + (kMaxLayers - 1) * kMaxHiddenPad + kMaxLayers * kMaxHiddenPad);
+
 // Which matvec kernel runs. All give identical integers (exact integer sums, no overflow): the
-// host build's AVX-512 VNNI path (chosen at load() when the CPU has it), the portable one (other
+// host build's AVX-512 VNNI path (chosen at load() when the CPU has it and the blob is int8),
+// its AVX2 matvec (x86-64 hosts without VNNI, and int16 blobs there), the portable one (other
 // hosts), and on Armv7E-M targets (the Cortex-M7 of the PIL) the SMLAD kernel, which is the
 // only kernel there because the weight layout is chosen at compile time.
-enum class NnKernel : std::uint8_t { kPortable = 0, kAvx512Vnni = 1, kArmDsp = 2 };
+enum class NnKernel : std::uint8_t { kPortable = 0, kAvx512Vnni = 1, kArmDsp = 2, kAvx2 = 3 };
 
 // Telemetry counters since load(). Input problems are counted, never asserted.
 struct NnCounters {
@@ -120,7 +142,7 @@ class FixedRnn {
   Status step(const double* x, std::size_t nx, double* y, std::size_t ny);
   // The same on already quantised input; yq is the head accumulator a[o] (after ReLU), so that
   // y[o] = yq[o] * output_scale(o).
-  Status step_q(const std::int16_t* xq, std::size_t nx, std::int32_t* yq, std::size_t ny);
+  Status step_q(const std::int16_t* xq, std::size_t nx, std::int64_t* yq, std::size_t ny);
   // A sequence: steps rows of x (row-major, steps x nx) -> rows of y (steps x ny), step by step
   // from the current state. Stops at the first failing step and returns its status.
   Status run(const double* xs, std::size_t steps, std::size_t nx, double* ys, std::size_t ny);
@@ -128,8 +150,8 @@ class FixedRnn {
   // Quantises one feature vector exactly as step() does (for tests and telemetry).
   Status quantize(const double* x, std::size_t nx, std::int16_t* xq) const;
 
-  // Kernel selection (tests run both and compare). Requesting kAvx512Vnni on a CPU without it
-  // keeps kPortable. load() picks the fastest available.
+  // Kernel selection (tests run each and compare). A request the CPU cannot serve falls back:
+  // kAvx512Vnni (also for int16 blobs) -> kAvx2 -> kPortable. load() picks the fastest.
   void set_kernel(NnKernel k);
   NnKernel kernel() const { return kernel_; }
 
@@ -142,7 +164,8 @@ class FixedRnn {
  private:
   // One weight matrix in arena_ (layout above).
   struct Mat {
-    std::size_t off{0};  // byte offset in arena_
+    std::size_t off{0};     // byte offset in arena_ (int16 blobs: the hi plane)
+    std::size_t off_lo{0};  // int16 blobs: the lo plane
     int rows{0};         // logical rows
     int pairs{0};        // padded columns / 2
     int blocks{0};       // ceil(rows / kRowBlock)
@@ -155,22 +178,30 @@ class FixedRnn {
   };
 
   bool place(Mat* m, std::size_t* off, int rows, int cols);
-  void read_matrix(BlobReader* rd, const Mat& m, int cols);
+  // Reads one row-major matrix; false when an int16 weight is outside +-kInt16WeightMax.
+  bool read_matrix(BlobReader* rd, const Mat& m, int cols);
   // Byte offset of element (r, c) inside a matrix with `pairs` column pairs (the layout above,
   // or the DSP one on Armv7E-M).
   static std::size_t arena_index(int r, int c, int pairs, int blocks);
-  void advance(const std::int16_t* xq, std::int32_t* yq);  // one step on validated input
+  void advance(const std::int16_t* xq, std::int64_t* yq);  // one step on validated input
   void layer_lstm(int l, const std::int16_t* x);
   void layer_gru(int l, const std::int16_t* x);
-  // out[r] = rescale(sum_c W[r,c] x[c], m[r], sh[r]) for every row of the matrix's blocks;
-  // hpart: the multipliers of R (else W); row0: the matrix's first gate row.
+  // out[r] = rescale(sum_c W[r,c] x[c], m[r], sh[r]) for every row of the matrix's blocks
+  // (int16 blobs: the two planes' terms, summed); hpart: the multipliers of R (else W); row0:
+  // the matrix's first gate row.
   void matvec(const Mat& mat, const std::int16_t* x, int l, bool hpart, int row0,
               std::int64_t* out) const;
+  // One int8 plane at byte offset off, its shifts sh - sh_off, written (kAdd: added) to out.
+  template <bool kAdd>
+  void matvec_plane(std::size_t off, const Mat& mat, const std::int16_t* x, const std::int32_t* m,
+                    const std::uint8_t* sh, int sh_off, int l, bool hpart, int row0,
+                    std::int64_t* out) const;
   // Host SIMD: the Q3.12 pre-activations of gate rows 0 .. rows-1 of layer l into pre16_
   // (W x and R_a h; W x is left in accw_).
   void pre_simd(int l, const std::int16_t* x, int rows);
 
   bool loaded_{false};
+  bool int16_{false};  // int16 weights: two planes per matrix (top of this file)
   NnKernel kernel_{NnKernel::kPortable};
   BlobHeader hdr_{};
   int rows_{0};  // gates x hidden
@@ -187,7 +218,7 @@ class FixedRnn {
   std::int64_t bias_sum_[kMaxLayers][kMaxGateRows]{};  // bias_x + bias_h
   float in_offset_[kMaxInput]{};
   float in_scale_[kMaxInput]{};
-  std::int8_t head_w_[kMaxOutput][kMaxHidden]{};
+  std::int16_t head_w_[kMaxOutput][kMaxHidden]{};
   std::int32_t head_b_[kMaxOutput]{};
   float head_scale_[kMaxOutput]{};
 
@@ -223,6 +254,9 @@ class FixedRnn {
   alignas(64) std::int32_t bias_clamp_[kMaxLayers][kRowArray]{};
   alignas(64) std::int16_t sig_lut_[2 * kTableIntervals]{};
   alignas(64) std::int16_t tanh_lut_[2 * kTableIntervals]{};
+  // The AVX2 kernel's tables: (T[k+1] - T[k]) << 16 | T[k] as int32 (VPGATHERDD lookups).
+  alignas(64) std::int32_t sig_lut32_[kTableIntervals]{};
+  alignas(64) std::int32_t tanh_lut32_[kTableIntervals]{};
 #endif
 #ifdef CUBECORR_NN_ARM_DSP
   std::int32_t pre_[kRowArray]{};  // LSTM: Q3.12 pre-activations (fused epilogue)

@@ -3,7 +3,7 @@
 // blob and an input sequence produced on the host), it loads the blob into a statically placed
 // FixedRnn and runs the sequence twice from the zero state:
 //   pass 1: step()              (double features in, double outputs out; the flight call)
-//   pass 2: quantize() + step_q() (int16 steps in, int32 head accumulators out)
+//   pass 2: quantize() + step_q() (int16 steps in, head accumulators out)
 // It prints every output (the doubles as their IEEE bit patterns), CRC-32s of the final h and c
 // state, and SysTick counts per function, then returns 0 (the startup exits via semihosting).
 //
@@ -36,9 +36,27 @@ using pil::Timing;
 alignas(FixedRnn) std::uint8_t g_net_storage[sizeof(FixedRnn)];
 FixedRnn* g_net_ptr = nullptr;
 double g_y[pil::kMaxOutput];
-std::int32_t g_yq[pil::kMaxOutput];
+std::int64_t g_yq[pil::kMaxOutput];
 std::int16_t g_xq[pil::kMaxInput];
 std::int16_t g_state[cubecorr::nn::kMaxLayers * cubecorr::nn::kMaxHidden];
+
+// Decimal int64 without printf's %lld (not every newlib printf has long long support; int16
+// blobs' head accumulators exceed 32 bits). buf holds at least 21 characters.
+const char* format_i64(const std::int64_t v, char* buf) {
+  char tmp[21];
+  int n = 0;
+  // Magnitude as unsigned: well defined for INT64_MIN too.
+  std::uint64_t u = v < 0 ? 0u - static_cast<std::uint64_t>(v) : static_cast<std::uint64_t>(v);
+  do {
+    tmp[n++] = static_cast<char>('0' + u % 10u);
+    u /= 10u;
+  } while (u != 0u && n < 20);
+  int k = 0;
+  if (v < 0) buf[k++] = '-';
+  while (n > 0) buf[k++] = tmp[--n];
+  buf[k] = '\0';
+  return buf;
+}
 
 std::uint32_t state_crc(const FixedRnn& n, bool cell) {
   const auto& h = n.header();
@@ -110,7 +128,8 @@ int run_case(const pil::Case& cs) {
       return 1;
     }
     for (int o = 0; o < cs.ny; ++o) {
-      std::printf("PIL acc %s %d %d %ld\n", cs.name, k, o, static_cast<long>(g_yq[o]));
+      char digits[24];
+      std::printf("PIL acc %s %d %d %s\n", cs.name, k, o, format_i64(g_yq[o], digits));
     }
   }
   print_state(cs.name, "step_q", g_net);
