@@ -18,6 +18,10 @@
    blob's fixed-point outputs are compared with ONNX Runtime on the held-out sequences
    (``calibration.npz``; error / output range and clamped inputs, reported).
 
+``--weight-bits 16`` quantises W, R and the head to int16 instead of int8 (blob dtype 2,
+``QuantConfig.weight_bits``; twice the weight memory), recorded in export.json's
+``quantisation.weight_bits``.
+
 ``cubecorr export MODEL_DIR --requantize`` redoes step 2 alone from the directory's
 ``model.onnx`` (no checkpoint needed; the ONNX checks of the last full export are kept, and
 the ONNX file must be the one that export recorded): how the shipped blobs are re-made when
@@ -26,6 +30,7 @@ only the quantiser changes.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import io
 import json
@@ -192,11 +197,13 @@ def random_sequences(norm: dict, n: int, steps: int, seed: int) -> list[np.ndarr
     return [fm + fs * rng.uniform(-2.0, 2.0, (steps, len(FEATURES))) for _ in range(n)]
 
 
-def export_model(model_dir: str | Path) -> dict:
-    """Write model.onnx, flight.blob, flight_float.blob and export.json into model_dir."""
+def export_model(model_dir: str | Path, weight_bits: int = 8) -> dict:
+    """Write model.onnx, flight.blob, flight_float.blob and export.json into model_dir;
+    ``weight_bits`` (8 or 16) is :attr:`QuantConfig.weight_bits` of the blob."""
     from ground.flight_blob import weights_from_onnx, write_float_blob
 
     d = Path(model_dir)
+    quant_cfg = export_quant(weight_bits)  # fail early, before any work
     model, cfg, norm = load_checkpoint(d)
     calib = calibration_sets(d)  # fail early, before the ONNX work
     plain = folded_module(model)
@@ -221,14 +228,23 @@ def export_model(model_dir: str | Path) -> dict:
             "onnx_vs_trained_unfolded_max_abs": fold,
             "onnx_sha256": hashlib.sha256(onnx_bytes).hexdigest()}
     # 2. Quantise what was exported.
-    info.update(_quantise_to_blob(d, onnx_bytes, sess, calib))
+    info.update(_quantise_to_blob(d, onnx_bytes, sess, calib, quant_cfg))
     (d / EXPORT_FILE).write_text(json.dumps(info, indent=1))
     return info
 
 
-def requantize_model(model_dir: str | Path) -> dict:
+def export_quant(weight_bits: int = 8) -> QuantConfig:
+    """:data:`EXPORT_QUANT` with the given weight width (``InputError`` unless 8 or 16)."""
+    try:
+        return dataclasses.replace(EXPORT_QUANT, weight_bits=weight_bits)
+    except ValueError as err:
+        raise InputError(str(err)) from err
+
+
+def requantize_model(model_dir: str | Path, weight_bits: int = 8) -> dict:
     """Step 2 of the export alone: re-make flight.blob from model.onnx (``--requantize``)."""
     d = Path(model_dir)
+    quant_cfg = export_quant(weight_bits)
     try:
         onnx_bytes = (d / ONNX_FILE).read_bytes()
         info = json.loads((d / EXPORT_FILE).read_text())
@@ -239,7 +255,7 @@ def requantize_model(model_dir: str | Path) -> dict:
         raise InputError(f"model_dir {str(d)!r}: {ONNX_FILE} is not the file {EXPORT_FILE} "
                          "recorded (run a full cubecorr export)")
     calib = calibration_sets(d)
-    info.update(_quantise_to_blob(d, onnx_bytes, ort_session(onnx_bytes), calib))
+    info.update(_quantise_to_blob(d, onnx_bytes, ort_session(onnx_bytes), calib, quant_cfg))
     (d / EXPORT_FILE).write_text(json.dumps(info, indent=1))
     return info
 
@@ -254,7 +270,8 @@ def calibration_sets(d: Path) -> tuple[list[np.ndarray], list[np.ndarray], str]:
 
 
 def _quantise_to_blob(d: Path, onnx_bytes: bytes, sess,
-                      calib: tuple[list[np.ndarray], list[np.ndarray], str]) -> dict:
+                      calib: tuple[list[np.ndarray], list[np.ndarray], str],
+                      config: QuantConfig = EXPORT_QUANT) -> dict:
     """Quantise the ONNX weights, write flight.blob; the fixed-vs-float
     record of export.json (on the held-out episodes, state reset per episode)."""
     from flight.inference import load_network
@@ -262,8 +279,7 @@ def _quantise_to_blob(d: Path, onnx_bytes: bytes, sess,
     from ground.quantize import quantize
 
     seqs, held, source = calib
-    weights = weights_from_onnx(onnx_bytes)
-    blob = write_fixed_blob(quantize(weights, _stack(seqs), EXPORT_QUANT))
+    blob = write_fixed_blob(quantize(weights_from_onnx(onnx_bytes), stack_sequences(seqs), config))
     (d / BLOB_FILE).write_bytes(blob)
     fixed = load_network(blob)
     for xs in seqs:  # by construction none clamps; counted so that the record shows it
@@ -286,8 +302,8 @@ def _quantise_to_blob(d: Path, onnx_bytes: bytes, sess,
              "calibrated_on": source, "calibration_sequences": len(seqs),
              "calibration_rows": int(sum(len(s) for s in seqs)),
              "calibration_inputs_clamped": int(calib_clamps),
-             "input_margin": EXPORT_QUANT.input_margin, "cell_margin": EXPORT_QUANT.cell_margin,
-             "bias_correction": EXPORT_QUANT.bias_correction}
+             "input_margin": config.input_margin, "cell_margin": config.cell_margin,
+             "bias_correction": config.bias_correction, "weight_bits": config.weight_bits}
     return {"blob_bytes": len(blob), "blob_sha256": hashlib.sha256(blob).hexdigest(),
             "quantisation": quant}
 
@@ -304,7 +320,7 @@ def model_policy_of_training(model_dir: Path) -> str:
     return "residual-feedback" if label_kind(manifest) == "residual" else "direct"
 
 
-def _stack(seqs: list[np.ndarray]) -> np.ndarray:
+def stack_sequences(seqs: list[np.ndarray]) -> np.ndarray:
     """(S, T_max, 27) for the quantiser: shorter sequences padded by repeating their last row
     (padding with zeros would widen the calibrated input ranges)."""
     t_max = max(len(s) for s in seqs)

@@ -9,7 +9,12 @@ Formats and rules (``docs/inference.md``):
 - matvec accumulators: int32 (exact); rescaled terms and biases: int64 in units of 2^-20;
 - rounding everywhere: round half up, ``(v + 2^(s-1)) >> s`` (arithmetic shift);
 - saturation: clamp to [-32768, 32767];
-- sigmoid/tanh: 257 breakpoints x_k = -8 + k/16 with linear interpolation on the low 8 bits.
+- sigmoid/tanh: 257 breakpoints x_k = -8 + k/16 with linear interpolation on the low 8 bits;
+- int16 weights (blob dtype 2): each W, R weight splits exactly as w = 256 hi + lo,
+  ``lo = ((w + 128) & 255) - 128``, ``hi = (w - lo) >> 8`` (both int8-sized), and every rescaled
+  term is ``rescale(W_hi x, m, sh - 8) + rescale(W_lo x, m, sh)`` (the int8 path's
+  ``rescale(W x, m, sh)`` with the same accumulator bounds); the head accumulates in int64
+  (|a| < 2^38) without a split.
 
 All integer work is int64 NumPy; every intermediate is bounded well inside int64 (bounds in
 ``fixed_point.hpp``), so NumPy's wrap-around never occurs.
@@ -91,10 +96,45 @@ def quantize_input(x: np.ndarray, offset: np.ndarray, scale: np.ndarray) -> np.n
     return np.clip(v, INT16_MIN, INT16_MAX).astype(np.int64)
 
 
+@dataclass(frozen=True)
+class _Mat:
+    """A weight matrix in int64: ``lo`` is the matrix itself (int8 weights, ``hi`` None) or
+    its low part, w = 256 hi + lo (int16 weights)."""
+
+    lo: np.ndarray
+    hi: np.ndarray | None = None
+
+    @classmethod
+    def of(cls, w: np.ndarray) -> _Mat:
+        if w.dtype == np.int8:
+            return cls(w.astype(np.int64))
+        lo, hi = split_int16(w)
+        return cls(lo, hi)
+
+    def __getitem__(self, rows: slice) -> _Mat:
+        return _Mat(self.lo[rows], None if self.hi is None else self.hi[rows])
+
+
+def split_int16(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) int64 with w = 256 hi + lo, lo in [-128, 127], hi in [-127, 127] for
+    |w| <= 32639."""
+    w = np.asarray(w, np.int64)
+    lo = ((w + 128) & 255) - 128
+    return lo, (w - lo) >> 8
+
+
+def _term(mat: _Mat, x: np.ndarray, m: np.ndarray, sh: np.ndarray) -> np.ndarray:
+    """The rescaled matvec term in 2^-20 units: rescale(W x, m, sh), split for int16."""
+    t = rescale(mat.lo @ x, m, sh)
+    if mat.hi is not None:
+        t = t + rescale(mat.hi @ x, m, sh - 8)
+    return t
+
+
 @dataclass
 class _Layer:
-    w: np.ndarray
-    r: np.ndarray
+    w: _Mat
+    r: _Mat
     mx: np.ndarray
     sx: np.ndarray
     mh: np.ndarray
@@ -113,9 +153,8 @@ class FixedRnnRef:
 
     def __post_init__(self) -> None:
         self._layers = [
-            _Layer(*(np.asarray(a, np.int64) for a in (
-                lay.w, lay.r, lay.mult_x, lay.shift_x, lay.mult_h, lay.shift_h, lay.bias_x,
-                lay.bias_h)))
+            _Layer(_Mat.of(lay.w), _Mat.of(lay.r), *(np.asarray(a, np.int64) for a in (
+                lay.mult_x, lay.shift_x, lay.mult_h, lay.shift_h, lay.bias_x, lay.bias_h)))
             for lay in self.model.layers]
         self._head_w = self.model.head_w.astype(np.int64)
         self._head_b = self.model.head_b.astype(np.int64)
@@ -135,7 +174,7 @@ class FixedRnnRef:
         return a.astype(np.float64) * self.model.head_scale.astype(np.float64)
 
     def step_q(self, xq: np.ndarray) -> np.ndarray:
-        """int16 features -> head accumulators (int64 holding int32 values)."""
+        """int16 features -> head accumulators (int64; int32 values for int8 weights)."""
         x = np.asarray(xq, np.int64)
         for li, lay in enumerate(self._layers):
             if self.model.cell == "lstm":
@@ -156,8 +195,8 @@ class FixedRnnRef:
 
     def _lstm(self, li: int, lay: _Layer, x: np.ndarray) -> None:
         hid = self.model.hidden_size
-        tx = rescale(lay.w @ x, lay.mx, lay.sx)
-        th = rescale(lay.r @ self.h[li], lay.mh, lay.sh)
+        tx = _term(lay.w, x, lay.mx, lay.sx)
+        th = _term(lay.r, self.h[li], lay.mh, lay.sh)
         pre = sat16(round_shift(tx + th + lay.bx + lay.bh, SUM_TO_PRE))
         i = sigmoid_q15(pre[:hid])
         f = sigmoid_q15(pre[hid:2 * hid])
@@ -172,10 +211,10 @@ class FixedRnnRef:
         hid = self.model.hidden_size
         lbr = self.model.linear_before_reset
         h = self.h[li]
-        tx = rescale(lay.w @ x, lay.mx, lay.sx)
+        tx = _term(lay.w, x, lay.mx, lay.sx)
         rows = slice(None) if lbr else slice(0, 2 * hid)
         th = np.zeros_like(tx)
-        th[rows] = rescale(lay.r[rows] @ h, lay.mh[rows], lay.sh[rows])
+        th[rows] = _term(lay.r[rows], h, lay.mh[rows], lay.sh[rows])
         rz = sigmoid_q15(sat16(round_shift(tx[:2 * hid] + th[:2 * hid] + lay.bx[:2 * hid]
                                            + lay.bh[:2 * hid], SUM_TO_PRE)))
         r, z = rz[:hid], rz[hid:]
@@ -184,7 +223,7 @@ class FixedRnnRef:
             s = tx[n_rows] + lay.bx[n_rows] + round_shift((th[n_rows] + lay.bh[n_rows]) * r, Q15)
         else:
             rh = mul_q15(r, h)
-            th_n = rescale(lay.r[n_rows] @ rh, lay.mh[n_rows], lay.sh[n_rows])
+            th_n = _term(lay.r[n_rows], rh, lay.mh[n_rows], lay.sh[n_rows])
             s = tx[n_rows] + th_n + lay.bx[n_rows] + lay.bh[n_rows]
         n = tanh_q15(sat16(round_shift(s, SUM_TO_PRE)))
         self.h[li] = sat16(n + round_shift(z * (h - n), Q15))

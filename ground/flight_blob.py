@@ -3,7 +3,10 @@
 Format (version 1, little-endian; byte layout in ``docs/flight-blob.md``): a 64-byte header
 (magic ``CCNN``, version, total size, cell, weight type, layers, flags, input/hidden/output
 sizes, cell fraction bits per layer), then the payload sections in a fixed order that the
-dimensions determine, then a CRC-32 (zlib) over all preceding bytes. The C++ loaders are
+dimensions determine, then a CRC-32 (zlib) over all preceding bytes. The fixed-point blob holds
+its W, R and head weights as int8 (dtype 1) or, the int16-weight option, as little-endian int16
+(dtype 2, values in [-32639, 32639], multiplier shifts in 24..62); every other section has the
+same type and order in both. The C++ loaders are
 ``FixedRnn::load`` and ``FloatRnn::load`` (``core_cpp/src/lstm_fixed.cpp``, ``rnn_float.cpp``).
 
 The ONNX export is the hand-off file of record: :func:`weights_from_onnx` reads the W, R, B
@@ -33,10 +36,17 @@ CRC_SIZE = 4
 
 CELL_CODES = {"lstm": 1, "gru": 2}
 DTYPE_INT8 = 1
-DTYPE_INT16 = 2  # reserved for the int16-weight option; version-1 loaders reject it
+DTYPE_INT16 = 2  # the int16-weight option: W, R and head weights "<i2"
 DTYPE_FLOAT32 = 3
 FLAG_HEAD_RELU = 0x01
 FLAG_LINEAR_BEFORE_RESET = 0x02
+#: The NumPy type of the W, R and head weights per fixed-point weight type (in the blob:
+#: little-endian, "i1" / "<i2").
+WEIGHT_DTYPES = {DTYPE_INT8: np.dtype(np.int8), DTYPE_INT16: np.dtype(np.int16)}
+#: int16 weights: |w| <= 127 * 256 + 127, so that w = 256 hi + lo with hi, lo int8-sized.
+INT16W_MAX = 32639
+#: Multiplier shifts of an int16 blob (the hi term is rescaled by sh - 8 >= kMinShift).
+INT16_SHIFT_RANGE = (24, 62)
 
 #: Capacity of the flight build (core_cpp/include/cubecorr/flight_blob.hpp).
 MAX_LAYERS = 3
@@ -126,10 +136,10 @@ class RnnWeights:
 class FixedLayer:
     """One quantised layer (internal gate order; formats in docs/inference.md)."""
 
-    w: np.ndarray  # int8 (rows, n_in); layer 0: input scales folded in
-    r: np.ndarray  # int8 (rows, hidden)
+    w: np.ndarray  # int8 or int16 (rows, n_in); layer 0: input scales folded in
+    r: np.ndarray  # int8 or int16 (rows, hidden), the same type as w
     mult_x: np.ndarray  # int32 (rows,), Q31 multiplier of the W accumulator -> 2^-20 units
-    shift_x: np.ndarray  # uint8 (rows,), right shift in 16..62
+    shift_x: np.ndarray  # uint8 (rows,), right shift in 16..62 (int16 weights: 24..62)
     mult_h: np.ndarray  # int32 (rows,), same for the R accumulator
     shift_h: np.ndarray  # uint8 (rows,)
     bias_x: np.ndarray  # int32 (rows,), units 2^-20 (ONNX Wb, + W @ input offset on layer 0)
@@ -138,13 +148,14 @@ class FixedLayer:
 
 @dataclass(frozen=True)
 class FixedRnnModel:
-    """A quantised network: what an int8 flight blob holds, field for field."""
+    """A quantised network: what a fixed-point flight blob holds, field for field. The weight
+    arrays (every layer's w, r and head_w) are all int8 (dtype 1) or all int16 (dtype 2)."""
 
     cell: str
     layers: tuple[FixedLayer, ...]
     in_offset: np.ndarray  # float32 (input,)
     in_scale: np.ndarray  # float32 (input,), real value per int16 step
-    head_w: np.ndarray  # int8 (output, hidden)
+    head_w: np.ndarray  # int8 or int16 (output, hidden), the same type as the layers' w, r
     head_b: np.ndarray  # int32 (output,), units of head_scale
     head_scale: np.ndarray  # float32 (output,), y = accumulator * head_scale
     cell_frac: tuple[int, ...]  # LSTM: cell scale 2^-cell_frac per layer; GRU: zeros
@@ -166,6 +177,19 @@ class FixedRnnModel:
     @property
     def output_size(self) -> int:
         return int(self.head_w.shape[0])
+
+    @property
+    def weight_dtype(self) -> int:
+        """DTYPE_INT8 or DTYPE_INT16, from the weight arrays (``ValueError`` when they are of
+        another type or mixed)."""
+        arrays = [a for lay in self.layers for a in (lay.w, lay.r)] + [self.head_w]
+        kinds = {np.asarray(a).dtype for a in arrays}
+        for code, dt in WEIGHT_DTYPES.items():
+            if kinds == {dt}:
+                return code
+        names = sorted(str(k) for k in kinds)
+        raise ValueError(f"fixed-point weights (w, r, head_w) must be all int8 or all int16, "
+                         f"got {names}")
 
 
 def _check_dims(n_in: int, hidden: int, out: int) -> None:
@@ -218,16 +242,19 @@ def write_float_blob(weights: RnnWeights) -> bytes:
 
 
 def write_fixed_blob(model: FixedRnnModel) -> bytes:
-    """An int8 fixed-point blob (dtype 1) for ``FixedRnn``; sections as docs/flight-blob.md."""
+    """A fixed-point blob for ``FixedRnn``: dtype 1 for int8 weight arrays, dtype 2 ("<i2")
+    for int16 ones; sections as docs/flight-blob.md."""
     _check_dims(model.input_size, model.hidden_size, model.output_size)
     if not 1 <= len(model.layers) <= MAX_LAYERS:
         raise ValueError(f"layers must be in 1..{MAX_LAYERS}, got {len(model.layers)}")
+    dtype = model.weight_dtype
+    wt = WEIGHT_DTYPES[dtype].newbyteorder("<")
     parts = [np.asarray(model.in_offset, "<f4").tobytes(),
              np.asarray(model.in_scale, "<f4").tobytes()]
     for layer in model.layers:
         parts += [
-            np.ascontiguousarray(layer.w, "i1").tobytes(),
-            np.ascontiguousarray(layer.r, "i1").tobytes(),
+            np.ascontiguousarray(layer.w, wt).tobytes(),
+            np.ascontiguousarray(layer.r, wt).tobytes(),
             np.asarray(layer.mult_x, "<i4").tobytes(),
             np.asarray(layer.shift_x, "u1").tobytes(),
             np.asarray(layer.mult_h, "<i4").tobytes(),
@@ -235,14 +262,14 @@ def write_fixed_blob(model: FixedRnnModel) -> bytes:
             np.asarray(layer.bias_x, "<i4").tobytes(),
             np.asarray(layer.bias_h, "<i4").tobytes(),
         ]
-    parts += [np.ascontiguousarray(model.head_w, "i1").tobytes(),
+    parts += [np.ascontiguousarray(model.head_w, wt).tobytes(),
               np.asarray(model.head_b, "<i4").tobytes(),
               np.asarray(model.head_scale, "<f4").tobytes()]
     flags = _flags(model.head_relu, model.linear_before_reset, model.cell)
     cf = tuple(model.cell_frac) if model.cell == "lstm" else ()
 
     def header(total: int) -> bytes:
-        return _header(model.cell, DTYPE_INT8, len(model.layers), flags, model.input_size,
+        return _header(model.cell, dtype, len(model.layers), flags, model.input_size,
                        model.hidden_size, model.output_size, cf, total)
 
     return _seal(header, b"".join(parts))
@@ -292,6 +319,9 @@ class _Cursor:
         self._p = HEADER_SIZE
 
     def take(self, dtype: str, count: int, shape: tuple[int, ...] | None = None) -> np.ndarray:
+        if self._p + np.dtype(dtype).itemsize * count > len(self._b) - CRC_SIZE:
+            raise ValueError("flight blob truncated: its sections end past the payload "
+                             "(size does not match its dimensions)")
         a = np.frombuffer(self._b, dtype=dtype, count=count, offset=self._p)
         self._p += a.nbytes
         return a.reshape(shape) if shape else a.copy()
@@ -301,11 +331,16 @@ class _Cursor:
 
 
 def read_fixed_blob(blob: bytes) -> FixedRnnModel:
-    """Decode an int8 blob into the :class:`FixedRnnModel` that the NumPy reference runs."""
+    """Decode an int8 (dtype 1) or int16 (dtype 2) blob into the :class:`FixedRnnModel` that
+    the NumPy reference runs; an int16 blob's weights and shifts are range-checked."""
     h = read_header(blob)
-    if h.dtype != DTYPE_INT8:
-        raise ValueError(f"flight blob weight type must be {DTYPE_INT8} (int8), got {h.dtype}")
+    if h.dtype not in WEIGHT_DTYPES:
+        raise ValueError(f"flight blob weight type must be {DTYPE_INT8} (int8) or "
+                         f"{DTYPE_INT16} (int16), got {h.dtype}")
     _check_dims(h.input_size, h.hidden_size, h.output_size)
+    if not 1 <= h.layers <= MAX_LAYERS:
+        raise ValueError(f"flight blob layers must be in 1..{MAX_LAYERS}, got {h.layers}")
+    wt, native = WEIGHT_DTYPES[h.dtype].newbyteorder("<"), WEIGHT_DTYPES[h.dtype]
     rows = GATES[h.cell] * h.hidden_size
     c = _Cursor(blob)
     in_offset = c.take("<f4", h.input_size)
@@ -314,22 +349,48 @@ def read_fixed_blob(blob: bytes) -> FixedRnnModel:
     for li in range(h.layers):
         n_in = h.input_size if li == 0 else h.hidden_size
         layers.append(FixedLayer(
-            w=c.take("i1", rows * n_in, (rows, n_in)).copy(),
-            r=c.take("i1", rows * h.hidden_size, (rows, h.hidden_size)).copy(),
+            w=c.take(wt, rows * n_in, (rows, n_in)).astype(native),
+            r=c.take(wt, rows * h.hidden_size, (rows, h.hidden_size)).astype(native),
             mult_x=c.take("<i4", rows), shift_x=c.take("u1", rows),
             mult_h=c.take("<i4", rows), shift_h=c.take("u1", rows),
             bias_x=c.take("<i4", rows), bias_h=c.take("<i4", rows)))
-    head_w = c.take("i1", h.output_size * h.hidden_size, (h.output_size, h.hidden_size)).copy()
+    head_w = c.take(wt, h.output_size * h.hidden_size,
+                    (h.output_size, h.hidden_size)).astype(native)
     head_b = c.take("<i4", h.output_size)
     head_scale = c.take("<f4", h.output_size)
     if not c.done():
         raise ValueError("flight blob size does not match its dimensions")
+    if h.dtype == DTYPE_INT16:
+        _check_int16(layers, head_w)
     return FixedRnnModel(
         cell=h.cell, layers=tuple(layers), in_offset=in_offset, in_scale=in_scale,
         head_w=head_w, head_b=head_b, head_scale=head_scale,
         cell_frac=h.cell_frac if h.cell == "lstm" else (0,) * h.layers,
         head_relu=bool(h.flags & FLAG_HEAD_RELU),
         linear_before_reset=bool(h.flags & FLAG_LINEAR_BEFORE_RESET))
+
+
+def _check_int16(layers: list[FixedLayer], head_w: np.ndarray) -> None:
+    """The value ranges of an int16 blob (C++ kNnBlobBadValue): weights, shifts."""
+    lo, hi = INT16_SHIFT_RANGE
+    for li, lay in enumerate(layers):
+        for name, arr in (("w", lay.w), ("r", lay.r)):
+            if np.any(np.abs(arr.astype(np.int32)) > INT16W_MAX):
+                raise ValueError(f"flight blob {name}[{li}]: int16 weights must be in "
+                                 f"[-{INT16W_MAX}, {INT16W_MAX}], got {_worst(arr)}")
+        for name, arr in (("shift_x", lay.shift_x), ("shift_h", lay.shift_h)):
+            bad = (arr < lo) | (arr > hi)
+            if np.any(bad):
+                raise ValueError(f"flight blob {name}[{li}]: shifts of an int16 blob must be in "
+                                 f"{lo}..{hi}, got {int(arr[np.argmax(bad)])}")
+    if np.any(np.abs(head_w.astype(np.int32)) > INT16W_MAX):
+        raise ValueError(f"flight blob head_w: int16 weights must be in "
+                         f"[-{INT16W_MAX}, {INT16W_MAX}], got {_worst(head_w)}")
+
+
+def _worst(arr: np.ndarray) -> int:
+    flat = arr.astype(np.int32).reshape(-1)
+    return int(flat[np.argmax(np.abs(flat))])
 
 
 # ---- ONNX, the hand-off file of record -----------------------------------------------------

@@ -8,11 +8,14 @@ Scheme (after CMSIS-NN / TFLM's int16-activation LSTM; rules in ``docs/inference
   steps ``q = (x - offset) / scale`` enter the matvec directly.
 - **Weights.** int8, symmetric per row (``s = max|row| / 127``, values in [-127, 127]), W and R
   separately. Each row's accumulator is rescaled to units of 2^-20 by a Q31 multiplier
-  ``m * 2^-sh`` (TFLM's QuantizeMultiplier convention).
+  ``m * 2^-sh`` (TFLM's QuantizeMultiplier convention). With ``QuantConfig(weight_bits=16)``
+  (the int16-weight option, blob dtype 2): int16 with ``s = max|row| / 32639`` (values in
+  [-32639, 32639], so that the split w = 256 hi + lo of ``fixed_point_ref`` stays int8-sized),
+  the multipliers as before (shifts about 8 larger; every shift must be >= 24).
 - **Biases.** int32 in units of 2^-20 (range +-2048).
 - **Cell.** int16 at a power-of-two scale ``2^-cf`` per layer: the largest ``cf`` in 0..15
   with ``margin * max|c| <= 2^(15 - cf)`` over a float run on the calibration data.
-- **Head.** int8 per row, int32 bias, float32 output scale.
+- **Head.** int8 (or int16, as the weights) per row, int32 bias, float32 output scale.
 
 The calibration data are passed in (held-out feature sequences). :func:`float_forward` is the
 NumPy float64 forward pass used for the cell calibration and as a ground-side reference.
@@ -25,7 +28,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ground.flight_blob import FixedLayer, FixedRnnModel, RnnWeights
+from ground.flight_blob import (
+    INT16_SHIFT_RANGE,
+    INT16W_MAX,
+    FixedLayer,
+    FixedRnnModel,
+    RnnWeights,
+)
 
 SUM_FRAC = 20  # rescaled terms and biases: units 2^-20 (fixed_point.hpp kSumFrac)
 Q15 = 15
@@ -35,6 +44,9 @@ INT16_MAX = 32767
 INT32_MAX = 2**31 - 1
 HEAD_BIAS_MAX = 2**30  # loader bound, keeps the head's int32 accumulator from overflowing
 MAX_CELL_FRAC = 15
+#: Symmetric weight range and storage type per QuantConfig.weight_bits.
+WEIGHT_QMAX = {8: INT8_MAX, 16: INT16W_MAX}
+WEIGHT_TYPE = {8: np.int8, 16: np.int16}
 
 
 @dataclass(frozen=True)
@@ -47,6 +59,18 @@ class QuantConfig:
     #: and Bias Correction", section 4.2, here with the calibration data): each bias absorbs
     #: -(W_q - W) E[input], the mean output shift that rounding the weights causes.
     bias_correction: bool = True
+    #: Weight width: 8 (int8, blob dtype 1) or 16 (int16 in [-32639, 32639], blob dtype 2) for
+    #: W, R and the head.
+    weight_bits: int = 8
+
+    def __post_init__(self) -> None:
+        if self.weight_bits not in WEIGHT_QMAX:
+            raise ValueError(f"weight_bits must be one of {{8, 16}}, got {self.weight_bits!r}")
+
+    @property
+    def qmax(self) -> int:
+        """The largest |weight| of a row (127 or 32639)."""
+        return WEIGHT_QMAX[self.weight_bits]
 
 
 def _sigmoid(v: np.ndarray) -> np.ndarray:
@@ -115,10 +139,10 @@ def float_forward_stats(weights: RnnWeights, xs: np.ndarray) -> tuple[np.ndarray
     return (ys[0] if squeeze else ys), stats
 
 
-def _dequantized(q: np.ndarray, mat: np.ndarray) -> np.ndarray:
-    """The real matrix the int8 rows of _quantize_rows(mat) stand for."""
+def _dequantized(q: np.ndarray, mat: np.ndarray, qmax: int = INT8_MAX) -> np.ndarray:
+    """The real matrix the int8/int16 rows of _quantize_rows(mat, ..., qmax) stand for."""
     amax = np.max(np.abs(mat), axis=1)
-    return q.astype(np.float64) * np.where(amax > 0.0, amax / INT8_MAX, 1.0)[:, None]
+    return q.astype(np.float64) * np.where(amax > 0.0, amax / qmax, 1.0)[:, None]
 
 
 def quantize_multiplier(real: float) -> tuple[int, int]:
@@ -140,16 +164,26 @@ def quantize_multiplier(real: float) -> tuple[int, int]:
     return m, sh
 
 
-def _quantize_rows(mat: np.ndarray, unit_in: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-row symmetric int8 and the Q31 multiplier taking an accumulator to 2^-20 units."""
+def _quantize_rows(mat: np.ndarray, unit_in: float, bits: int = 8,
+                   name: str = "W") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-row symmetric int8 (int16 for bits 16) and the Q31 multiplier taking an accumulator
+    to 2^-20 units."""
+    qmax = WEIGHT_QMAX[bits]
     amax = np.max(np.abs(mat), axis=1)
-    scale = np.where(amax > 0.0, amax / INT8_MAX, 1.0)
-    q = np.clip(np.rint(mat / scale[:, None]), -INT8_MAX, INT8_MAX).astype(np.int8)
+    scale = np.where(amax > 0.0, amax / qmax, 1.0)
+    q = np.clip(np.rint(mat / scale[:, None]), -qmax, qmax).astype(WEIGHT_TYPE[bits])
     mult = np.zeros(mat.shape[0], np.int32)
     shift = np.zeros(mat.shape[0], np.uint8)
+    min_shift = MIN_SHIFT if bits == 8 else INT16_SHIFT_RANGE[0]
     for k, (s, a) in enumerate(zip(scale, amax, strict=True)):
-        m, sh = quantize_multiplier(float(s) * unit_in * 2.0**SUM_FRAC if a > 0.0 else 0.0)
+        if a == 0.0:  # a zero row: m = 0 with the smallest shift the blob allows
+            continue
+        m, sh = quantize_multiplier(float(s) * unit_in * 2.0**SUM_FRAC)
+        if sh < min_shift:
+            raise ValueError(f"{name} row {k}: multiplier shift {sh} < {min_shift} with "
+                             f"{bits}-bit weights: weights too large for the Q formats")
         mult[k], shift[k] = m, sh
+    shift[amax == 0.0] = min_shift
     return q, mult, shift
 
 
@@ -183,6 +217,7 @@ def quantize(weights: RnnWeights, calib_xs: np.ndarray,
     state for the cell calibration.
     """
     cfg = config or QuantConfig()
+    bits, qmax = cfg.weight_bits, cfg.qmax
     weights.validate()
     offset, scale = calibrate_inputs(calib_xs, cfg.input_margin)
     _, stats = float_forward_stats(weights, calib_xs)
@@ -200,29 +235,29 @@ def quantize(weights: RnnWeights, calib_xs: np.ndarray,
             unit_x = 1.0  # accumulator counts int16 input steps
         else:
             unit_x = 2.0**-Q15  # previous layer's h in Q0.15
-        wq, mx, sx = _quantize_rows(w, unit_x)
-        rq, mh, sh = _quantize_rows(weights.r[li], 2.0**-Q15)
+        wq, mx, sx = _quantize_rows(w, unit_x, bits, f"w[{li}]")
+        rq, mh, sh = _quantize_rows(weights.r[li], 2.0**-Q15, bits, f"r[{li}]")
         if means is not None:
             # W acts on the layer input (layer 0: in int16 steps, x_q = (x - offset) / scale).
             x_mean = ((means[0] - offset.astype(np.float64)) / scale.astype(np.float64)
                       if li == 0 else means[li])
-            bx = bx - (_dequantized(wq, w) - w) @ x_mean
+            bx = bx - (_dequantized(wq, w, qmax) - w) @ x_mean
             # R acts on h, except the GRU's n rows (there on r .* h or inside r .* (R h + b)),
             # which are left uncorrected.
             r_rows = 4 * hid if weights.cell == "lstm" else 2 * hid
-            dr = (_dequantized(rq, weights.r[li]) - weights.r[li]) @ means[li + 1]
+            dr = (_dequantized(rq, weights.r[li], qmax) - weights.r[li]) @ means[li + 1]
             bh[:r_rows] = bh[:r_rows] - dr[:r_rows]
         layers.append(FixedLayer(w=wq, r=rq, mult_x=mx, shift_x=sx, mult_h=mh, shift_h=sh,
                                  bias_x=_bias_q(bx), bias_h=_bias_q(bh)))
     # Head: y = (sum_k Wq h_q + bq) * s_o, with s_o = s_row 2^-15; the row scale grows when the
     # bias would not fit |bq| <= 2^30.
     hw, hb = weights.head_w, weights.head_b
-    s_row = np.max(np.abs(hw), axis=1) / INT8_MAX
+    s_row = np.max(np.abs(hw), axis=1) / qmax
     s_row = np.maximum(s_row, np.abs(hb) * 2.0**Q15 / HEAD_BIAS_MAX)
     s_row = np.where(s_row > 0.0, s_row, 1.0)
     head_scale = (s_row * 2.0**-Q15).astype(np.float32)
     s32 = head_scale.astype(np.float64) * 2.0**Q15
-    head_w = np.clip(np.rint(hw / s32[:, None]), -INT8_MAX, INT8_MAX).astype(np.int8)
+    head_w = np.clip(np.rint(hw / s32[:, None]), -qmax, qmax).astype(WEIGHT_TYPE[bits])
     if means is not None:
         hb = hb - (head_w.astype(np.float64) * s32[:, None] - hw) @ means[-1]
     head_b = np.clip(np.rint(hb / head_scale.astype(np.float64)), -HEAD_BIAS_MAX,

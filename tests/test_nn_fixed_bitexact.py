@@ -14,16 +14,17 @@ from flight.inference import FixedNetwork
 from ground import fixed_point_ref as ref
 from ground.flight_blob import read_fixed_blob, write_fixed_blob
 from ground.nn_synthetic import N_FEATURES, feature_sequences, random_weights
-from ground.quantize import quantize
+from ground.quantize import QuantConfig, quantize
 
-KERNELS = ("avx512_vnni", "portable")
+KERNELS = ("avx512_vnni", "avx2", "portable")  # a kernel the CPU lacks falls back
 
 
-def _model(cell, hidden, layers, *, lbr=True, relu=False, seed=0):
+def _model(cell, hidden, layers, *, lbr=True, relu=False, seed=0, weight_bits=8):
     rng = np.random.default_rng(seed)
     w = random_weights(rng, cell, N_FEATURES, hidden, 4, layers, linear_before_reset=lbr,
                        head_relu=relu)
-    blob = write_fixed_blob(quantize(w, feature_sequences(rng, 2, 500)))
+    cfg = QuantConfig(weight_bits=weight_bits)
+    blob = write_fixed_blob(quantize(w, feature_sequences(rng, 2, 500), cfg))
     return blob, read_fixed_blob(blob)
 
 
@@ -73,7 +74,7 @@ def test_bitexact_paper_size_full_range_inputs(cell, steps):
     xq = rng.integers(-32768, 32768, (steps, N_FEATURES), dtype=np.int16)
     a_ref = ref.FixedRnnRef(model).run_q(xq)
     a = FixedNetwork(blob).run_quantized(xq)
-    assert a.dtype == np.int32
+    assert a.dtype == np.int64  # int16 weights need the width (lstm_fixed.hpp, head)
     assert np.array_equal(a, a_ref)
     assert np.unique(a[:, 0]).size > steps // 2  # the outputs are not stuck
 
@@ -119,3 +120,39 @@ def test_bitexact_shipped_models(cell):
         net = FixedNetwork(blob)
         net._core.kernel = kernel
         assert np.array_equal(net.run(xs), y_ref), kernel
+
+
+@pytest.mark.parametrize(("cell", "lbr", "relu"), [("lstm", False, True), ("gru", True, False),
+                                                   ("gru", False, True)])
+def test_bitexact_10000_random_steps_int16_weights(cell, lbr, relu):
+    """The int16-weight option (blob dtype 2): two int8 planes per matrix, the hi plane's shift
+    8 shorter (lstm_fixed.hpp). Same 10,000-step check; the VNNI kernel is int8-only, so a
+    request for it gets AVX2 (or portable), and every request must give the reference."""
+    blob, model = _model(cell, 32, 2, lbr=lbr, relu=relu, seed=1, weight_bits=16)
+    assert model.layers[0].w.dtype == np.int16 and blob[13] == 2
+    lo = (model.layers[1].r.astype(np.int64) + 128) % 256 - 128
+    assert np.count_nonzero(lo) > lo.size // 2  # the lo plane carries most of the weights
+    rng = np.random.default_rng(2)
+    xs = rng.normal(0.0, 0.8, (10_000, N_FEATURES))
+    r = ref.FixedRnnRef(model)
+    y_ref = r.run(xs)
+    for kernel in KERNELS:
+        net = FixedNetwork(blob)
+        net._core.kernel = kernel
+        assert net._core.kernel != "avx512_vnni"
+        assert net.info.dtype == "int16"
+        assert np.array_equal(net.run(xs), y_ref), kernel
+        s = net.state()
+        assert np.array_equal(s.h_raw, r.h) and np.array_equal(s.c_raw, r.c)
+
+
+@pytest.mark.parametrize(("cell", "steps"), [("lstm", 600), ("gru", 300)])
+def test_bitexact_paper_size_full_range_inputs_int16_weights(cell, steps):
+    """3 x 128 int16 weights on full-range int16 inputs: head sums beyond int32 reach."""
+    blob, model = _model(cell, 128, 3, relu=False, seed=3, weight_bits=16)
+    rng = np.random.default_rng(4)
+    xq = rng.integers(-32768, 32768, (steps, N_FEATURES), dtype=np.int16)
+    a_ref = ref.FixedRnnRef(model).run_q(xq)
+    a = FixedNetwork(blob).run_quantized(xq)
+    assert np.array_equal(a, a_ref)
+    assert np.unique(a[:, 0]).size > steps // 2

@@ -27,8 +27,14 @@ import numpy as np
 import pytest
 
 from flight.inference import FixedNetwork, FloatNetwork
-from ground.export import OnnxStepper, ort_session
-from ground.flight_blob import write_fixed_blob, write_float_blob
+from ground.export import (
+    OnnxStepper,
+    calibration_sets,
+    export_quant,
+    ort_session,
+    stack_sequences,
+)
+from ground.flight_blob import weights_from_onnx, write_fixed_blob, write_float_blob
 from ground.learned import SHIPPED_MODELS
 from ground.nn_synthetic import N_FEATURES, N_OUTPUTS, feature_sequences, random_weights
 from ground.quantize import quantize
@@ -97,20 +103,33 @@ DATA = Path(__file__).parent / "data"
 
 
 @functools.cache
-def closed_loop_errors(cell: str, flown_by: str) -> tuple[np.ndarray, np.ndarray, int, int]:
+def int16_blob(cell: str) -> bytes:
+    """The shipped model re-quantised with int16 weights (``cubecorr export --requantize
+    --weight-bits 16``: the same calibration and margins as the shipped int8 blob)."""
+    d = SHIPPED_MODELS / cell
+    seqs, _, _ = calibration_sets(d)
+    weights = weights_from_onnx((d / "model.onnx").read_bytes())
+    return write_fixed_blob(quantize(weights, stack_sequences(seqs), export_quant(16)))
+
+
+@functools.cache
+def closed_loop_errors(cell: str, flown_by: str,
+                       weight_bits: int = 8) -> tuple[np.ndarray, np.ndarray, int, int]:
     """Max and mean |y_fixed - y_float| / range per output over the recorded sequence of
-    episodes flown by ``flown_by`` ("oracle", or the cell's own corrector), the number of
-    clamped inputs and of steps."""
+    episodes flown by ``flown_by`` ("feedback", or the cell's own corrector), the number of
+    clamped inputs and of steps; the shipped int8 blob, or its int16 re-quantisation."""
     rec = np.load(DATA / f"nn_closed_loop_{flown_by}.npz")
     xs = rec["features"].astype(np.float64)
     d = SHIPPED_MODELS / cell
-    fixed = FixedNetwork((d / "flight.blob").read_bytes())
+    blob = (d / "flight.blob").read_bytes() if weight_bits == 8 else int16_blob(cell)
+    fixed = FixedNetwork(blob)
     y_fx = fixed.run(xs)
     y_fl = OnnxStepper(ort_session(d / "model.onnx")).run(xs)
     span = np.ptp(y_fl, axis=0)
     err = np.abs(y_fx - y_fl)
     rel_max, rel_mean = err.max(axis=0) / span, err.mean(axis=0) / span
-    print(f"{cell} on {len(xs)} steps ({len(rec['episode_start'])} episodes flown by {flown_by}): "
+    print(f"{cell} int{weight_bits} on {len(xs)} steps ({len(rec['episode_start'])} episodes "
+          f"flown by {flown_by}): "
           f"range {np.round(span, 3)}  max/range % {np.round(100 * rel_max, 3)}  "
           f"mean/range % {np.round(100 * rel_mean, 3)}  "
           f"inputs clamped {fixed.counters['inputs_clamped']}")
@@ -153,3 +172,23 @@ def test_closed_loop_learned_episodes_do_not_regress():
     rel_max, _, clamped, steps = closed_loop_errors("lstm", "lstm")
     assert steps >= STEPS and clamped == 0
     assert rel_max.max() <= LEARNED_WORST["lstm"]
+
+
+#: int16 weights (the option; measured session 6, max over the outputs): LSTM 0.29 % on the
+#: feedback-flown episodes and 0.27 % on its own, GRU 0.10 / 0.11 %; the int8 blobs 0.92 /
+#: 1.006 % and 0.66 / 0.65 %. Held here so that the option's margin cannot erode unseen.
+INT16_WORST = 0.0035
+
+
+@pytest.mark.parametrize("cell", ["lstm", "gru"])
+@pytest.mark.parametrize("flown_by", ["feedback", "own"])
+def test_closed_loop_int16_weights_within_one_percent(cell, flown_by):
+    """The int16-weight option on the same closed-loop sequences: the 1 % target with room,
+    and below the int8 blob's error on every output."""
+    who = cell if flown_by == "own" else flown_by
+    rel16, _, clamped, steps = closed_loop_errors(cell, who, 16)
+    rel8, _, _, _ = closed_loop_errors(cell, who, 8)
+    assert steps >= STEPS and clamped == 0
+    assert np.all(rel16 <= 0.01), f"max error / range per output: {rel16}"
+    assert rel16.max() <= INT16_WORST
+    assert np.all(rel16 < rel8)

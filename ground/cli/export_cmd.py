@@ -15,12 +15,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--requantize", action="store_true",
                    help="re-make flight.blob from the directory's model.onnx alone (no "
                    "checkpoint; keeps model.onnx and the ONNX checks of the last export)")
+    p.add_argument("--weight-bits", type=int, choices=(8, 16), default=8,
+                   help="W, R and head weights as int8 (8, the default) or int16 (16: blob "
+                   "dtype 2, twice the weight memory)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
 def run(args: argparse.Namespace) -> dict:
     fn = requantize_model if args.requantize else export_model
-    return {"model_dir": str(args.model_dir), **fn(args.model_dir)}
+    return {"model_dir": str(args.model_dir),
+            **fn(args.model_dir, weight_bits=args.weight_bits)}
 
 
 def render(out: dict) -> str:
