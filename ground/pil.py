@@ -78,6 +78,8 @@ class PilCaseSpec:
     #: Features (calibration and sequence) multiplied by this: a gain of 100 drives layer 0's
     #: multiplier shifts below 33, which takes the Cortex-M kernel's 64-bit epilogue path.
     input_gain: float = 1.0
+    #: 16: the int16-weight option (blob dtype 2), two int8 planes per matrix on the target.
+    weight_bits: int = 8
 
 
 def step_key(spec: PilCaseSpec) -> str:
@@ -89,9 +91,13 @@ SMALL = PilCaseSpec("small_lstm_2x32", "lstm", 2, 32, 20, 7)
 PAPER = PilCaseSpec("paper_lstm_3x128", "lstm", 3, 128, 8, 3)
 WIDE = PilCaseSpec("wide_input_lstm_2x32", "lstm", 2, 32, 12, 11, input_gain=100.0)
 SMALL_GRU = PilCaseSpec("small_gru_2x32", "gru", 2, 32, 12, 5)
+#: int16 weights: the target runs them on the unfused two-plane path (lstm_fixed.hpp); a
+#: 3 x 128 int16 network does not fit the Cortex-M7 build's one-plane arena.
+SMALL_INT16 = PilCaseSpec("small_lstm_int16_2x32", "lstm", 2, 32, 12, 9, weight_bits=16)
+SMALL_GRU_INT16 = PilCaseSpec("small_gru_int16_2x32", "gru", 2, 32, 8, 6, weight_bits=16)
 PAPER_GRU = PilCaseSpec("paper_gru_3x128", "gru", 3, 128, 6, 4)
 #: The cases the test suite builds: every kernel path of the target, each a few seconds.
-TEST_CASES = [SMALL, WIDE, SMALL_GRU]
+TEST_CASES = [SMALL, WIDE, SMALL_GRU, SMALL_INT16, SMALL_GRU_INT16]
 #: Everything: the test cases and the paper-sized networks the budgets are about.
 ALL_CASES = [*TEST_CASES, PAPER, PAPER_GRU]
 
@@ -102,7 +108,7 @@ class GoldenCase:
     blob: bytes
     xs: np.ndarray  #: (steps, input_size) float64
     y_bits: np.ndarray  #: (steps, outputs) uint64, host step() outputs
-    acc: np.ndarray  #: (steps, outputs) int32, host step_q() accumulators
+    acc: np.ndarray  #: (steps, outputs) int64, host step_q() accumulators
     h_crc: int
     c_crc: int
 
@@ -177,11 +183,12 @@ def golden(spec: PilCaseSpec) -> GoldenCase:
     from flight.inference import FixedNetwork, load_network
     from ground.flight_blob import write_fixed_blob
     from ground.nn_synthetic import N_FEATURES, N_OUTPUTS, feature_sequences, random_weights
-    from ground.quantize import quantize
+    from ground.quantize import QuantConfig, quantize
 
     rng = np.random.default_rng(spec.seed)
     w = random_weights(rng, spec.cell, N_FEATURES, spec.hidden, N_OUTPUTS, spec.layers)
-    blob = write_fixed_blob(quantize(w, feature_sequences(rng, 4, 300) * spec.input_gain))
+    blob = write_fixed_blob(quantize(w, feature_sequences(rng, 4, 300) * spec.input_gain,
+                                     QuantConfig(weight_bits=spec.weight_bits)))
     xs = feature_sequences(rng, 1, spec.steps)[0] * spec.input_gain
     net = load_network(blob)
     assert isinstance(net, FixedNetwork)
