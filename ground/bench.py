@@ -142,7 +142,7 @@ class BenchResult:
     peers: dict[str, Latency]
     settings: BenchSettings
     fixed_kernel: str  #: matvec kernel of the timed fixed-point nets
-    callgrind_kernel: str  #: the one under valgrind (no AVX-512 there)
+    callgrind_kernel: str  #: the one under valgrind (portable, set explicitly)
     notes: dict[str, str] = field(default_factory=dict)
 
     def ratios(self, peer: str) -> dict[str, float]:
@@ -746,7 +746,8 @@ def callgrind_instructions(nets: Networks, ekf: EkfWork, stream: TickStream,
     ``FlightSoftware.tick``), and ends with one more marker. The dump of each phase holds the
     inclusive instruction count of the function's C++ entry point (CALLGRIND_ENTRIES), which
     leaves out the interpreter, the loop and the timer; divided by the calls, it is one call.
-    The fixed-point nets run the portable kernel there (valgrind has no AVX-512).
+    The fixed-point nets run the portable kernel there (set explicitly: valgrind runs no
+    AVX-512, and one kernel on every host keeps the counts comparable).
     """
     valgrind = shutil.which("valgrind")
     if valgrind is None:
