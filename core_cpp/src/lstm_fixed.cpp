@@ -453,9 +453,9 @@ CUBECORR_NN_AVX2_TARGET inline void store_rows16(const __m256i* acc, std::int32_
 }
 
 // Exact int32 row sums of every block into acc (16 rows a block, padded rows 0). One block at
-// a time: the loop-carried chain is VPADDD's single cycle, so four accumulators suffice, and 9
-// live registers leave GCC nothing to spill. (Two blocks at a time, 128 contiguous bytes per
-// quad, measured the same: the loop runs at the L2's ~15 bytes per cycle on this EPYC.)
+// a time: the loop-carried chain is VPADDD's single cycle, so four accumulators suffice, and
+// GCC spills nothing. (Two blocks at a time, 128 contiguous bytes per quad, measured no
+// faster.)
 CUBECORR_NN_AVX2_TARGET void dot_rows_avx2(const std::int8_t* w, const int blocks, const int quads,
                                            const std::int16_t* x, std::int32_t* acc) {
   constexpr std::size_t kQuadBytes = kColQuad * kRowBlock;
@@ -466,9 +466,31 @@ CUBECORR_NN_AVX2_TARGET void dot_rows_avx2(const std::int8_t* w, const int block
     const std::int8_t* wp = w + block_quad_offset(b, 0, blocks, quads);
     __m256i a[4] = {_mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256(),
                     _mm256_setzero_si256()};
-    for (int q = 0; q < quads; ++q, wp += stride) {
+    // Two quads an iteration, and the strided stream (one 64-byte line per quad, the layout of
+    // lstm_fixed.hpp) prefetched 8 quads ahead: 10.5 -> 9.1 us per 3 x 128 LSTM step on the
+    // Zen 3 host (the hardware prefetchers alone leave the loop waiting on L2; the unrolling
+    // alone gave 10.2, the prefetch alone 9.9).
+    int q = 0;
+    for (; q + 2 <= quads; q += 2, wp += 2 * stride) {
+      // Unconditional: near a block's end the lines ahead are the next blocks' (the same
+      // lines, later) or past the arena; PREFETCHT0 never faults, and the address is formed as
+      // an integer so that no out-of-range pointer is made.
+      const std::uintptr_t ahead = reinterpret_cast<std::uintptr_t>(wp) + 8 * stride;
+      _mm_prefetch(reinterpret_cast<const char*>(ahead), _MM_HINT_T0);
+      _mm_prefetch(reinterpret_cast<const char*>(ahead + stride), _MM_HINT_T0);
+      std::int64_t xq0, xq1;
+      std::memcpy(&xq0, x + kColQuad * q, sizeof xq0);  // four int16 inputs each
+      std::memcpy(&xq1, x + kColQuad * (q + 1), sizeof xq1);
+      const __m256i xv0 = _mm256_set1_epi64x(xq0);
+      const __m256i xv1 = _mm256_set1_epi64x(xq1);
+      for (int k = 0; k < 4; ++k) {
+        a[k] = _mm256_add_epi32(a[k], _mm256_add_epi32(madd_rows4(wp + 16 * k, xv0),
+                                                      madd_rows4(wp + stride + 16 * k, xv1)));
+      }
+    }
+    for (; q < quads; ++q, wp += stride) {
       std::int64_t xq;
-      std::memcpy(&xq, x + kColQuad * q, sizeof xq);  // four int16 inputs
+      std::memcpy(&xq, x + kColQuad * q, sizeof xq);
       const __m256i xv = _mm256_set1_epi64x(xq);
       for (int k = 0; k < 4; ++k) a[k] = _mm256_add_epi32(a[k], madd_rows4(wp + 16 * k, xv));
     }
@@ -580,6 +602,14 @@ CUBECORR_NN_AVX2_TARGET inline void lstm_eight_avx2(const CellConsts& k, const s
   const __m256i hv =
       _mm256_srai_epi32(_mm256_add_epi32(_mm256_mullo_epi32(o, lookup8(tnh, cq)), half), kQ15Frac);
   store16x8(hk, clamp16x8(hv));
+}
+
+// GRU r, z gates: sigmoid of rows 0 .. rows-1 (rounded up to 8) into int32 Q0.15.
+CUBECORR_NN_AVX2_TARGET void sigmoid_rows_avx2(const std::int16_t* pre, const int rows,
+                                               const std::int32_t* sig, std::int32_t* gate) {
+  for (int r = 0; r < rows; r += 8) {
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(gate + r), lookup8(sig, load16x8(pre + r)));
+  }
 }
 
 // A tail of fewer than 8 units runs through zero-padded copies.
@@ -1336,6 +1366,18 @@ void FixedRnn::layer_gru(const int l, const std::int16_t* x) {
     sigmoid_rows_avx512(pre16_, n0, sig_lut_, gate_);
     rescale_rows_avx512(accw_ + n0, hid, mult_x_[l] + n0, rnd_x_[l] + n0, sh64_x_[l] + n0,
                         tx_ + n0);
+    if (lbr) matvec(L.rb, h_[l], l, true, n0, th_ + n0);
+  } else if (kernel_ == NnKernel::kAvx2 && simd32_[l] && !int16_) {
+    // The same with the AVX2 pieces: fused Q3.12 for the r, z rows (every shift >= 33), their
+    // sigmoids by gather, the n rows' W terms rescaled from the kept sums (pre16_ past row
+    // 2 hid is scratch here: the n rows' pre-activations are formed in gru_n_portable).
+    dot_rows_avx2(arena_ + L.w.off, L.w.blocks, L.w.pairs / 2, x, accw_);
+    dot_rows_avx2(arena_ + L.ra.off, L.ra.blocks, L.ra.pairs / 2, h_[l], acc_);
+    pre_fused_avx2({accw_, acc_, mult_x_[l], rnd32_x_[l], sh32_x_[l], mult_h_[l], rnd32_h_[l],
+                    sh32_h_[l], bias_clamp_[l]},
+                   n0, pre16_);
+    sigmoid_rows_avx2(pre16_, n0, sig_lut32_, gate_);
+    for (int r = n0; r < rows_; ++r) tx_[r] = rescale(accw_[r], mult_x_[l][r], shift_x_[l][r]);
     if (lbr) matvec(L.rb, h_[l], l, true, n0, th_ + n0);
   } else {
     matvec(L.w, x, l, false, 0, tx_);
