@@ -15,10 +15,13 @@ Four figures in one run, same weights, same inputs (smooth synthetic features):
 Then the floor of a fixed-point step on this CPU:
 
 - compute: MACs per step / (int16 MACs per instruction x instructions per cycle x clock), for
-  the host kernel's instruction: VPDPBUSD, 16 int32 lanes x 4 byte products; an int16 x int8
-  MAC takes two byte products (the input's low and high byte), so 32 MACs per instruction,
-  and 2 per cycle (it issues on ports 0 and 5 of this Xeon: measured 0.5 cycles each with
-  independent accumulators, 5 cycles latency);
+  the host kernel's instruction: with ``avx512_vnni`` VPDPBUSD, 16 int32 lanes x 4 byte
+  products; an int16 x int8 MAC takes two byte products (the input's low and high byte), so 32
+  MACs per instruction, and 2 per cycle (it issues on ports 0 and 5 of the Xeon: measured 0.5
+  cycles each with independent accumulators, 5 cycles latency); with ``avx2`` (x86-64 without
+  VNNI, e.g. AMD Zen 3) VPMADDWD, 8 int32 lanes x 2 int16 products = 16 MACs per instruction,
+  taken at 2 per cycle (two vector multiply pipes; the lower of the plausible floors, so the
+  printed ratio to it errs against us); the portable kernel: 1 MAC per instruction;
 - memory: weight bytes streamed per step / the measured read bandwidth of a buffer that size
   (it lives in L2); the floor is the larger of the two.
 
@@ -48,8 +51,10 @@ from ground.nn_synthetic import N_FEATURES, N_OUTPUTS, feature_sequences
 from ground.quantize import quantize
 
 HIDDEN, LAYERS = 128, 3  # paper Table 1
-MACS_PER_INSTR = 32  # one 512-bit VPDPBUSD: 64 byte products = 32 int16 x int8 MACs
-MAC_INSTR_PER_CYCLE = 2.0  # VPDPBUSD on ports 0 and 5 (no widening instruction needed)
+#: int16 x int8 MACs per multiply instruction of each kernel: a 512-bit VPDPBUSD (64 byte
+#: products = 32 MACs), a 256-bit VPMADDWD (16), scalar.
+MACS_PER_INSTR = {"avx512_vnni": 32, "avx2": 16, "portable": 1}
+MAC_INSTR_PER_CYCLE = 2.0  # VPDPBUSD on ports 0 and 5; VPMADDWD on two pipes (see above)
 
 
 class _Net(torch.nn.Module):
@@ -153,7 +158,7 @@ def main() -> None:
     bw_s = statistics.median(_core._nn_bench_stream(weight_bytes, 20)[0] for _ in range(1000))
     bandwidth = weight_bytes / bw_s
     kernel = fixed._core.kernel
-    lanes = MACS_PER_INSTR if kernel == "avx512_vnni" else 1
+    lanes = MACS_PER_INSTR[kernel]
     compute_floor = macs / (lanes * MAC_INSTR_PER_CYCLE * clock_hz)
     memory_floor = weight_bytes / bandwidth
     floor = max(compute_floor, memory_floor)

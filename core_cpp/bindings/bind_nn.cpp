@@ -13,6 +13,9 @@
 #include <memory>
 #include <string>
 #include <vector>
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>  // the bandwidth probe's AVX2 form
+#endif
 
 #include "bind_common.hpp"
 #include "cubecorr/crc32.hpp"
@@ -151,8 +154,30 @@ __attribute__((target("avx512f,prefer-vector-width=512"))) std::uint64_t stream_
   for (std::size_t k = 0; k < n; ++k) a += p[k];
   return a;
 }
+// AVX2 hosts: four independent 256-bit accumulators, so that the probe is bound by the memory
+// hierarchy and not by its own add chain (the baseline SSE2 loop above reads 16 bytes per
+// dependent add: 48 GB/s on a 3.1 GHz Zen 3, half of what its L2 delivers).
+__attribute__((target("avx2"))) std::uint64_t stream_sum_avx2(const std::uint64_t* p,
+                                                               const std::size_t n) {
+  __m256i a0 = _mm256_setzero_si256(), a1 = a0, a2 = a0, a3 = a0;
+  std::size_t k = 0;
+  for (; k + 16 <= n; k += 16) {
+    a0 = _mm256_add_epi64(a0, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + k)));
+    a1 = _mm256_add_epi64(a1, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + k + 4)));
+    a2 = _mm256_add_epi64(a2, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + k + 8)));
+    a3 = _mm256_add_epi64(a3, _mm256_load_si256(reinterpret_cast<const __m256i*>(p + k + 12)));
+  }
+  alignas(32) std::uint64_t lanes[4];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(lanes),
+                     _mm256_add_epi64(_mm256_add_epi64(a0, a1), _mm256_add_epi64(a2, a3)));
+  std::uint64_t a = lanes[0] + lanes[1] + lanes[2] + lanes[3];
+  for (; k < n; ++k) a += p[k];
+  return a;
+}
 std::uint64_t stream_sum(const std::uint64_t* p, const std::size_t n) {
-  return __builtin_cpu_supports("avx512f") ? stream_sum_avx512(p, n) : stream_sum_plain(p, n);
+  if (__builtin_cpu_supports("avx512f")) return stream_sum_avx512(p, n);
+  if (__builtin_cpu_supports("avx2")) return stream_sum_avx2(p, n);
+  return stream_sum_plain(p, n);
 }
 #else
 std::uint64_t stream_sum(const std::uint64_t* p, const std::size_t n) {
