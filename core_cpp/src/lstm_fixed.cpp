@@ -612,6 +612,53 @@ CUBECORR_NN_AVX2_TARGET void sigmoid_rows_avx2(const std::int16_t* pre, const in
   }
 }
 
+// The GRU's n rows and state update (gru_n_body's integers) on 8 int32 lanes, for a layer with
+// every shift >= 33 and every n-row bias within +-2^29 (FixedRnn::gru32_). Then, from the exact
+// sums ax (W x, n rows) and an (R_n h or R_n (r .* h)): tx, th = rescale_hi(.) <= 2^27 + 1;
+// lbr: (th + bh) r <= (2^27 + 1 + 2^29) 2^15 < 2^45 exactly in VPMULDQ's int64, and its
+// rounded shift by 15 (< 2^30) is the low half of a logical shift, the two's complement bits
+// of the arithmetic one; sum = tx + bx + that < 2^27 + 2^29 + 2^30 + 1 (lbr) or tx + th + bx +
+// bh < 2^28 + 2^30 + 2 (not): int32 throughout; z (h - n) <= 32767 x 65534 < 2^31 - 2^14.
+struct GruNRows {  // per layer, offset to the first n row
+  const std::int32_t *ax, *an, *mx, *rx, *sx, *mh, *rh, *shh, *bx, *bh, *r, *z;
+};
+
+CUBECORR_NN_AVX2_TARGET inline __m256i mul_r_round15(const __m256i a, const __m256i r) {
+  const __m256i half = _mm256_set1_epi64x(std::int64_t{1} << (kQ15Frac - 1));
+  const __m256i pe = _mm256_srli_epi64(_mm256_add_epi64(_mm256_mul_epi32(a, r), half), kQ15Frac);
+  const __m256i po = _mm256_srli_epi64(
+      _mm256_add_epi64(_mm256_mul_epi32(_mm256_srli_epi64(a, 32), _mm256_srli_epi64(r, 32)), half),
+      kQ15Frac);
+  return _mm256_blend_epi32(pe, _mm256_slli_epi64(po, 32), 0xAA);
+}
+
+CUBECORR_NN_AVX2_TARGET inline __m256i load32x8(const std::int32_t* p) {
+  return _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p));
+}
+
+CUBECORR_NN_AVX2_TARGET void gru_n_avx2(const GruNRows& g, const int hid, const bool lbr,
+                                        const std::int32_t* tnh, std::int16_t* h) {
+  const __m256i half = _mm256_set1_epi32(1 << (kQ15Frac - 1));
+  const __m256i pre_half = _mm256_set1_epi32(1 << (kSumToPre - 1));
+  for (int k = 0; k + 8 <= hid; k += 8) {
+    const __m256i tx = rescale_hi8(g.ax + k, g.mx + k, g.rx + k, g.sx + k);
+    const __m256i th = rescale_hi8(g.an + k, g.mh + k, g.rh + k, g.shh + k);
+    const __m256i bx = load32x8(g.bx + k);
+    const __m256i bh = load32x8(g.bh + k);
+    const __m256i sum =
+        lbr ? _mm256_add_epi32(_mm256_add_epi32(tx, bx),
+                               mul_r_round15(_mm256_add_epi32(th, bh), load32x8(g.r + k)))
+            : _mm256_add_epi32(_mm256_add_epi32(tx, th), _mm256_add_epi32(bx, bh));
+    const __m256i pre = clamp16x8(_mm256_srai_epi32(_mm256_add_epi32(sum, pre_half), kSumToPre));
+    const __m256i n = lookup8(tnh, pre);
+    const __m256i hv = load16x8(h + k);
+    const __m256i upd = _mm256_srai_epi32(
+        _mm256_add_epi32(_mm256_mullo_epi32(load32x8(g.z + k), _mm256_sub_epi32(hv, n)), half),
+        kQ15Frac);
+    store16x8(h + k, clamp16x8(_mm256_add_epi32(n, upd)));
+  }
+}
+
 // A tail of fewer than 8 units runs through zero-padded copies.
 CUBECORR_NN_AVX2_TARGET void lstm_cells_avx2(const std::int16_t* pre, const int hid, const int cf,
                                              const std::int32_t* sig, const std::int32_t* tnh,
@@ -1114,6 +1161,12 @@ Status FixedRnn::load(const std::uint8_t* blob, const std::size_t n) {
       bias_clamp_[l][r] =
           static_cast<std::int32_t>(bs > kClamp ? kClamp : (bs < -kClamp ? -kClamp : bs));
     }
+    // The AVX2 GRU n rows' int32 bounds (gru_n_avx2) need |bias| <= 2^29 there as well.
+    gru32_[l] = gru && simd32_[l];
+    for (int r = 2 * hid; r < rows_; ++r) {
+      gru32_[l] = gru32_[l] && bias_x_[l][r] <= kClamp && bias_x_[l][r] >= -kClamp &&
+                  bias_h_[l][r] <= kClamp && bias_h_[l][r] >= -kClamp;
+    }
 #endif
 #ifdef CUBECORR_NN_ARM_DSP
     fast32_[l] = true;
@@ -1377,6 +1430,26 @@ void FixedRnn::layer_gru(const int l, const std::int16_t* x) {
                     sh32_h_[l], bias_clamp_[l]},
                    n0, pre16_);
     sigmoid_rows_avx2(pre16_, n0, sig_lut32_, gate_);
+    if (gru32_[l]) {
+      // n rows on 8 lanes too (gru_n_avx2), units beyond the last multiple of 8 below.
+      const std::int32_t* rg = gate_;
+      if (!lbr) {
+        for (int k = 0; k < hid; ++k) rh_[k] = mul_q15(static_cast<std::int16_t>(rg[k]), h_[l][k]);
+      }
+      dot_rows_avx2(arena_ + L.rb.off, L.rb.blocks, L.rb.pairs / 2, lbr ? h_[l] : rh_, acc_);
+      gru_n_avx2({accw_ + n0, acc_, mult_x_[l] + n0, rnd32_x_[l] + n0, sh32_x_[l] + n0,
+                  mult_h_[l] + n0, rnd32_h_[l] + n0, sh32_h_[l] + n0, bias_x_[l] + n0,
+                  bias_h_[l] + n0, rg, gate_ + hid},
+                 hid, lbr, tanh_lut32_, h_[l]);
+      const int k0 = hid / 8 * 8;
+      for (int r = n0 + k0; r < rows_; ++r) {
+        tx_[r] = rescale(accw_[r], mult_x_[l][r], shift_x_[l][r]);
+        th_[r] = rescale(acc_[r - n0], mult_h_[l][r], shift_h_[l][r]);
+      }
+      gru_n_portable(tx_ + n0 + k0, th_ + n0 + k0, bias_x_[l] + n0 + k0, bias_h_[l] + n0 + k0,
+                     rg + k0, gate_ + hid + k0, hid - k0, lbr, h_[l] + k0);
+      return;
+    }
     for (int r = n0; r < rows_; ++r) tx_[r] = rescale(accw_[r], mult_x_[l][r], shift_x_[l][r]);
     if (lbr) matvec(L.rb, h_[l], l, true, n0, th_ + n0);
   } else {

@@ -512,3 +512,25 @@ TEST_CASE("FixedRnn int16: the largest networks load on hosts and do not allocat
   });
   CHECK(n == 0);
 }
+
+TEST_CASE("FixedRnn GRU: an n-row bias beyond 2^29 leaves the AVX2 int32 path, same integers") {
+  // The AVX2 kernel forms the GRU's n rows in int32 only while every n-row bias is within
+  // +-2^29 (lstm_fixed.cpp, gru_n_avx2); past that the int64 path must take over.
+  for (const std::uint8_t f : {std::uint8_t{0}, kFlagLinearBeforeReset}) {
+    const int in = 23, hid = 40, rows = 3 * hid;
+    auto blob = make_blob(CellType::kGru, WeightType::kInt8, 2, in, hid, 4, f, 17);
+    // Layer 0's bias_x: after offsets, scales, W, R, mult_x, shift_x, mult_h, shift_h.
+    const std::size_t bx = kBlobHeaderSize + 2 * 4 * in + rows * (in + hid) + 2 * (4 + 1) * rows;
+    put_u32(blob, bx + 4 * (2 * hid + 3), static_cast<std::uint32_t>(1 << 30));  // n row 3
+    reseal(blob);
+    REQUIRE(g_fixed.load(blob.data(), blob.size()) == Status::kOk);
+    const auto x = inputs(200, in, 7);
+    std::vector<double> port(200 * 4), simd(200 * 4);
+    g_fixed.set_kernel(NnKernel::kPortable);
+    REQUIRE(g_fixed.run(x.data(), 200, in, port.data(), 4) == Status::kOk);
+    g_fixed.set_kernel(NnKernel::kAvx2);
+    REQUIRE(g_fixed.reset() == Status::kOk);
+    REQUIRE(g_fixed.run(x.data(), 200, in, simd.data(), 4) == Status::kOk);
+    CHECK(simd == port);
+  }
+}

@@ -247,6 +247,7 @@ class FixedRnn {
   // pre_fused_avx512's 32-bit rescale (every shift of the layer >= 33: simd32_), and the
   // summed biases clamped to +-2^29 (exact there, see lstm_fixed.cpp).
   bool simd32_[kMaxLayers]{};
+  bool gru32_[kMaxLayers]{};  // AVX2 GRU n rows in int32 (simd32_ and n-row |bias| <= 2^29)
   alignas(64) std::int32_t rnd32_x_[kMaxLayers][kRowArray]{};
   alignas(64) std::int32_t sh32_x_[kMaxLayers][kRowArray]{};
   alignas(64) std::int32_t rnd32_h_[kMaxLayers][kRowArray]{};
