@@ -248,6 +248,8 @@ def write_fixed_blob(model: FixedRnnModel) -> bytes:
     if not 1 <= len(model.layers) <= MAX_LAYERS:
         raise ValueError(f"layers must be in 1..{MAX_LAYERS}, got {len(model.layers)}")
     dtype = model.weight_dtype
+    if dtype == DTYPE_INT16:  # refuse here what every loader would refuse
+        _check_int16(list(model.layers), model.head_w)
     wt = WEIGHT_DTYPES[dtype].newbyteorder("<")
     parts = [np.asarray(model.in_offset, "<f4").tobytes(),
              np.asarray(model.in_scale, "<f4").tobytes()]

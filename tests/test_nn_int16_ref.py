@@ -336,3 +336,15 @@ def test_export_functions_refuse_weight_bits_12(tmp_path):
     assert export_quant() == EXPORT_QUANT
     with pytest.raises(InputError, match=r"weight_bits must be one of \{8, 16\}"):
         requantize_model(tmp_path, weight_bits=12)
+
+
+def test_writer_refuses_int16_values_the_loaders_refuse():
+    """-32768 is a valid int16 but not a valid int16 weight (hi would leave int8): the writer
+    says so instead of writing a blob that every loader rejects."""
+    _, model = _small("lstm", lbr=False)
+    bad_w = model.layers[0].w.copy()
+    bad_w[0, 0] = -32768
+    bad = dataclasses.replace(model, layers=(dataclasses.replace(model.layers[0], w=bad_w),
+                                             *model.layers[1:]))
+    with pytest.raises(ValueError, match=r"w\[0\].*\[-32639, 32639\].*-32768"):
+        write_fixed_blob(bad)

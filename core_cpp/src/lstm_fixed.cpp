@@ -22,8 +22,9 @@ namespace cubecorr::nn {
 
 namespace {
 
-// Largest head bias magnitude accepted: with |a| <= 127 * 32768 * kMaxHidden < 2^29 from the
-// weights, |a + b| stays below 2^31 (int32 accumulator, no overflow).
+// Largest head bias magnitude accepted: with |a| <= 127 * 32768 * kMaxHidden < 2^29 from int8
+// weights, |a + b| stays below 2^31, so an int8 head's accumulator holds int32 values (the PIL
+// prints them as such); the int64 accumulator itself (int16 heads: |a| < 2^38) cannot overflow.
 constexpr std::int64_t kMaxHeadBias = std::int64_t{1} << 30;
 
 bool finite_all(const double* x, const std::size_t n) {

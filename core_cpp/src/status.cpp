@@ -33,7 +33,7 @@ const char* status_message(Status s) {
     case Status::kNnBlobBadKind: return "flight blob kind: cell must be 1 (LSTM) or 2 (GRU), weight type 1 (int8, fixed-point engine) or 3 (float32, float engine), only flag bits 0-1 set, reserved bytes zero";
     case Status::kNnBlobBadDims: return "flight blob dimensions: layers must be in 1..3, input_size 1..32, hidden_size 1..128, output_size 1..8, LSTM cell fraction bits 0..15 (0 otherwise)";
     case Status::kNnBlobBadSize: return "flight blob size: total_size must equal the buffer length and 64 + payload(dimensions) + 4 bytes";
-    case Status::kNnBlobBadValue: return "flight blob values: scales must be finite and > 0, offsets and float weights finite, multipliers in [0, 2^31), shifts in 16..62, |head bias| <= 2^30";
+    case Status::kNnBlobBadValue: return "flight blob values: scales must be finite and > 0, offsets and float weights finite, multipliers in [0, 2^31), shifts in 16..62 (int16 blobs: 24..62), |head bias| <= 2^30, int16 weights within +-32639";
     case Status::kNnNotLoaded: return "network not loaded: load() a valid flight blob before reset() or step()";
     case Status::kNnBadShape: return "network input must have input_size values and the output buffer output_size values (see the blob header)";
     case Status::kFswBadConfig: return "flight-software configuration: decision_lead_s, max_timing_shift_s, min_replan_window_s, min_replan_interval_s and impulse_pointing_var_rad2 must be finite and >= 0, coast_decision_interval_s finite and > 0; feedback replan_threshold_m > 0, damping_fraction, cap_fraction, cap_abs_mps, deadband_m >= 0; arc_execution_sigma_rad >= 0, gate_reset_count > 0, averaging_interval_s > 0; plus the EKF and planner configuration rules";

@@ -140,7 +140,7 @@ std::vector<double> inputs(int steps, int in, std::uint32_t seed) {
   return x;
 }
 
-// The networks are large (FixedRnn ~ 370 KB); static storage, as onboard.
+// The networks are large (FixedRnn ~ 855 KB on hosts); static storage, as onboard.
 FixedRnn g_fixed;
 FixedRnn g_fixed2;
 FloatRnn g_float;
@@ -532,5 +532,41 @@ TEST_CASE("FixedRnn GRU: an n-row bias beyond 2^29 leaves the AVX2 int32 path, s
     REQUIRE(g_fixed.reset() == Status::kOk);
     REQUIRE(g_fixed.run(x.data(), 200, in, simd.data(), 4) == Status::kOk);
     CHECK(simd == port);
+  }
+}
+
+TEST_CASE("FixedRnn: kernels agree with cell fractions below and above 12 and short shifts") {
+  // The cells' cf < 12 branch (a saturating left shift into Q3.12) and the unfused int8 paths
+  // (a shift < 33 on layer 0) with a hidden size that leaves vector tails.
+  for (const WeightType dt : {WeightType::kInt8, WeightType::kInt16}) {
+    for (const CellType cell : {CellType::kLstm, CellType::kGru}) {
+      for (const int hid : {13, 40}) {
+        const int in = 23, layers = 3, rows = (cell == CellType::kLstm ? 4 : 3) * hid;
+        const std::size_t wb = dt == WeightType::kInt16 ? 2 : 1;
+        auto blob = make_blob(cell, dt, layers, in, hid, 4, 0, 23);
+        if (cell == CellType::kLstm) {
+          blob[24] = 9;   // layer 0: cf 9 (cf < 12)
+          blob[25] = 15;  // layer 1: cf 15
+        }
+        // Layer 0 shift_x: after offsets, scales, W, R and mult_x; every third row short.
+        const std::size_t sx = kBlobHeaderSize + 2 * 4 * in + wb * rows * (in + hid) + 4 * rows;
+        const std::uint8_t short_shift = dt == WeightType::kInt16 ? 28 : 20;
+        for (int r = 0; r < rows; r += 3) blob[sx + r] = short_shift;
+        reseal(blob);
+        REQUIRE(g_fixed.load(blob.data(), blob.size()) == Status::kOk);
+        const auto x = inputs(150, in, 31);
+        std::vector<double> port(150 * 4), simd(150 * 4);
+        g_fixed.set_kernel(NnKernel::kPortable);
+        REQUIRE(g_fixed.run(x.data(), 150, in, port.data(), 4) == Status::kOk);
+        for (const NnKernel k : {NnKernel::kAvx2, NnKernel::kAvx512Vnni}) {
+          g_fixed.set_kernel(k);
+          CAPTURE(static_cast<int>(g_fixed.kernel()));
+          CAPTURE(hid);
+          REQUIRE(g_fixed.reset() == Status::kOk);
+          REQUIRE(g_fixed.run(x.data(), 150, in, simd.data(), 4) == Status::kOk);
+          CHECK(simd == port);
+        }
+      }
+    }
   }
 }

@@ -34,8 +34,9 @@
 // the arena: hosts reserve it (kArenaPlanes), the Cortex-M7 build does not, so there an int16
 // blob loads only where both planes fit the int8 capacity (a 3 x 128 one does not: kNnBlobBadDims).
 //
-// Flight discipline: all storage is inside the object (no heap anywhere; ~420 KB on Armv7E-M,
-// ~520 KB on hosts, whose SIMD kernel keeps per-row constants and scratch, so place it in
+// Flight discipline: all storage is inside the object (no heap anywhere; ~408 KB on Armv7E-M,
+// ~855 KB on hosts, whose arena has room for both int16 planes and whose SIMD kernels keep
+// per-row constants and scratch, so place it in
 // static storage or allocate it once at init), no exceptions, no recursion, every loop bounded
 // by the kMax* capacities of flight_blob.hpp, which load() enforces.
 #pragma once
