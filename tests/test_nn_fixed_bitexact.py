@@ -47,10 +47,18 @@ def test_activations_match_on_every_int16_input():
     assert err_s < 2.5 and err_t < 13.0  # h^2/8 max|f''| with h = 1/16, plus rounding
 
 
+@pytest.mark.parametrize("bits", [8, 16])
 @pytest.mark.parametrize(("cell", "lbr", "relu"), [("lstm", False, True), ("gru", True, False),
                                                    ("gru", False, True)])
-def test_bitexact_10000_random_steps(cell, lbr, relu):
-    blob, model = _model(cell, 32, 2, lbr=lbr, relu=relu, seed=1)
+def test_bitexact_10000_random_steps(cell, lbr, relu, bits):
+    """bits 16: the int16-weight option (blob dtype 2), two int8 planes per matrix, the hi
+    plane's shift 8 shorter (lstm_fixed.hpp); the VNNI kernel is int8-only, so a request for it
+    gets AVX2 (or portable), and every request must give the reference."""
+    blob, model = _model(cell, 32, 2, lbr=lbr, relu=relu, seed=1, weight_bits=bits)
+    if bits == 16:
+        assert model.layers[0].w.dtype == np.int16 and blob[13] == 2
+        lo = (model.layers[1].r.astype(np.int64) + 128) % 256 - 128
+        assert np.count_nonzero(lo) > lo.size // 2  # the lo plane carries most of the weights
     rng = np.random.default_rng(2)
     # Random features, wider than the calibration data: some inputs clamp (counted).
     xs = rng.normal(0.0, 0.8, (10_000, N_FEATURES))
@@ -59,6 +67,8 @@ def test_bitexact_10000_random_steps(cell, lbr, relu):
     for kernel in KERNELS:
         net = FixedNetwork(blob)
         net._core.kernel = kernel
+        assert bits == 8 or net._core.kernel != "avx512_vnni"
+        assert net.info.dtype == f"int{bits}"
         y = net.run(xs)
         assert np.array_equal(y, y_ref), kernel
         s = net.state()
@@ -120,30 +130,6 @@ def test_bitexact_shipped_models(cell):
         net = FixedNetwork(blob)
         net._core.kernel = kernel
         assert np.array_equal(net.run(xs), y_ref), kernel
-
-
-@pytest.mark.parametrize(("cell", "lbr", "relu"), [("lstm", False, True), ("gru", True, False),
-                                                   ("gru", False, True)])
-def test_bitexact_10000_random_steps_int16_weights(cell, lbr, relu):
-    """The int16-weight option (blob dtype 2): two int8 planes per matrix, the hi plane's shift
-    8 shorter (lstm_fixed.hpp). Same 10,000-step check; the VNNI kernel is int8-only, so a
-    request for it gets AVX2 (or portable), and every request must give the reference."""
-    blob, model = _model(cell, 32, 2, lbr=lbr, relu=relu, seed=1, weight_bits=16)
-    assert model.layers[0].w.dtype == np.int16 and blob[13] == 2
-    lo = (model.layers[1].r.astype(np.int64) + 128) % 256 - 128
-    assert np.count_nonzero(lo) > lo.size // 2  # the lo plane carries most of the weights
-    rng = np.random.default_rng(2)
-    xs = rng.normal(0.0, 0.8, (10_000, N_FEATURES))
-    r = ref.FixedRnnRef(model)
-    y_ref = r.run(xs)
-    for kernel in KERNELS:
-        net = FixedNetwork(blob)
-        net._core.kernel = kernel
-        assert net._core.kernel != "avx512_vnni"
-        assert net.info.dtype == "int16"
-        assert np.array_equal(net.run(xs), y_ref), kernel
-        s = net.state()
-        assert np.array_equal(s.h_raw, r.h) and np.array_equal(s.c_raw, r.c)
 
 
 @pytest.mark.parametrize(("cell", "steps"), [("lstm", 600), ("gru", 300)])
