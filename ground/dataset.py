@@ -59,6 +59,9 @@ class DatasetConfig:
     labels: str = "residual"
     draws: int = 4  #: residual: fresh execution-error draws per label (K)
     policy_model_dir: str = ""  #: residual: fly this residual model instead of feedback
+    #: residual: what each arc's label aims at (ground/residual_labels.py LabelConfig.target):
+    #: "waypoint" (the shipped models' labels) or "nominal" (feedback's error-free outcome).
+    label_target: str = "waypoint"
 
     def validate(self) -> None:
         if not (isinstance(self.episodes, int) and 1 <= self.episodes <= 100_000):
@@ -79,6 +82,13 @@ class DatasetConfig:
             raise InputError(f"--draws must be an integer in [1, 64] (got {self.draws!r})")
         if self.policy_model_dir and self.labels != "residual":
             raise InputError("--policy-model-dir needs --labels residual")
+        from ground.residual_labels import LABEL_TARGETS
+
+        if self.label_target not in LABEL_TARGETS:
+            raise InputError(f"--label-target must be one of {', '.join(LABEL_TARGETS)} "
+                             f"(got {self.label_target!r})")
+        if self.label_target != "waypoint" and self.labels != "residual":
+            raise InputError("--label-target needs --labels residual")
         if self.alpha_deg[1] > 90.0:
             raise InputError(f"dataset.alpha_deg must lie in [0, 90] (got {self.alpha_deg})")
 
@@ -97,7 +107,9 @@ def episode_params(cfg: DatasetConfig, k: int, scenario_doc: dict) -> dict:
             "magnitude_sigma": draw(cfg.magnitude_sigma),
             "gnss_pos_sigma_m": draw(cfg.gnss_pos_sigma_m),
             "gnss_vel_sigma_mps": draw(cfg.gnss_vel_sigma_mps),
-            "labels": cfg.labels, "draws": cfg.draws, "policy_model_dir": cfg.policy_model_dir}
+            "labels": cfg.labels, "draws": cfg.draws, "policy_model_dir": cfg.policy_model_dir,
+            # Only when not the default, so that the datasets made before it keep their hash.
+            **({"label_target": cfg.label_target} if cfg.label_target != "waypoint" else {})}
 
 
 def episode_scenario(params: dict):
@@ -129,7 +141,7 @@ def episode_run(params: dict) -> dict:
     seed, alpha = int(params["seed"]), params["alpha_deg"]
     if params.get("labels", "oracle") == "residual":
         from ground.learned import is_residual_model, make_learned_corrector
-        from ground.residual_labels import ResidualLabeller
+        from ground.residual_labels import LabelConfig, ResidualLabeller
 
         settings = SimulationSettings()
         fb_cfg = feedback_config(settings)
@@ -143,6 +155,8 @@ def episode_run(params: dict) -> dict:
         def labeller(truth, scenario):
             return ResidualLabeller(scenario, truth, fb_cfg, draws=int(params["draws"]),
                                     seed=seed, policy=policy,
+                                    config=LabelConfig(target=params.get("label_target",
+                                                                         "waypoint")),
                                     decision_lead_s=settings.decision_lead_s)
 
         res = simulate(sc, "feedback", seed=seed, alpha_deg=alpha, settings=settings,
@@ -293,7 +307,12 @@ def load_dataset(path: str | Path) -> Dataset:
 
 
 def config_dict(cfg: DatasetConfig) -> dict:
-    return asdict(cfg)
+    """The configuration as the campaign hash and the manifest record it; label_target only
+    when it is not the default (the datasets made before it keep their campaign id)."""
+    d = asdict(cfg)
+    if d["label_target"] == "waypoint":
+        del d["label_target"]
+    return d
 
 
 def label_kind(manifest: dict) -> str:

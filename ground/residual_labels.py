@@ -51,6 +51,10 @@ from ground.truth import TruthModel
 _NS = 1_000_000_000
 
 
+#: LabelConfig.target's choices.
+LABEL_TARGETS: tuple[str, ...] = ("waypoint", "nominal")
+
+
 @dataclass(frozen=True)
 class LabelConfig:
     """The residual label's cost scales and finite-difference steps (SI)."""
@@ -61,6 +65,19 @@ class LabelConfig:
     fd_dv_mps: float = 1e-3
     fd_shift_s: float = 5.0
     cap_abs_mps: float = 0.5  #: largest |u_fb + r| = |dv_arc| + cap_abs_mps (the oracle's)
+    #: What the arc should reach on average. "waypoint": the plan's next waypoint (the shipped
+    #: models' labels). "nominal": where feedback's own correction takes the truth with no
+    #: execution error (the same shadow, errors off), so that the label asks only for what the
+    #: execution errors and the first-order model cost and not for feedback's spreading of
+    #: corrections over the manoeuvre, which the "waypoint" label undoes (docs/learning.md,
+    #: "One DAgger iteration").
+    target: str = "waypoint"
+
+    def __post_init__(self) -> None:
+        if self.target not in LABEL_TARGETS:
+            raise InputError(f"dataset.label_target must be one of {', '.join(LABEL_TARGETS)} "
+                             f"(got {self.target!r})")
+
 
 
 @dataclass
@@ -88,14 +105,22 @@ class ResidualLabeller(_core.Corrector):
         shadow_sc = replace(self.scenario, errors=replace(self.scenario.errors,
                                                           misalignment_rad=0.0))
         self._shadow = TruthModel(shadow_sc, np.random.default_rng(0))
+        # The "nominal" target's shadow: every execution error off.
+        self._nominal = None
+        if self.config.target == "nominal":
+            exact = replace(shadow_sc.errors, pointing_sigma_rad=0.0, magnitude_sigma=0.0)
+            self._nominal = TruthModel(replace(shadow_sc, errors=exact),
+                                       np.random.default_rng(0))
         th = self.scenario.thruster
         self._ve = th.isp_s * constants.G0
         self._mdot = th.thrust_n / self._ve
 
     def waypoint_error(self, arc: _Arc, u: np.ndarray, mass0_kg: float, t_now_s: float,
-                       waypoint: _core.MeanElements, draw_seed: tuple[int, ...]) -> np.ndarray:
-        """(da, a di) [m] after the shadow flies ``arc`` with correction u (module docstring)."""
-        sh = self._shadow
+                       waypoint: _core.MeanElements, draw_seed: tuple[int, ...],
+                       nominal: bool = False) -> np.ndarray:
+        """(da, a di) [m] after the shadow (``nominal``: the error-free one) flies ``arc`` with
+        correction u (module docstring)."""
+        sh = self._nominal if nominal else self._shadow
         sh.propagator.reset(self.truth.state(), self.truth.t_s)
         sh.force.mass_kg = self.truth.mass_kg
         sh.burns.clear()
@@ -123,6 +148,13 @@ class ResidualLabeller(_core.Corrector):
         base = np.asarray(base, float)
         ws = [self.waypoint_error(arc, base, mass0_kg, t_now_s, waypoint, sd)
               for sd in draw_seeds]
+        w0 = ws[0]  # the Jacobian's reference flight
+        flights = len(draw_seeds) + 4
+        if self._nominal is not None:  # the target is feedback's own error-free outcome
+            target = self.waypoint_error(arc, base, mass0_kg, t_now_s, waypoint, draw_seeds[0],
+                                         nominal=True)
+            ws = [w - target for w in ws]
+            flights += 1
         w_mean = np.mean(ws, 0)
         steps = np.array([c.fd_dv_mps] * 3 + [c.fd_shift_s])
         jac = np.zeros((2, 4))
@@ -130,7 +162,7 @@ class ResidualLabeller(_core.Corrector):
             du = np.zeros(4)
             du[j] = steps[j]
             jac[:, j] = (self.waypoint_error(arc, base + du, mass0_kg, t_now_s, waypoint,
-                                             draw_seeds[0]) - ws[0]) / steps[j]
+                                             draw_seeds[0]) - w0) / steps[j]
         w_m = 1.0 / c.miss_scale_m**2
         reg = np.diag([1.0 / c.dv_scale_mps**2] * 3 + [1.0 / c.shift_scale_s**2])
         r = np.linalg.solve(w_m * jac.T @ jac + reg, -w_m * jac.T @ w_mean)
@@ -143,7 +175,7 @@ class ResidualLabeller(_core.Corrector):
         total[3] = float(np.clip(total[3], -self.decision_lead_s, self.max_timing_shift_s))
         r = total - base
         return (r, float(np.linalg.norm(w_mean)), float(np.linalg.norm(w_mean + jac @ r)),
-                len(draw_seeds) + 4)
+                flights)
 
     def decide(self, inp: _core.DecisionInput) -> _core.Adjustment | None:
         fb = self._feedback.decide(inp)

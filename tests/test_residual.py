@@ -20,7 +20,7 @@ from ground.flight_blob import read_fixed_blob, write_fixed_blob
 from ground.learned import SHIPPED_MODELS, make_learned_corrector, model_policy
 from ground.onnx_corrector import OnnxCorrector
 from ground.oracle import _Arc
-from ground.residual_labels import ResidualLabeller
+from ground.residual_labels import LabelConfig, ResidualLabeller
 from ground.scenario import scenario_from_dict
 from ground.simulation import SimulationSettings, feedback_config, simulate
 from tests.scenarios import SHORT_J2J6_MISSION
@@ -215,3 +215,36 @@ def test_labeller_flies_feedback_and_records_residual_labels(short):
     assert all(d.flights == 2 + 4 for d in decs)
     with pytest.raises(InputError, match="draws"):
         ResidualLabeller(short, None, fb_cfg, draws=0)
+
+
+def test_nominal_target_asks_only_for_what_the_execution_errors_cost(short):
+    """LabelConfig(target="nominal"): the label aims at feedback's own error-free outcome, not
+    at the plan's waypoint. Without execution errors every draw *is* that outcome, so the label
+    is exactly zero, where the waypoint label is not (it also asks for what feedback's linear
+    model and its spreading of corrections leave); with errors it is a one-flight-dearer label."""
+    got = _state_at_first_arc(short, 15.0)
+    seeds = [(9, 0, k) for k in range(3)]
+    args = (got["arc"], got["mass"], got["t"], got["base"], got["waypoint"])
+    quiet = _labeller_at(short, got, 0.0, 1, config=LabelConfig(target="nominal"))
+    r0, w0, _, flights = quiet.label(*args, seeds)
+    assert flights == 3 + 4 + 1
+    assert w0 == 0.0 and np.all(r0 == 0.0)
+    r_wp, *_ = _labeller_at(short, got, 0.0, 1).label(*args, seeds)
+    assert np.linalg.norm(r_wp[:3]) > 0.0
+    noisy = _labeller_at(short, got, 15.0, 1, config=LabelConfig(target="nominal"))
+    r15, w15, w15_after, _ = noisy.label(*args, seeds)
+    assert w15 > 0.0 and w15_after < w15 and np.all(np.isfinite(r15))
+
+
+def test_label_target_is_validated():
+    with pytest.raises(InputError, match="label_target"):
+        LabelConfig(target="somewhere")
+    from ground.dataset import DatasetConfig, config_dict
+
+    with pytest.raises(InputError, match="--label-target"):
+        DatasetConfig(label_target="somewhere").validate()
+    with pytest.raises(InputError, match="--label-target needs --labels residual"):
+        DatasetConfig(labels="oracle", label_target="nominal").validate()
+    # The default stays out of the campaign hash (datasets made before it keep their id).
+    assert "label_target" not in config_dict(DatasetConfig())
+    assert config_dict(DatasetConfig(label_target="nominal"))["label_target"] == "nominal"

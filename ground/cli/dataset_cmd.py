@@ -39,6 +39,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--policy-model-dir", default="",
                    help="residual: fly this residual lstm model dir instead of feedback "
                         "(DAgger iteration)")
+    p.add_argument("--label-target", default=DatasetConfig.label_target,
+                   choices=("waypoint", "nominal"),
+                   help="residual: what each label aims at: the plan's next waypoint (default, "
+                        "the shipped models') or feedback's own error-free outcome (nominal)")
     p.add_argument("--db", default=None,
                    help="SQLite campaign store (default OUT_DIR/campaign.sqlite)")
     p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
@@ -48,7 +52,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> dict:
     cfg = DatasetConfig(episodes=args.episodes, seed=args.seed, labels=args.labels,
-                        draws=args.draws, policy_model_dir=args.policy_model_dir)
+                        draws=args.draws, policy_model_dir=args.policy_model_dir,
+                        label_target=args.label_target)
     cfg.validate()
     load_scenario(args.scenario)  # a bad scenario fails before any episode runs
     doc = _scenario_doc(args.scenario)
