@@ -690,6 +690,16 @@ CUBECORR_NN_AVX2_TARGET void lstm_cells_avx2(const std::int16_t* pre, const int 
 }
 
 bool cpu_has_avx2() { return __builtin_cpu_supports("avx2"); }
+
+// lookup8's table entry k: (T[k+1] - T[k]) << 16 | T[k], both halves as int16 bit patterns.
+std::int32_t packed_entry(const std::int32_t* t, const int k) {
+  const auto lo = static_cast<std::uint32_t>(static_cast<std::uint16_t>(t[k]));
+  const auto d = static_cast<std::uint32_t>(static_cast<std::uint16_t>(t[k + 1] - t[k]));
+  const std::uint32_t u = (d << 16) | lo;
+  std::int32_t v;
+  std::memcpy(&v, &u, sizeof v);
+  return v;
+}
 #elif !defined(CUBECORR_NN_ARM_DSP)
 bool cpu_has_avx512_vnni() { return false; }
 bool cpu_has_avx2() { return false; }
@@ -1100,16 +1110,8 @@ Status FixedRnn::load(const std::uint8_t* blob, const std::size_t n) {
     sig_lut_[kTableIntervals + k] = static_cast<std::int16_t>(kSigmoidTable[k + 1] - kSigmoidTable[k]);
     tanh_lut_[k] = static_cast<std::int16_t>(kTanhTable[k]);
     tanh_lut_[kTableIntervals + k] = static_cast<std::int16_t>(kTanhTable[k + 1] - kTanhTable[k]);
-    const auto pack = [](const std::int32_t* t, const int j) {
-      const auto lo = static_cast<std::uint32_t>(static_cast<std::uint16_t>(t[j]));
-      const auto d = static_cast<std::uint32_t>(static_cast<std::uint16_t>(t[j + 1] - t[j]));
-      std::int32_t v;
-      const std::uint32_t u = (d << 16) | lo;
-      std::memcpy(&v, &u, sizeof v);
-      return v;
-    };
-    sig_lut32_[k] = pack(kSigmoidTable, k);
-    tanh_lut32_[k] = pack(kTanhTable, k);
+    sig_lut32_[k] = packed_entry(kSigmoidTable, k);
+    tanh_lut32_[k] = packed_entry(kTanhTable, k);
   }
 #endif
 
@@ -1322,6 +1324,16 @@ void FixedRnn::pre_simd(const int l, const std::int16_t* x, const int rows) {
   rescale_rows_avx512(acc_, rows, mult_h_[l], rnd_h_[l], sh64_h_[l], th_);
   pre_q12_avx512(tx_, th_, bias_sum_[l], rows, pre16_);
 }
+
+void FixedRnn::pre_avx2(const int l, const std::int16_t* x, const int rows) {
+  const Layer& L = layers_[l];
+  // W x into accw_ (all gate rows, kept: the GRU's n rows use it), R_a h into acc_.
+  dot_rows_avx2(arena_ + L.w.off, L.w.blocks, L.w.pairs / 2, x, accw_);
+  dot_rows_avx2(arena_ + L.ra.off, L.ra.blocks, L.ra.pairs / 2, h_[l], acc_);
+  pre_fused_avx2({accw_, acc_, mult_x_[l], rnd32_x_[l], sh32_x_[l], mult_h_[l], rnd32_h_[l],
+                  sh32_h_[l], bias_clamp_[l]},
+                 rows, pre16_);
+}
 #endif
 
 void FixedRnn::layer_lstm(const int l, const std::int16_t* x) {
@@ -1386,15 +1398,13 @@ void FixedRnn::layer_lstm(const int l, const std::int16_t* x) {
   }
   if (kernel_ == NnKernel::kAvx2) {
     if (simd32_[l] && !int16_) {
-      dot_rows_avx2(arena_ + L.w.off, L.w.blocks, L.w.pairs / 2, x, accw_);
-      dot_rows_avx2(arena_ + L.ra.off, L.ra.blocks, L.ra.pairs / 2, h_[l], acc_);
-      pre_fused_avx2({accw_, acc_, mult_x_[l], rnd32_x_[l], sh32_x_[l], mult_h_[l], rnd32_h_[l],
-                      sh32_h_[l], bias_clamp_[l]},
-                     rows_, pre16_);
+      pre_avx2(l, x, rows_);
     } else {  // a shift < 33 or two planes: the int64 terms, then the same Q3.12 rounding
       matvec(L.w, x, l, false, 0, tx_);
       matvec(L.ra, h_[l], l, true, 0, th_);
-      for (int r = 0; r < rows_; ++r) pre16_[r] = static_cast<std::int16_t>(pre_q12(tx_[r] + th_[r] + bias_sum_[l][r]));
+      for (int r = 0; r < rows_; ++r) {
+        pre16_[r] = static_cast<std::int16_t>(pre_q12(tx_[r] + th_[r] + bias_sum_[l][r]));
+      }
     }
     lstm_cells_avx2(pre16_, hid, cf, sig_lut32_, tanh_lut32_, c_[l], h_[l]);
     return;
@@ -1425,11 +1435,7 @@ void FixedRnn::layer_gru(const int l, const std::int16_t* x) {
     // The same with the AVX2 pieces: fused Q3.12 for the r, z rows (every shift >= 33), their
     // sigmoids by gather, the n rows' W terms rescaled from the kept sums (pre16_ past row
     // 2 hid is scratch here: the n rows' pre-activations are formed in gru_n_portable).
-    dot_rows_avx2(arena_ + L.w.off, L.w.blocks, L.w.pairs / 2, x, accw_);
-    dot_rows_avx2(arena_ + L.ra.off, L.ra.blocks, L.ra.pairs / 2, h_[l], acc_);
-    pre_fused_avx2({accw_, acc_, mult_x_[l], rnd32_x_[l], sh32_x_[l], mult_h_[l], rnd32_h_[l],
-                    sh32_h_[l], bias_clamp_[l]},
-                   n0, pre16_);
+    pre_avx2(l, x, n0);
     sigmoid_rows_avx2(pre16_, n0, sig_lut32_, gate_);
     if (gru32_[l]) {
       // n rows on 8 lanes too (gru_n_avx2), units beyond the last multiple of 8 below.

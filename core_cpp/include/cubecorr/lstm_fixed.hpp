@@ -200,6 +200,8 @@ class FixedRnn {
   // Host SIMD: the Q3.12 pre-activations of gate rows 0 .. rows-1 of layer l into pre16_
   // (W x and R_a h; W x is left in accw_).
   void pre_simd(int l, const std::int16_t* x, int rows);
+  // The same with the AVX2 kernel, for a layer whose shifts are all >= 33 (int8 blobs).
+  void pre_avx2(int l, const std::int16_t* x, int rows);
 
   bool loaded_{false};
   bool int16_{false};  // int16 weights: two planes per matrix (top of this file)
