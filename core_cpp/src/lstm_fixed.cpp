@@ -1134,10 +1134,18 @@ Status FixedRnn::load(const std::uint8_t* blob, const std::size_t n) {
     for (int r = 0; r < rows_; ++r) shift_x_[l][r] = rd.u8();
     for (int r = 0; r < rows_; ++r) mult_h_[l][r] = rd.i32();
     for (int r = 0; r < rows_; ++r) shift_h_[l][r] = rd.u8();
-    for (int r = 0; r < rows_; ++r) bias_x_[l][r] = rd.i32();
-    for (int r = 0; r < rows_; ++r) bias_h_[l][r] = rd.i32();
+    // Both biases are summed everywhere except in a GRU's n rows (r .* (R h + b_h) with
+    // linear_before_reset), which alone keep them apart: bias_nx_, bias_nh_.
+    const int n0 = gru ? 2 * hid : rows_;
     for (int r = 0; r < rows_; ++r) {
-      bias_sum_[l][r] = static_cast<std::int64_t>(bias_x_[l][r]) + bias_h_[l][r];
+      const std::int32_t b = rd.i32();
+      bias_sum_[l][r] = b;
+      if (r >= n0) bias_nx_[l][r - n0] = b;
+    }
+    for (int r = 0; r < rows_; ++r) {
+      const std::int32_t b = rd.i32();
+      bias_sum_[l][r] += b;
+      if (r >= n0) bias_nh_[l][r - n0] = b;
     }
 #ifndef CUBECORR_NN_ARM_DSP
     for (int r = 0; r < kRowArray; ++r) {  // padded rows too: m = 0, sh = kMaxShift -> 0
@@ -1166,9 +1174,9 @@ Status FixedRnn::load(const std::uint8_t* blob, const std::size_t n) {
     }
     // The AVX2 GRU n rows' int32 bounds (gru_n_avx2) need |bias| <= 2^29 there as well.
     gru32_[l] = gru && simd32_[l];
-    for (int r = 2 * hid; r < rows_; ++r) {
-      gru32_[l] = gru32_[l] && bias_x_[l][r] <= kClamp && bias_x_[l][r] >= -kClamp &&
-                  bias_h_[l][r] <= kClamp && bias_h_[l][r] >= -kClamp;
+    for (int k = 0; gru && k < hid; ++k) {
+      gru32_[l] = gru32_[l] && bias_nx_[l][k] <= kClamp && bias_nx_[l][k] >= -kClamp &&
+                  bias_nh_[l][k] <= kClamp && bias_nh_[l][k] >= -kClamp;
     }
 #endif
 #ifdef CUBECORR_NN_ARM_DSP
@@ -1445,15 +1453,15 @@ void FixedRnn::layer_gru(const int l, const std::int16_t* x) {
       }
       dot_rows_avx2(arena_ + L.rb.off, L.rb.blocks, L.rb.pairs / 2, lbr ? h_[l] : rh_, acc_);
       gru_n_avx2({accw_ + n0, acc_, mult_x_[l] + n0, rnd32_x_[l] + n0, sh32_x_[l] + n0,
-                  mult_h_[l] + n0, rnd32_h_[l] + n0, sh32_h_[l] + n0, bias_x_[l] + n0,
-                  bias_h_[l] + n0, rg, gate_ + hid},
+                  mult_h_[l] + n0, rnd32_h_[l] + n0, sh32_h_[l] + n0, bias_nx_[l],
+                  bias_nh_[l], rg, gate_ + hid},
                  hid, lbr, tanh_lut32_, h_[l]);
       const int k0 = hid / 8 * 8;
       for (int r = n0 + k0; r < rows_; ++r) {
         tx_[r] = rescale(accw_[r], mult_x_[l][r], shift_x_[l][r]);
         th_[r] = rescale(acc_[r - n0], mult_h_[l][r], shift_h_[l][r]);
       }
-      gru_n_portable(tx_ + n0 + k0, th_ + n0 + k0, bias_x_[l] + n0 + k0, bias_h_[l] + n0 + k0,
+      gru_n_portable(tx_ + n0 + k0, th_ + n0 + k0, bias_nx_[l] + k0, bias_nh_[l] + k0,
                      rg + k0, gate_ + hid + k0, hid - k0, lbr, h_[l] + k0);
       return;
     }
@@ -1482,7 +1490,7 @@ void FixedRnn::layer_gru(const int l, const std::int16_t* x) {
 #ifdef CUBECORR_NN_AVX512
   if (simd) {
     if (lbr) {
-      gru_pre_n_avx512(tx_ + n0, th_ + n0, bias_x_[l] + n0, bias_h_[l] + n0, rg, hid, pre16_ + n0);
+      gru_pre_n_avx512(tx_ + n0, th_ + n0, bias_nx_[l], bias_nh_[l], rg, hid, pre16_ + n0);
     } else {
       pre_q12_avx512(tx_ + n0, th_ + n0, bias_sum_[l] + n0, hid, pre16_ + n0);
     }
@@ -1491,7 +1499,7 @@ void FixedRnn::layer_gru(const int l, const std::int16_t* x) {
   }
 #endif
   (void)simd;
-  gru_n_portable(tx_ + n0, th_ + n0, bias_x_[l] + n0, bias_h_[l] + n0, rg, zg, hid, lbr, h_[l]);
+  gru_n_portable(tx_ + n0, th_ + n0, bias_nx_[l], bias_nh_[l], rg, zg, hid, lbr, h_[l]);
 }
 
 void FixedRnn::advance(const std::int16_t* xq, std::int64_t* yq) {

@@ -34,8 +34,8 @@
 // the arena: hosts reserve it (kArenaPlanes), the Cortex-M7 build does not, so there an int16
 // blob loads only where both planes fit the int8 capacity (a 3 x 128 one does not: kNnBlobBadDims).
 //
-// Flight discipline: all storage is inside the object (no heap anywhere; ~408 KB on Armv7E-M,
-// ~855 KB on hosts, whose arena has room for both int16 planes and whose SIMD kernels keep
+// Flight discipline: all storage is inside the object (no heap anywhere; ~399 KB on Armv7E-M,
+// ~846 KB on hosts, whose arena has room for both int16 planes and whose SIMD kernels keep
 // per-row constants and scratch, so place it in
 // static storage or allocate it once at init), no exceptions, no recursion, every loop bounded
 // by the kMax* capacities of flight_blob.hpp, which load() enforces.
@@ -216,9 +216,11 @@ class FixedRnn {
   alignas(64) std::int32_t mult_h_[kMaxLayers][kRowArray]{};
   alignas(64) std::uint8_t shift_x_[kMaxLayers][kRowArray]{};
   alignas(64) std::uint8_t shift_h_[kMaxLayers][kRowArray]{};
-  std::int32_t bias_x_[kMaxLayers][kMaxGateRows]{};
-  std::int32_t bias_h_[kMaxLayers][kMaxGateRows]{};
   std::int64_t bias_sum_[kMaxLayers][kMaxGateRows]{};  // bias_x + bias_h
+  // A GRU's n rows (gate rows 2 H ..): bias_x and bias_h apart. Only these rows need them, so
+  // the other rows keep the sum alone (9 KB less RAM than both arrays for every row).
+  std::int32_t bias_nx_[kMaxLayers][kMaxHidden]{};
+  std::int32_t bias_nh_[kMaxLayers][kMaxHidden]{};
   float in_offset_[kMaxInput]{};
   float in_scale_[kMaxInput]{};
   std::int16_t head_w_[kMaxOutput][kMaxHidden]{};
