@@ -53,13 +53,16 @@ class NetworkInfo:
     head_relu: bool
     linear_before_reset: bool  #: GRU only
     cell_frac: tuple[int, ...]  #: fixed-point LSTM: cell scale 2^-cell_frac per layer
+    #: int8 blob with layer 0's W int16 (flag 0x04, docs/flight-blob.md)
+    int16_input_weights: bool = False
 
     @classmethod
     def from_header(cls, h: dict) -> NetworkInfo:
         return cls(cell=h["cell"], dtype=h["dtype"], layers=h["layers"],
                    input_size=h["input_size"], hidden_size=h["hidden_size"],
                    output_size=h["output_size"], head_relu=h["head_relu"],
-                   linear_before_reset=h["linear_before_reset"], cell_frac=tuple(h["cell_frac"]))
+                   linear_before_reset=h["linear_before_reset"], cell_frac=tuple(h["cell_frac"]),
+                   int16_input_weights=h["int16_input_weights"])
 
 
 @dataclass(frozen=True)

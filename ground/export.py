@@ -20,7 +20,9 @@
 
 ``--weight-bits 16`` quantises W, R and the head to int16 instead of int8 (blob dtype 2,
 ``QuantConfig.weight_bits``; twice the weight memory), recorded in export.json's
-``quantisation.weight_bits``.
+``quantisation.weight_bits``. ``--input-weight-bits 16`` makes layer 0's W alone int16 in an
+int8 blob (flag 0x04, ``QuantConfig.input_weight_bits``; +4 % weight memory), recorded as
+``quantisation.input_weight_bits``.
 
 ``cubecorr export MODEL_DIR --requantize`` redoes step 2 alone from the directory's
 ``model.onnx`` (no checkpoint needed; the ONNX checks of the last full export are kept, and
@@ -197,13 +199,15 @@ def random_sequences(norm: dict, n: int, steps: int, seed: int) -> list[np.ndarr
     return [fm + fs * rng.uniform(-2.0, 2.0, (steps, len(FEATURES))) for _ in range(n)]
 
 
-def export_model(model_dir: str | Path, weight_bits: int = 8) -> dict:
+def export_model(model_dir: str | Path, weight_bits: int = 8,
+                 input_weight_bits: int | None = None) -> dict:
     """Write model.onnx, flight.blob, flight_float.blob and export.json into model_dir;
-    ``weight_bits`` (8 or 16) is :attr:`QuantConfig.weight_bits` of the blob."""
+    ``weight_bits`` (8 or 16) and ``input_weight_bits`` (None or 16) are those of
+    :class:`QuantConfig`."""
     from ground.flight_blob import weights_from_onnx, write_float_blob
 
     d = Path(model_dir)
-    quant_cfg = export_quant(weight_bits)  # fail early, before any work
+    quant_cfg = export_quant(weight_bits, input_weight_bits)  # fail early, before any work
     model, cfg, norm = load_checkpoint(d)
     calib = calibration_sets(d)  # fail early, before the ONNX work
     plain = folded_module(model)
@@ -233,18 +237,21 @@ def export_model(model_dir: str | Path, weight_bits: int = 8) -> dict:
     return info
 
 
-def export_quant(weight_bits: int = 8) -> QuantConfig:
-    """:data:`EXPORT_QUANT` with the given weight width (``InputError`` unless 8 or 16)."""
+def export_quant(weight_bits: int = 8, input_weight_bits: int | None = None) -> QuantConfig:
+    """:data:`EXPORT_QUANT` with the given weight widths (``InputError`` unless 8 or 16, and
+    layer 0's None or 16)."""
     try:
-        return dataclasses.replace(EXPORT_QUANT, weight_bits=weight_bits)
+        return dataclasses.replace(EXPORT_QUANT, weight_bits=weight_bits,
+                                   input_weight_bits=input_weight_bits)
     except ValueError as err:
         raise InputError(str(err)) from err
 
 
-def requantize_model(model_dir: str | Path, weight_bits: int = 8) -> dict:
+def requantize_model(model_dir: str | Path, weight_bits: int = 8,
+                     input_weight_bits: int | None = None) -> dict:
     """Step 2 of the export alone: re-make flight.blob from model.onnx (``--requantize``)."""
     d = Path(model_dir)
-    quant_cfg = export_quant(weight_bits)
+    quant_cfg = export_quant(weight_bits, input_weight_bits)
     try:
         onnx_bytes = (d / ONNX_FILE).read_bytes()
         info = json.loads((d / EXPORT_FILE).read_text())
@@ -303,7 +310,8 @@ def _quantise_to_blob(d: Path, onnx_bytes: bytes, sess,
              "calibration_rows": int(sum(len(s) for s in seqs)),
              "calibration_inputs_clamped": int(calib_clamps),
              "input_margin": config.input_margin, "cell_margin": config.cell_margin,
-             "bias_correction": config.bias_correction, "weight_bits": config.weight_bits}
+             "bias_correction": config.bias_correction, "weight_bits": config.weight_bits,
+             "input_weight_bits": config.w0_bits}
     return {"blob_bytes": len(blob), "blob_sha256": hashlib.sha256(blob).hexdigest(),
             "quantisation": quant}
 

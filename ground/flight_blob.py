@@ -40,6 +40,9 @@ DTYPE_INT16 = 2  # the int16-weight option: W, R and head weights "<i2"
 DTYPE_FLOAT32 = 3
 FLAG_HEAD_RELU = 0x01
 FLAG_LINEAR_BEFORE_RESET = 0x02
+#: An int8 blob whose layer-0 W alone is int16 ("<i2", the dtype-2 rules for that matrix and
+#: its shift_x): flight_blob.hpp kFlagInt16InputWeights.
+FLAG_INT16_INPUT_WEIGHTS = 0x04
 #: The NumPy type of the W, R and head weights per fixed-point weight type (in the blob:
 #: little-endian, "i1" / "<i2").
 WEIGHT_DTYPES = {DTYPE_INT8: np.dtype(np.int8), DTYPE_INT16: np.dtype(np.int16)}
@@ -149,7 +152,8 @@ class FixedLayer:
 @dataclass(frozen=True)
 class FixedRnnModel:
     """A quantised network: what a fixed-point flight blob holds, field for field. The weight
-    arrays (every layer's w, r and head_w) are all int8 (dtype 1) or all int16 (dtype 2)."""
+    arrays (every layer's w, r and head_w) are all int8 (dtype 1) or all int16 (dtype 2), or
+    all int8 except layer 0's w, int16 (dtype 1 with FLAG_INT16_INPUT_WEIGHTS)."""
 
     cell: str
     layers: tuple[FixedLayer, ...]
@@ -179,17 +183,27 @@ class FixedRnnModel:
         return int(self.head_w.shape[0])
 
     @property
+    def int16_input_weights(self) -> bool:
+        """Layer 0's w is int16 and every other weight array int8."""
+        rest = [self.layers[0].r, self.head_w] + [
+            a for lay in self.layers[1:] for a in (lay.w, lay.r)]
+        return (np.asarray(self.layers[0].w).dtype == np.int16
+                and {np.asarray(a).dtype for a in rest} == {np.dtype(np.int8)})
+
+    @property
     def weight_dtype(self) -> int:
         """DTYPE_INT8 or DTYPE_INT16, from the weight arrays (``ValueError`` when they are of
-        another type or mixed)."""
+        another type or mixed other than by :attr:`int16_input_weights`)."""
+        if self.int16_input_weights:
+            return DTYPE_INT8
         arrays = [a for lay in self.layers for a in (lay.w, lay.r)] + [self.head_w]
         kinds = {np.asarray(a).dtype for a in arrays}
         for code, dt in WEIGHT_DTYPES.items():
             if kinds == {dt}:
                 return code
         names = sorted(str(k) for k in kinds)
-        raise ValueError(f"fixed-point weights (w, r, head_w) must be all int8 or all int16, "
-                         f"got {names}")
+        raise ValueError(f"fixed-point weights (w, r, head_w) must be all int8, all int16 or "
+                         f"int8 with an int16 layer-0 w, got {names}")
 
 
 def _check_dims(n_in: int, hidden: int, out: int) -> None:
@@ -248,14 +262,15 @@ def write_fixed_blob(model: FixedRnnModel) -> bytes:
     if not 1 <= len(model.layers) <= MAX_LAYERS:
         raise ValueError(f"layers must be in 1..{MAX_LAYERS}, got {len(model.layers)}")
     dtype = model.weight_dtype
-    if dtype == DTYPE_INT16:  # refuse here what every loader would refuse
-        _check_int16(list(model.layers), model.head_w)
+    wide0 = model.int16_input_weights
+    _check_int16(model, dtype, wide0)  # refuse here what every loader would refuse
     wt = WEIGHT_DTYPES[dtype].newbyteorder("<")
     parts = [np.asarray(model.in_offset, "<f4").tobytes(),
              np.asarray(model.in_scale, "<f4").tobytes()]
-    for layer in model.layers:
+    for li, layer in enumerate(model.layers):
+        wt_w = WEIGHT_DTYPES[DTYPE_INT16].newbyteorder("<") if (li == 0 and wide0) else wt
         parts += [
-            np.ascontiguousarray(layer.w, wt).tobytes(),
+            np.ascontiguousarray(layer.w, wt_w).tobytes(),
             np.ascontiguousarray(layer.r, wt).tobytes(),
             np.asarray(layer.mult_x, "<i4").tobytes(),
             np.asarray(layer.shift_x, "u1").tobytes(),
@@ -267,7 +282,8 @@ def write_fixed_blob(model: FixedRnnModel) -> bytes:
     parts += [np.ascontiguousarray(model.head_w, wt).tobytes(),
               np.asarray(model.head_b, "<i4").tobytes(),
               np.asarray(model.head_scale, "<f4").tobytes()]
-    flags = _flags(model.head_relu, model.linear_before_reset, model.cell)
+    flags = _flags(model.head_relu, model.linear_before_reset, model.cell) | (
+        FLAG_INT16_INPUT_WEIGHTS if wide0 else 0)
     cf = tuple(model.cell_frac) if model.cell == "lstm" else ()
 
     def header(total: int) -> bytes:
@@ -342,7 +358,12 @@ def read_fixed_blob(blob: bytes) -> FixedRnnModel:
     _check_dims(h.input_size, h.hidden_size, h.output_size)
     if not 1 <= h.layers <= MAX_LAYERS:
         raise ValueError(f"flight blob layers must be in 1..{MAX_LAYERS}, got {h.layers}")
+    wide0 = bool(h.flags & FLAG_INT16_INPUT_WEIGHTS)
+    if wide0 and h.dtype != DTYPE_INT8:
+        raise ValueError(f"flight blob flag 0x{FLAG_INT16_INPUT_WEIGHTS:02x} (int16 input "
+                         f"weights) needs weight type {DTYPE_INT8} (int8), got {h.dtype}")
     wt, native = WEIGHT_DTYPES[h.dtype].newbyteorder("<"), WEIGHT_DTYPES[h.dtype]
+    wt16 = WEIGHT_DTYPES[DTYPE_INT16]
     rows = GATES[h.cell] * h.hidden_size
     c = _Cursor(blob)
     in_offset = c.take("<f4", h.input_size)
@@ -350,8 +371,9 @@ def read_fixed_blob(blob: bytes) -> FixedRnnModel:
     layers = []
     for li in range(h.layers):
         n_in = h.input_size if li == 0 else h.hidden_size
+        w_le, w_native = (wt16.newbyteorder("<"), wt16) if (li == 0 and wide0) else (wt, native)
         layers.append(FixedLayer(
-            w=c.take(wt, rows * n_in, (rows, n_in)).astype(native),
+            w=c.take(w_le, rows * n_in, (rows, n_in)).astype(w_native),
             r=c.take(wt, rows * h.hidden_size, (rows, h.hidden_size)).astype(native),
             mult_x=c.take("<i4", rows), shift_x=c.take("u1", rows),
             mult_h=c.take("<i4", rows), shift_h=c.take("u1", rows),
@@ -362,32 +384,37 @@ def read_fixed_blob(blob: bytes) -> FixedRnnModel:
     head_scale = c.take("<f4", h.output_size)
     if not c.done():
         raise ValueError("flight blob size does not match its dimensions")
-    if h.dtype == DTYPE_INT16:
-        _check_int16(layers, head_w)
-    return FixedRnnModel(
+    model = FixedRnnModel(
         cell=h.cell, layers=tuple(layers), in_offset=in_offset, in_scale=in_scale,
         head_w=head_w, head_b=head_b, head_scale=head_scale,
         cell_frac=h.cell_frac if h.cell == "lstm" else (0,) * h.layers,
         head_relu=bool(h.flags & FLAG_HEAD_RELU),
         linear_before_reset=bool(h.flags & FLAG_LINEAR_BEFORE_RESET))
+    _check_int16(model, h.dtype, wide0)
+    return model
 
 
-def _check_int16(layers: list[FixedLayer], head_w: np.ndarray) -> None:
-    """The value ranges of an int16 blob (C++ kNnBlobBadValue): weights, shifts."""
+def _check_int16(model: FixedRnnModel, dtype: int, wide0: bool) -> None:
+    """The value ranges of the int16 matrices (C++ kNnBlobBadValue): every matrix of a
+    dtype-2 blob, or layer 0's W of an int8 blob with int16 input weights; their weights and
+    the multiplier shifts that rescale them."""
     lo, hi = INT16_SHIFT_RANGE
-    for li, lay in enumerate(layers):
-        for name, arr in (("w", lay.w), ("r", lay.r)):
+    every = dtype == DTYPE_INT16
+    for li, lay in enumerate(model.layers):
+        mats = (("w", lay.w, "shift_x", lay.shift_x), ("r", lay.r, "shift_h", lay.shift_h))
+        for name, arr, sname, shifts in mats:
+            if not (every or (wide0 and li == 0 and name == "w")):
+                continue
             if np.any(np.abs(arr.astype(np.int32)) > INT16W_MAX):
                 raise ValueError(f"flight blob {name}[{li}]: int16 weights must be in "
                                  f"[-{INT16W_MAX}, {INT16W_MAX}], got {_worst(arr)}")
-        for name, arr in (("shift_x", lay.shift_x), ("shift_h", lay.shift_h)):
-            bad = (arr < lo) | (arr > hi)
+            bad = (shifts < lo) | (shifts > hi)
             if np.any(bad):
-                raise ValueError(f"flight blob {name}[{li}]: shifts of an int16 blob must be in "
-                                 f"{lo}..{hi}, got {int(arr[np.argmax(bad)])}")
-    if np.any(np.abs(head_w.astype(np.int32)) > INT16W_MAX):
+                raise ValueError(f"flight blob {sname}[{li}]: shifts of int16 weights must be "
+                                 f"in {lo}..{hi}, got {int(shifts[np.argmax(bad)])}")
+    if every and np.any(np.abs(model.head_w.astype(np.int32)) > INT16W_MAX):
         raise ValueError(f"flight blob head_w: int16 weights must be in "
-                         f"[-{INT16W_MAX}, {INT16W_MAX}], got {_worst(head_w)}")
+                         f"[-{INT16W_MAX}, {INT16W_MAX}], got {_worst(model.head_w)}")
 
 
 def _worst(arr: np.ndarray) -> int:

@@ -80,6 +80,12 @@ class PilCaseSpec:
     input_gain: float = 1.0
     #: 16: the int16-weight option (blob dtype 2), two int8 planes per matrix on the target.
     weight_bits: int = 8
+    #: 16: layer 0's W alone int16 (QuantConfig.input_weight_bits; two planes for that matrix).
+    input_weight_bits: int | None = None
+    #: The shipped trained model of ``cell`` (ground/data/models) instead of a seeded synthetic
+    #: network: its flight blob (re-quantised with ``input_weight_bits`` when set) on the
+    #: first ``steps`` decisions of the episodes it flies (tests/data/nn_closed_loop_<cell>.npz).
+    shipped: bool = False
 
 
 def step_key(spec: PilCaseSpec) -> str:
@@ -95,11 +101,21 @@ SMALL_GRU = PilCaseSpec("small_gru_2x32", "gru", 2, 32, 12, 5)
 #: 3 x 128 int16 network does not fit the Cortex-M7 build's one-plane arena.
 SMALL_INT16 = PilCaseSpec("small_lstm_int16_2x32", "lstm", 2, 32, 12, 9, weight_bits=16)
 SMALL_GRU_INT16 = PilCaseSpec("small_gru_int16_2x32", "gru", 2, 32, 8, 6, weight_bits=16)
+#: int8 with int16 input weights: layer 0's W as two planes (the one-plane arena keeps a second
+#: plane for it), the other matrices one. The shipped LSTM (27 inputs) with and without the
+#: option: what the network that flies costs on the target.
+SMALL_INT16_INPUT = PilCaseSpec("small_lstm_int16_input_2x32", "lstm", 2, 32, 12, 10,
+                                input_weight_bits=16)
+SHIPPED_LSTM = PilCaseSpec("shipped_lstm_3x128", "lstm", 3, 128, 8, 0, shipped=True)
+SHIPPED_LSTM_INT16_INPUT = PilCaseSpec("shipped_lstm_int16_input_3x128", "lstm", 3, 128, 8, 0,
+                                       input_weight_bits=16, shipped=True)
 PAPER_GRU = PilCaseSpec("paper_gru_3x128", "gru", 3, 128, 6, 4)
 #: The cases the test suite builds: every kernel path of the target, each a few seconds.
-TEST_CASES = [SMALL, WIDE, SMALL_GRU, SMALL_INT16, SMALL_GRU_INT16]
-#: Everything: the test cases and the paper-sized networks the budgets are about.
-ALL_CASES = [*TEST_CASES, PAPER, PAPER_GRU]
+TEST_CASES = [SMALL, WIDE, SMALL_GRU, SMALL_INT16, SMALL_GRU_INT16, SMALL_INT16_INPUT]
+#: Everything: the test cases, the shipped LSTM and the paper-sized networks the budgets are
+#: about (PAPER last of the 3 x 128 LSTMs: of cases of one size, the last gives the function
+#: keys).
+ALL_CASES = [*TEST_CASES, SHIPPED_LSTM, SHIPPED_LSTM_INT16_INPUT, PAPER, PAPER_GRU]
 
 
 @dataclass
@@ -185,11 +201,15 @@ def golden(spec: PilCaseSpec) -> GoldenCase:
     from ground.nn_synthetic import N_FEATURES, N_OUTPUTS, feature_sequences, random_weights
     from ground.quantize import QuantConfig, quantize
 
-    rng = np.random.default_rng(spec.seed)
-    w = random_weights(rng, spec.cell, N_FEATURES, spec.hidden, N_OUTPUTS, spec.layers)
-    blob = write_fixed_blob(quantize(w, feature_sequences(rng, 4, 300) * spec.input_gain,
-                                     QuantConfig(weight_bits=spec.weight_bits)))
-    xs = feature_sequences(rng, 1, spec.steps)[0] * spec.input_gain
+    if spec.shipped:
+        blob, xs = _shipped(spec)
+    else:
+        rng = np.random.default_rng(spec.seed)
+        w = random_weights(rng, spec.cell, N_FEATURES, spec.hidden, N_OUTPUTS, spec.layers)
+        blob = write_fixed_blob(quantize(w, feature_sequences(rng, 4, 300) * spec.input_gain,
+                                         QuantConfig(weight_bits=spec.weight_bits,
+                                                     input_weight_bits=spec.input_weight_bits)))
+        xs = feature_sequences(rng, 1, spec.steps)[0] * spec.input_gain
     net = load_network(blob)
     assert isinstance(net, FixedNetwork)
     net.reset()
@@ -204,6 +224,26 @@ def golden(spec: PilCaseSpec) -> GoldenCase:
         raise RuntimeError(f"{spec.name}: host step() and step_q() states differ")
     return GoldenCase(spec=spec, blob=blob, xs=xs, y_bits=y.view(np.uint64), acc=acc,
                       h_crc=h1, c_crc=c1)
+
+
+def _shipped(spec: PilCaseSpec) -> tuple[bytes, np.ndarray]:
+    """A shipped model's blob (``cubecorr export --requantize`` with the case's widths) and
+    the first decisions of the episodes it flies."""
+    from ground.export import calibration_sets, export_quant, stack_sequences
+    from ground.flight_blob import weights_from_onnx, write_fixed_blob
+    from ground.learned import SHIPPED_MODELS
+    from ground.quantize import quantize
+
+    d = SHIPPED_MODELS / spec.cell
+    if spec.input_weight_bits is None and spec.weight_bits == 8:
+        blob = (d / "flight.blob").read_bytes()
+    else:
+        seqs, _, _ = calibration_sets(d)
+        weights = weights_from_onnx((d / "model.onnx").read_bytes())
+        blob = write_fixed_blob(quantize(weights, stack_sequences(seqs),
+                                         export_quant(spec.weight_bits, spec.input_weight_bits)))
+    rec = np.load(ROOT / "tests" / "data" / f"nn_closed_loop_{spec.cell}.npz")
+    return blob, rec["features"][: spec.steps].astype(np.float64)
 
 
 def _c_ident(name: str) -> str:

@@ -11,7 +11,9 @@ Scheme (after CMSIS-NN / TFLM's int16-activation LSTM; rules in ``docs/inference
   ``m * 2^-sh`` (TFLM's QuantizeMultiplier convention). With ``QuantConfig(weight_bits=16)``
   (the int16-weight option, blob dtype 2): int16 with ``s = max|row| / 32639`` (values in
   [-32639, 32639], so that the split w = 256 hi + lo of ``fixed_point_ref`` stays int8-sized),
-  the multipliers as before (shifts about 8 larger; every shift must be >= 24).
+  the multipliers as before (shifts about 8 larger; every shift must be >= 24). With
+  ``QuantConfig(input_weight_bits=16)`` only layer 0's W is int16 (an int8 blob with flag
+  0x04): the matrix that holds most of the int8 error of the trained networks.
 - **Biases.** int32 in units of 2^-20 (range +-2048).
 - **Cell.** int16 at a power-of-two scale ``2^-cf`` per layer: the largest ``cf`` in 0..15
   with ``margin * max|c| <= 2^(15 - cf)`` over a float run on the calibration data.
@@ -62,10 +64,23 @@ class QuantConfig:
     #: Weight width: 8 (int8, blob dtype 1) or 16 (int16 in [-32639, 32639], blob dtype 2) for
     #: W, R and the head.
     weight_bits: int = 8
+    #: Width of layer 0's W alone: None (= weight_bits) or 16 with weight_bits 8, the int8 blob
+    #: with int16 input weights (flag 0x04, docs/flight-blob.md): the one matrix that holds
+    #: most of the trained networks' int8 error (docs/inference.md), 4 % of the weights.
+    input_weight_bits: int | None = None
 
     def __post_init__(self) -> None:
         if self.weight_bits not in WEIGHT_QMAX:
             raise ValueError(f"weight_bits must be one of {{8, 16}}, got {self.weight_bits!r}")
+        if self.input_weight_bits not in (None, self.weight_bits, 16):
+            allowed = "None, 8 or 16" if self.weight_bits == 8 else "None or 16"
+            raise ValueError(f"input_weight_bits must be {allowed} with weight_bits "
+                             f"{self.weight_bits}, got {self.input_weight_bits!r}")
+
+    @property
+    def w0_bits(self) -> int:
+        """The width of layer 0's W."""
+        return self.input_weight_bits or self.weight_bits
 
     @property
     def qmax(self) -> int:
@@ -235,13 +250,14 @@ def quantize(weights: RnnWeights, calib_xs: np.ndarray,
             unit_x = 1.0  # accumulator counts int16 input steps
         else:
             unit_x = 2.0**-Q15  # previous layer's h in Q0.15
-        wq, mx, sx = _quantize_rows(w, unit_x, bits, f"w[{li}]")
+        w_bits = cfg.w0_bits if li == 0 else bits
+        wq, mx, sx = _quantize_rows(w, unit_x, w_bits, f"w[{li}]")
         rq, mh, sh = _quantize_rows(weights.r[li], 2.0**-Q15, bits, f"r[{li}]")
         if means is not None:
             # W acts on the layer input (layer 0: in int16 steps, x_q = (x - offset) / scale).
             x_mean = ((means[0] - offset.astype(np.float64)) / scale.astype(np.float64)
                       if li == 0 else means[li])
-            bx = bx - (_dequantized(wq, w, qmax) - w) @ x_mean
+            bx = bx - (_dequantized(wq, w, WEIGHT_QMAX[w_bits]) - w) @ x_mean
             # R acts on h, except the GRU's n rows (there on r .* h or inside r .* (R h + b)),
             # which are left uncorrected.
             r_rows = 4 * hid if weights.cell == "lstm" else 2 * hid

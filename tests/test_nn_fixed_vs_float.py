@@ -113,15 +113,32 @@ def int16_blob(cell: str) -> bytes:
 
 
 @functools.cache
+def int16_input_blob(cell: str) -> bytes:
+    """The shipped model re-quantised with layer 0's W alone int16 (``cubecorr export
+    --requantize --input-weight-bits 16``: the same calibration and margins)."""
+    d = SHIPPED_MODELS / cell
+    seqs, _, _ = calibration_sets(d)
+    weights = weights_from_onnx((d / "model.onnx").read_bytes())
+    return write_fixed_blob(quantize(weights, stack_sequences(seqs), export_quant(8, 16)))
+
+
+#: closed_loop_errors' blobs: the shipped int8 one, its int16 re-quantisation, and its
+#: re-quantisation with int16 input weights ("8+16").
+_BLOBS = {8: lambda d, cell: (d / "flight.blob").read_bytes(),
+          16: lambda d, cell: int16_blob(cell),
+          "8+16": lambda d, cell: int16_input_blob(cell)}
+
+
+@functools.cache
 def closed_loop_errors(cell: str, flown_by: str,
-                       weight_bits: int = 8) -> tuple[np.ndarray, np.ndarray, int, int]:
+                       weight_bits: int | str = 8) -> tuple[np.ndarray, np.ndarray, int, int]:
     """Max and mean |y_fixed - y_float| / range per output over the recorded sequence of
     episodes flown by ``flown_by`` ("feedback", or the cell's own corrector), the number of
-    clamped inputs and of steps; the shipped int8 blob, or its int16 re-quantisation."""
+    clamped inputs and of steps; the shipped int8 blob, or a re-quantisation (_BLOBS)."""
     rec = np.load(DATA / f"nn_closed_loop_{flown_by}.npz")
     xs = rec["features"].astype(np.float64)
     d = SHIPPED_MODELS / cell
-    blob = (d / "flight.blob").read_bytes() if weight_bits == 8 else int16_blob(cell)
+    blob = _BLOBS[weight_bits](d, cell)
     fixed = FixedNetwork(blob)
     y_fx = fixed.run(xs)
     y_fl = OnnxStepper(ort_session(d / "model.onnx")).run(xs)
@@ -192,3 +209,23 @@ def test_closed_loop_int16_weights_within_one_percent(cell, flown_by):
     assert np.all(rel16 <= 0.01), f"max error / range per output: {rel16}"
     assert rel16.max() <= INT16_WORST
     assert np.all(rel16 < rel8)
+
+
+#: int8 with layer 0's W int16 (QuantConfig(input_weight_bits=16); measured session 7, max over
+#: the outputs): LSTM 0.30 % on the feedback-flown episodes and 0.50 % on its own, GRU 0.23 /
+#: 0.34 %; the int8 blobs 0.92 / 1.006 % and 0.66 / 0.65 %.
+INT16_INPUT_WORST = 0.0060
+
+
+@pytest.mark.parametrize("cell", ["lstm", "gru"])
+@pytest.mark.parametrize("flown_by", ["feedback", "own"])
+def test_closed_loop_int16_input_weights_within_one_percent(cell, flown_by):
+    """Layer 0's W alone in int16 (+4 % weight memory) on the same closed-loop sequences: the
+    1 % target with room, and below the int8 blob's error on every output."""
+    who = cell if flown_by == "own" else flown_by
+    rel, _, clamped, steps = closed_loop_errors(cell, who, "8+16")
+    rel8, _, _, _ = closed_loop_errors(cell, who, 8)
+    assert steps >= STEPS and clamped == 0
+    assert np.all(rel <= 0.01), f"max error / range per output: {rel}"
+    assert rel.max() <= INT16_INPUT_WORST
+    assert np.all(rel < rel8)

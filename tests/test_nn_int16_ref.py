@@ -89,10 +89,10 @@ def test_int16_blob_round_trip(cell, lbr):
 def test_writer_refuses_mixed_or_other_weight_types():
     _, m = _small("lstm")
     mixed = dataclasses.replace(m, head_w=m.head_w.astype(np.int8))
-    with pytest.raises(ValueError, match="all int8 or all int16"):
+    with pytest.raises(ValueError, match="all int8, all int16 or int8 with an int16 layer-0 w"):
         write_fixed_blob(mixed)
     wide = dataclasses.replace(m, head_w=m.head_w.astype(np.int32))
-    with pytest.raises(ValueError, match="all int8 or all int16"):
+    with pytest.raises(ValueError, match="all int8, all int16 or int8 with an int16 layer-0 w"):
         write_fixed_blob(wide)
 
 

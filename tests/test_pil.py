@@ -43,8 +43,10 @@ def test_target_outputs_equal_host_fixed_point(two_runs):
 
 
 def test_wide_case_exercises_the_64_bit_epilogue():
-    # The WIDE case exists for the Cortex-M kernel's slow path (a multiplier shift < 33 on
-    # layer 0); the other LSTM cases take the 32-bit path (all shifts >= 33).
+    # The WIDE case exists for the Cortex-M kernel's slow path: a layer-0 multiplier shift
+    # below the fused int32 path's bound, 23 + log2(24 padded columns) rounded up = 28
+    # (lstm_fixed.cpp, fast32_). The shipped LSTM takes the fused path with short shifts
+    # (28..32, rescale_lo32), SMALL the fused path with every shift >= 33.
     from ground.nn_synthetic import N_FEATURES, N_OUTPUTS, feature_sequences, random_weights
     from ground.quantize import quantize
 
@@ -54,7 +56,12 @@ def test_wide_case_exercises_the_64_bit_epilogue():
         m = quantize(w, feature_sequences(rng, 4, 300) * spec.input_gain)
         return min(int(min(la.shift_x.min(), la.shift_h.min())) for la in m.layers)
 
-    assert min_shift(pil.WIDE) < 33 <= min_shift(pil.SMALL)
+    assert min_shift(pil.WIDE) < 28 and 33 <= min_shift(pil.SMALL)
+    from ground.flight_blob import read_fixed_blob
+
+    shipped = read_fixed_blob(pil.golden(pil.SHIPPED_LSTM).blob)
+    sx0 = shipped.layers[0].shift_x
+    assert 28 <= sx0.min() and sx0.max() < 33
 
 
 def test_instruction_counts_positive_and_identical_across_runs(two_runs):

@@ -129,6 +129,7 @@ py::dict header_dict(const nn::BlobHeader& h) {
   d["output_size"] = h.output_size;
   d["head_relu"] = h.head_relu;
   d["linear_before_reset"] = h.linear_before_reset;
+  d["int16_input_weights"] = h.int16_input_weights;
   std::vector<int> cf;
   for (int l = 0; l < h.layers; ++l) cf.push_back(h.cell_frac[l]);
   d["cell_frac"] = cf;

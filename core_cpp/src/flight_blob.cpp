@@ -56,7 +56,7 @@ std::size_t blob_payload_size(const BlobHeader& h) {
   n += 2 * 4 * in0;  // input offset, scale (float32)
   for (int l = 0; l < h.layers; ++l) {
     const std::size_t nin = static_cast<std::size_t>(h.layer_input(l));
-    n += wb * (rows * nin + rows * hid);  // W, R (int8 / int16)
+    n += h.w_bytes(l) * rows * nin + wb * rows * hid;  // W, R (int8 / int16)
     n += 2 * (4 + 1) * rows;       // mult_x (i32), shift_x (u8), mult_h, shift_h
     n += 2 * 4 * rows;             // bias_x, bias_h (i32)
   }
@@ -102,6 +102,8 @@ Status parse_blob_header(const std::uint8_t* data, const std::size_t n, BlobHead
   h.head_relu = (flags & kFlagHeadRelu) != 0;
   h.linear_before_reset = (flags & kFlagLinearBeforeReset) != 0;
   if (h.linear_before_reset && h.cell != CellType::kGru) return Status::kNnBlobBadKind;
+  h.int16_input_weights = (flags & kFlagInt16InputWeights) != 0;
+  if (h.int16_input_weights && h.dtype != WeightType::kInt8) return Status::kNnBlobBadKind;
 
   h.layers = data[kOffLayers];
   h.input_size = le16(data + kOffInput);

@@ -159,6 +159,29 @@ CUBECORR_DSP_INLINE std::int32_t rescale_hi(const std::int32_t acc, const std::i
   return (hi + (std::int32_t{1} << (sh - 33))) >> (sh - 32);
 }
 
+// rescale() for 16 <= sh <= 32 where the result is known to fit int32 (FixedRnn::load checks
+// the bound per layer: |acc| <= 2^22 x columns, see fast32_): p = acc m + 2^(sh-1) by SMLAL,
+// then the 64-bit shift from the two 32-bit halves, p >> sh = (L >> sh) | (H << (32 - sh)) for
+// sh < 32 (the bits above 32 - sh of H are the sign, which the int32 result keeps), and H for
+// sh = 32 (a shift by 32 would be undefined in C++).
+CUBECORR_DSP_INLINE std::int32_t rescale_lo32(const std::int32_t acc, const std::int32_t m,
+                                              const int sh) {
+  const std::int64_t p = static_cast<std::int64_t>(acc) * m + (std::int64_t{1} << (sh - 1));
+  const auto hi = static_cast<std::uint32_t>(static_cast<std::uint64_t>(p) >> 32);
+  const auto lo = static_cast<std::uint32_t>(p);
+  if (sh == 32) return static_cast<std::int32_t>(hi);
+  return static_cast<std::int32_t>((lo >> sh) | (hi << (32 - sh)));
+}
+
+// rescale() of a W pass in the fused path: rescale_hi() where every shift of the layer is >= 33,
+// else per row (kShort: shifts from the fast32_ bound up).
+template <bool kShort>
+CUBECORR_DSP_INLINE std::int32_t rescale_w32(const std::int32_t acc, const std::int32_t m,
+                                             const int sh) {
+  if (kShort && sh < 33) return rescale_lo32(acc, m, sh);
+  return rescale_hi(acc, m, sh);
+}
+
 // sat16(round_shift(v, 8)) on an int64 in 32-bit steps: SSAT when the shifted value fits int32.
 inline std::int32_t pre_q12_dsp(const std::int64_t v) {
   const std::int64_t q = (v + (std::int64_t{1} << (kSumToPre - 1))) >> kSumToPre;
@@ -995,9 +1018,9 @@ void FixedRnn::set_kernel(const NnKernel k) {
   (void)k;
   kernel_ = NnKernel::kArmDsp;  // the arena holds the DSP layout: no other kernel can read it
 #else
-  // The VNNI path's fused pre-activations assume one plane per matrix: int16 blobs asking for
-  // it get the AVX2 matvec (plane by plane) where the CPU has it.
-  if (k == NnKernel::kAvx512Vnni && cpu_has_avx512_vnni() && !int16_) {
+  // The VNNI path's fused pre-activations assume one plane per matrix: blobs with int16
+  // matrices asking for it get the AVX2 matvec (plane by plane) where the CPU has it.
+  if (k == NnKernel::kAvx512Vnni && cpu_has_avx512_vnni() && !any_planes2_) {
     kernel_ = k;
   } else if ((k == NnKernel::kAvx2 || k == NnKernel::kAvx512Vnni) && cpu_has_avx2()) {
     kernel_ = NnKernel::kAvx2;
@@ -1007,7 +1030,8 @@ void FixedRnn::set_kernel(const NnKernel k) {
 #endif
 }
 
-bool FixedRnn::place(Mat* m, std::size_t* off, const int rows, const int cols) {
+bool FixedRnn::place(Mat* m, std::size_t* off, const int rows, const int cols,
+                     const bool planes2) {
   m->off = *off;
   m->id = n_mats_++;
   m->rows = rows;
@@ -1017,7 +1041,8 @@ bool FixedRnn::place(Mat* m, std::size_t* off, const int rows, const int cols) {
       static_cast<std::size_t>(m->blocks) * kRowBlock * 2 * static_cast<std::size_t>(m->pairs);
   *off += plane;
   m->off_lo = *off;
-  if (int16_) *off += plane;
+  m->planes2 = planes2;
+  if (planes2) *off += plane;
   return *off <= kFixedArenaBytes;
 }
 
@@ -1047,7 +1072,7 @@ bool FixedRnn::read_matrix(BlobReader* rd, const Mat& m, const int cols) {
     std::int32_t sum = 0;
     for (int c = 0; c < cols; ++c) {
       const std::size_t at = arena_index(r, c, m.pairs, m.blocks);
-      if (!int16_) {
+      if (!m.planes2) {
         const std::int8_t v = rd->i8();
         arena_[m.off + at] = v;
         sum += v;
@@ -1060,7 +1085,7 @@ bool FixedRnn::read_matrix(BlobReader* rd, const Mat& m, const int cols) {
       arena_[m.off_lo + at] = static_cast<std::int8_t>(lo);
     }
 #ifndef CUBECORR_NN_ARM_DSP
-    if (!int16_) wsum_[m.id][r] = -128 * sum;  // |.| <= 128 * 128 * kMaxHiddenPad (matvec_avx512)
+    if (!m.planes2) wsum_[m.id][r] = -128 * sum;  // |.| <= 128 * 128 * kMaxHiddenPad (matvec_avx512)
 #else
     (void)sum;
 #endif
@@ -1079,6 +1104,7 @@ Status FixedRnn::load(const std::uint8_t* blob, const std::size_t n) {
 
   hdr_ = h;
   int16_ = h.dtype == WeightType::kInt16;
+  any_planes2_ = int16_ || h.int16_input_weights;
   const int hid = h.hidden_size;
   const bool gru = h.cell == CellType::kGru;
   rows_ = h.gates() * hid;
@@ -1087,9 +1113,10 @@ Status FixedRnn::load(const std::uint8_t* blob, const std::size_t n) {
   bool fits = true;
   for (int l = 0; l < h.layers; ++l) {
     Layer& L = layers_[l];
-    fits = fits && place(&L.w, &off, rows_, h.layer_input(l));
-    fits = fits && place(&L.ra, &off, gru ? 2 * hid : rows_, hid);
-    fits = fits && (!gru || place(&L.rb, &off, hid, hid));
+    planes2_[l] = h.w_bytes(l) == 2 || int16_;  // W, or (dtype 2) every matrix
+    fits = fits && place(&L.w, &off, rows_, h.layer_input(l), h.w_bytes(l) == 2);
+    fits = fits && place(&L.ra, &off, gru ? 2 * hid : rows_, hid, int16_);
+    fits = fits && (!gru || place(&L.rb, &off, hid, hid, int16_));
   }
   // Unreachable for int8 within the kMax* limits; int16 blobs beyond the planes this build
   // reserves (kArenaPlanes) end here.
@@ -1180,19 +1207,31 @@ Status FixedRnn::load(const std::uint8_t* blob, const std::size_t n) {
     }
 #endif
 #ifdef CUBECORR_NN_ARM_DSP
-    fast32_[l] = true;
+    // The fused int32 path (layer_lstm): R shifts >= 33 (|th| < 2^27 for <= 128 columns), and
+    // W shifts (the hi plane's, sh - 8, for a two-plane W) down to 23 + log2(padded columns):
+    // |acc| <= 128 x 32768 x cols = 2^22 cols and m < 2^31 bound every W term by 2^30 + 1,
+    // which the saturation argument there allows; below 33 rescale_lo32 forms them.
+    const int cols = 2 * L.w.pairs;
+    int min_fast_x = 23;
+    while ((1 << (min_fast_x - 23)) < cols) ++min_fast_x;
+    const int w_off = L.w.planes2 ? kPlaneShift : 0;
+    fast32_[l] = !L.ra.planes2;
+    short_x_[l] = false;
     for (int r = 0; r < rows_; ++r) {
-      fast32_[l] = fast32_[l] && shift_x_[l][r] >= 33 && shift_h_[l][r] >= 33;
+      const int sxr = shift_x_[l][r] - w_off;
+      fast32_[l] = fast32_[l] && sxr >= min_fast_x && shift_h_[l][r] >= 33;
+      short_x_[l] = short_x_[l] || sxr < 33;
       const std::int64_t b = bias_sum_[l][r];
       bias_sat_[l][r] = static_cast<std::int32_t>(
           b > INT32_MAX ? std::int64_t{INT32_MAX} : (b < INT32_MIN ? std::int64_t{INT32_MIN} : b));
     }
 #endif
-    // int16 blobs: the hi plane's shift, sh - 8, must itself be a valid shift.
-    const int min_shift = int16_ ? kMinShift + kPlaneShift : kMinShift;
+    // int16 matrices: the hi plane's shift, sh - 8, must itself be a valid shift.
+    const int min_sx = L.w.planes2 ? kMinShift + kPlaneShift : kMinShift;
+    const int min_sh = int16_ ? kMinShift + kPlaneShift : kMinShift;
     for (int r = 0; r < rows_; ++r) {
-      good = good && mult_x_[l][r] >= 0 && mult_h_[l][r] >= 0 && shift_x_[l][r] >= min_shift &&
-             shift_x_[l][r] <= kMaxShift && shift_h_[l][r] >= min_shift &&
+      good = good && mult_x_[l][r] >= 0 && mult_h_[l][r] >= 0 && shift_x_[l][r] >= min_sx &&
+             shift_x_[l][r] <= kMaxShift && shift_h_[l][r] >= min_sh &&
              shift_h_[l][r] <= kMaxShift;
     }
   }
@@ -1278,7 +1317,7 @@ void FixedRnn::matvec(const Mat& mat, const std::int16_t* x, const int l, const 
                       const int row0, std::int64_t* out) const {
   const std::int32_t* m = (hpart ? mult_h_[l] : mult_x_[l]) + row0;
   const std::uint8_t* sh = (hpart ? shift_h_[l] : shift_x_[l]) + row0;
-  if (!int16_) {
+  if (!mat.planes2) {
     matvec_plane<false>(mat.off, mat, x, m, sh, 0, l, hpart, row0, out);
     return;
   }
@@ -1344,29 +1383,55 @@ void FixedRnn::pre_avx2(const int l, const std::int16_t* x, const int rows) {
 }
 #endif
 
+#ifdef CUBECORR_NN_ARM_DSP
+// The fused path's W pass (layer_lstm): pre = QADD(t + sat32(b)); kTwo: a two-plane W, the hi
+// plane's term at sh - 8, then the lo plane's QADDed by a second pass. Templates, so that the
+// int8 path's epilogue is the one it had before the options (no per-row offset or branch).
+template <bool kShort, bool kTwo>
+void FixedRnn::w_pass_dsp(const int l, const std::int16_t* x) {
+  const Layer& L = layers_[l];
+  const std::int32_t* mx = mult_x_[l];
+  const std::uint8_t* sx = shift_x_[l];
+  const std::int32_t* bias = bias_sat_[l];
+  std::int32_t* pre = pre_;
+  constexpr int kOff = kTwo ? kPlaneShift : 0;
+  matvec_dsp_rows(arena_ + L.w.off, L.w.blocks, L.w.pairs, x,
+                  [=](const int r, const std::int32_t a) {
+                    pre[r] = __qadd(rescale_w32<kShort>(a, mx[r], sx[r] - kOff), bias[r]);
+                  });
+  if (!kTwo) return;
+  matvec_dsp_rows(arena_ + L.w.off_lo, L.w.blocks, L.w.pairs, x,
+                  [=](const int r, const std::int32_t a) {
+                    pre[r] = __qadd(pre[r], rescale_w32<kShort>(a, mx[r], sx[r]));
+                  });
+}
+#endif
+
 void FixedRnn::layer_lstm(const int l, const std::int16_t* x) {
   const Layer& L = layers_[l];
 #ifdef CUBECORR_NN_ARM_DSP
   // The same integers, fused for the Cortex-M: the W pass stores tx + bx + bh, the R pass's
   // epilogue forms the Q3.12 pre-activation, so the cells only look up and combine. int16
-  // blobs (two planes) take the unfused path at the end.
-  if (fast32_[l] && !int16_) {
-    // Every shift >= 33: |tx|, |th| < 2^29 (rescale_hi). With saturating int32 adds (QADD),
-    // pre = SSAT16(QADD(QADD(QADD(tx, sat32(b)), th), 128) >> 8) equals sat16(round_shift(tx +
-    // th + b, 8)): without saturation the sums are exact; once a partial sum saturates at
-    // +-(2^31 - 1), the true sum is beyond +-2^30 in the same direction, and the terms still to
-    // come (|th| + 128 < 2^30 - 2^23 - 2^8 short of crossing back) leave both the true and the
-    // saturated value beyond the Q3.12 limit 2^23, so both give the same clamp.
-    const std::int32_t* mx = mult_x_[l];
-    const std::uint8_t* sx = shift_x_[l];
+  // blobs (two-plane R) take the unfused path at the end.
+  if (fast32_[l]) {
+    // Every R shift >= 33 (|th| < 2^27) and every W term within 2^30 + 1 (fast32_ in load();
+    // a two-plane W's lo term, at a shift 8 longer, within 2^23). With saturating int32 adds
+    // (QADD), pre = SSAT16(QADD(QADD(QADD(tx, sat32(b)), th), 128) >> 8) (tx: one term, or
+    // QADD(t_hi + sat32(b), t_lo)) equals sat16(round_shift(tx + th + b, 8)): without
+    // saturation the sums are exact; once a partial sum saturates at +-(2^31 - 1), the true
+    // sum is beyond it in the same direction, and the terms still to come (at most 2^23 + 2^27
+    // + 128, far short of the 2^31 - 2^23 that crossing back needs) leave both the true and
+    // the saturated value beyond the Q3.12 limit 2^23, so both give the same clamp.
+    if (L.w.planes2) {
+      w_pass_dsp<true, true>(l, x);  // its hi plane's shifts are short in practice
+    } else if (short_x_[l]) {
+      w_pass_dsp<true, false>(l, x);
+    } else {
+      w_pass_dsp<false, false>(l, x);
+    }
     const std::int32_t* mh = mult_h_[l];
     const std::uint8_t* shh = shift_h_[l];
-    const std::int32_t* bias = bias_sat_[l];
     std::int32_t* pre = pre_;
-    matvec_dsp_rows(arena_ + L.w.off, L.w.blocks, L.w.pairs, x,
-                    [=](const int r, const std::int32_t a) {
-                      pre[r] = __qadd(rescale_hi(a, mx[r], sx[r]), bias[r]);
-                    });
     matvec_dsp_rows(arena_ + L.ra.off, L.ra.blocks, L.ra.pairs, h_[l],
                     [=](const int r, const std::int32_t a) {
                       const std::int32_t v = __qadd(__qadd(pre[r], rescale_hi(a, mh[r], shh[r])),
@@ -1376,7 +1441,7 @@ void FixedRnn::layer_lstm(const int l, const std::int16_t* x) {
     lstm_cells_dsp(pre_, hdr_.hidden_size, hdr_.cell_frac[l], c_[l], h_[l]);
     return;
   }
-  if (!int16_) {
+  if (!L.ra.planes2) {
     const std::int32_t* mx = mult_x_[l];
     const std::uint8_t* sx = shift_x_[l];
     const std::int32_t* mh = mult_h_[l];
@@ -1384,10 +1449,25 @@ void FixedRnn::layer_lstm(const int l, const std::int16_t* x) {
     const std::int64_t* bias = bias_sum_[l];
     std::int64_t* u = tx_;
     std::int32_t* pre = pre_;
-    matvec_dsp_rows(arena_ + L.w.off, L.w.blocks, L.w.pairs, x,
-                    [=](const int r, const std::int32_t a) {
-                      u[r] = rescale_split(a, mx[r], sx[r]) + bias[r];
-                    });
+    if (L.w.planes2) {
+      // int16 input weights (layer 0 of an int8 blob): the hi plane's term at sh - 8, then the
+      // lo plane's added, tx = rescale(W_hi x, m, sh - 8) + rescale(W_lo x, m, sh) as in
+      // matvec(); the R pass below stays fused (about 40,000 instructions a 3 x 128 step
+      // less than the unfused path at the end, docs/pil.md).
+      matvec_dsp_rows(arena_ + L.w.off, L.w.blocks, L.w.pairs, x,
+                      [=](const int r, const std::int32_t a) {
+                        u[r] = rescale_split(a, mx[r], sx[r] - kPlaneShift) + bias[r];
+                      });
+      matvec_dsp_rows(arena_ + L.w.off_lo, L.w.blocks, L.w.pairs, x,
+                      [=](const int r, const std::int32_t a) {
+                        u[r] += rescale_split(a, mx[r], sx[r]);
+                      });
+    } else {
+      matvec_dsp_rows(arena_ + L.w.off, L.w.blocks, L.w.pairs, x,
+                      [=](const int r, const std::int32_t a) {
+                        u[r] = rescale_split(a, mx[r], sx[r]) + bias[r];
+                      });
+    }
     matvec_dsp_rows(arena_ + L.ra.off, L.ra.blocks, L.ra.pairs, h_[l],
                     [=](const int r, const std::int32_t a) {
                       pre[r] = pre_q12_dsp(u[r] + rescale_split(a, mh[r], shh[r]));
@@ -1405,7 +1485,7 @@ void FixedRnn::layer_lstm(const int l, const std::int16_t* x) {
     return;
   }
   if (kernel_ == NnKernel::kAvx2) {
-    if (simd32_[l] && !int16_) {
+    if (simd32_[l] && !planes2_[l]) {
       pre_avx2(l, x, rows_);
     } else {  // a shift < 33 or two planes: the int64 terms, then the same Q3.12 rounding
       matvec(L.w, x, l, false, 0, tx_);
@@ -1439,7 +1519,7 @@ void FixedRnn::layer_gru(const int l, const std::int16_t* x) {
     rescale_rows_avx512(accw_ + n0, hid, mult_x_[l] + n0, rnd_x_[l] + n0, sh64_x_[l] + n0,
                         tx_ + n0);
     if (lbr) matvec(L.rb, h_[l], l, true, n0, th_ + n0);
-  } else if (kernel_ == NnKernel::kAvx2 && simd32_[l] && !int16_) {
+  } else if (kernel_ == NnKernel::kAvx2 && simd32_[l] && !planes2_[l]) {
     // The same with the AVX2 pieces: fused Q3.12 for the r, z rows (every shift >= 33), their
     // sigmoids by gather, the n rows' W terms rescaled from the kept sums (pre16_ past row
     // 2 hid is scratch here: the n rows' pre-activations are formed in gru_n_portable).

@@ -63,7 +63,9 @@ void push_i16(std::vector<std::uint8_t>& b, std::int32_t v) {
 // A valid blob with pseudo-random weights (the layout of docs/flight-blob.md). int16 blobs:
 // weights over the whole +-kInt16WeightMax range, or with `widened` the int8 blob of the same
 // seed written as int16: every weight x 256, shifts + 8, head bias x 256, head scale / 256, the
-// same real network, so it must give the int8 blob's outputs bit for bit.
+// same real network, so it must give the int8 blob's outputs bit for bit. An int8 blob with
+// kFlagInt16InputWeights in `flags` has layer 0's W int16 in the same two ways (shift_x of
+// layer 0 then 8 longer).
 std::vector<std::uint8_t> make_blob(CellType cell, WeightType dtype, int layers, int in, int hid,
                                     int out, std::uint8_t flags, std::uint32_t seed,
                                     bool widened = false) {
@@ -86,6 +88,14 @@ std::vector<std::uint8_t> make_blob(CellType cell, WeightType dtype, int layers,
   const bool random16 = w16 && !widened;
   const int wide = w16 && widened ? 256 : 1;  // int16 value of an int8 weight
   const int plane = w16 && widened ? kPlaneShift : 0;
+  const bool wide0 = dtype == WeightType::kInt8 && (flags & kFlagInt16InputWeights) != 0;
+  const auto push_w0 = [&](std::vector<std::uint8_t>& v) {  // layer 0's W of a wide0 blob
+    if (widened) {
+      push_i16(v, 256 * rng.range(-127, 127));
+    } else {
+      push_i16(v, rng.range(-kInt16WeightMax, kInt16WeightMax));
+    }
+  };
   const auto push_w = [&](std::vector<std::uint8_t>& v) {
     if (random16) {
       push_i16(v, rng.range(-kInt16WeightMax, kInt16WeightMax));
@@ -105,13 +115,16 @@ std::vector<std::uint8_t> make_blob(CellType cell, WeightType dtype, int layers,
   for (int l = 0; l < layers; ++l) {
     const int nin = l == 0 ? in : hid;
     if (fixed) {
-      for (int k = 0; k < rows * (nin + hid); ++k) push_w(b);
+      const bool w0_16 = wide0 && l == 0;
+      for (int k = 0; k < rows * nin; ++k) w0_16 ? push_w0(b) : push_w(b);
+      for (int k = 0; k < rows * hid; ++k) push_w(b);
       // Multiplier 2^30 * 2^-shift: with shift 44 a full-scale accumulator (2^29) maps to ~0.5
       // (int16 weights: shift 52, 256 x the weights' scale).
       const auto shift = static_cast<std::uint8_t>(random16 ? 44 + kPlaneShift : 44 + plane);
       for (int part = 0; part < 2; ++part) {
+        const auto sh = static_cast<std::uint8_t>(w0_16 && part == 0 ? 44 + kPlaneShift : shift);
         for (int r = 0; r < rows; ++r) push_i32(b, 1 << 30);
-        for (int r = 0; r < rows; ++r) b.push_back(shift);
+        for (int r = 0; r < rows; ++r) b.push_back(sh);
       }
       for (int r = 0; r < 2 * rows; ++r) push_i32(b, rng.range(-(1 << 19), 1 << 19));
     } else {
@@ -341,11 +354,17 @@ TEST_CASE("FixedRnn / FloatRnn: two resets give identical sequences") {
 
 TEST_CASE("FixedRnn: the portable and the SIMD kernels give identical integers") {
   // Each kernel this CPU has (a request it cannot serve falls back to one it has, so on a host
-  // without AVX-512 VNNI two of the runs use the AVX2 kernel), int8 and int16 blobs.
+  // without AVX-512 VNNI two of the runs use the AVX2 kernel), int8 and int16 blobs, and int8
+  // blobs with int16 input weights.
   for (const WeightType dt : {WeightType::kInt8, WeightType::kInt16}) {
     for (const CellType cell : {CellType::kLstm, CellType::kGru}) {
-      for (const std::uint8_t f : {std::uint8_t{0}, kFlagLinearBeforeReset}) {
-        if (cell == CellType::kLstm && f != 0) continue;
+      for (const std::uint8_t f0 : {std::uint8_t{0}, kFlagLinearBeforeReset,
+                                    kFlagInt16InputWeights,
+                                    static_cast<std::uint8_t>(kFlagLinearBeforeReset |
+                                                              kFlagInt16InputWeights)}) {
+        const std::uint8_t f = dt == WeightType::kInt8 ? f0 : f0 & ~kFlagInt16InputWeights;
+        if (dt != WeightType::kInt8 && f != f0) continue;
+        if (cell == CellType::kLstm && (f & kFlagLinearBeforeReset)) continue;
         // hidden 40: partial 16-row blocks and 8-block groups, and a GRU n-matrix that does not
         // start on a block; 3 blocks per group tail exercise the AVX2 kernel's single block.
         // hidden 13: the AVX2 cells' 5-unit tail.
@@ -569,4 +588,94 @@ TEST_CASE("FixedRnn: kernels agree with cell fractions below and above 12 and sh
       }
     }
   }
+}
+
+TEST_CASE("FixedRnn int16 input weights: the widened int8 network gives the int8 outputs") {
+  // Layer 0's W x 256 with its shift_x 8 longer is the same network (hi = w, lo = 0): every
+  // integer equal pins the per-matrix plane choice; the other matrices stay one int8 plane.
+  for (const CellType cell : {CellType::kLstm, CellType::kGru}) {
+    for (const std::uint8_t f : {std::uint8_t{0}, kFlagLinearBeforeReset}) {
+      if (cell == CellType::kLstm && f != 0) continue;
+      const auto b8 = make_blob(cell, WeightType::kInt8, 3, 23, 40, 4, f, 21);
+      const auto bw = make_blob(cell, WeightType::kInt8, 3, 23, 40, 4,
+                                static_cast<std::uint8_t>(f | kFlagInt16InputWeights), 21, true);
+      const int rows = (cell == CellType::kLstm ? 4 : 3) * 40;
+      CHECK(bw.size() == b8.size() + static_cast<std::size_t>(rows) * 23);  // W0 only is wider
+      REQUIRE(g_fixed.load(b8.data(), b8.size()) == Status::kOk);
+      REQUIRE(g_fixed2.load(bw.data(), bw.size()) == Status::kOk);
+      CHECK(g_fixed2.header().int16_input_weights);
+      CHECK(g_fixed2.header().dtype == WeightType::kInt8);
+      const auto x = inputs(300, 23, 29);
+      std::vector<double> y8(300 * 4), yw(300 * 4);
+      REQUIRE(g_fixed.run(x.data(), 300, 23, y8.data(), 4) == Status::kOk);
+      for (const NnKernel k : {NnKernel::kPortable, NnKernel::kAvx2, NnKernel::kAvx512Vnni}) {
+        g_fixed2.set_kernel(k);
+        CHECK(g_fixed2.kernel() != NnKernel::kAvx512Vnni);  // two planes: not the VNNI path
+        REQUIRE(g_fixed2.reset() == Status::kOk);
+        REQUIRE(g_fixed2.run(x.data(), 300, 23, yw.data(), 4) == Status::kOk);
+        CHECK(y8 == yw);
+      }
+    }
+  }
+}
+
+TEST_CASE("FixedRnn int16 input weights: value checks and kinds") {
+  const std::uint8_t f = kFlagInt16InputWeights;
+  const auto blob = make_blob(CellType::kLstm, WeightType::kInt8, 2, 5, 8, 3, f, 1);
+  REQUIRE(g_fixed.load(blob.data(), blob.size()) == Status::kOk);
+  const std::size_t w0 = kBlobHeaderSize + 2 * 4 * 5;  // layer 0's first W weight (int16)
+  const std::size_t rows = 4 * 8;
+  auto big = blob;
+  put_u16(big, w0, static_cast<std::uint16_t>(kInt16WeightMax + 1));
+  reseal(big);
+  CHECK(g_fixed.load(big.data(), big.size()) == Status::kNnBlobBadValue);
+  // Layer 0's shift_x (int16 W: >= kMinShift + 8) after W (2 bytes), R (1 byte) and mult_x;
+  // its shift_h (int8 R) keeps kMinShift legal.
+  const std::size_t sx = w0 + 2 * rows * 5 + rows * 8 + 4 * rows;
+  const std::size_t shh = sx + rows + 4 * rows;
+  auto s = blob;
+  REQUIRE(s[sx] == 44 + kPlaneShift);
+  REQUIRE(s[shh] == 44);
+  s[sx] = static_cast<std::uint8_t>(kMinShift + kPlaneShift - 1);
+  reseal(s);
+  CHECK(g_fixed.load(s.data(), s.size()) == Status::kNnBlobBadValue);
+  s = blob;
+  s[shh] = static_cast<std::uint8_t>(kMinShift);
+  reseal(s);
+  CHECK(g_fixed.load(s.data(), s.size()) == Status::kOk);
+  // The flag belongs to int8 blobs: on an int16 or a float blob it is a wrong kind.
+  auto k16 = make_blob(CellType::kLstm, WeightType::kInt16, 2, 5, 8, 3, 0, 1);
+  k16[15] = f;
+  reseal(k16);
+  CHECK(g_fixed.load(k16.data(), k16.size()) == Status::kNnBlobBadKind);
+  auto kf = make_blob(CellType::kLstm, WeightType::kFloat32, 2, 5, 8, 3, 0, 1);
+  kf[15] = f;
+  reseal(kf);
+  CHECK(g_float.load(kf.data(), kf.size()) == Status::kNnBlobBadKind);
+  // An int8 payload under the flag is too short for its dimensions.
+  auto short8 = make_blob(CellType::kLstm, WeightType::kInt8, 2, 5, 8, 3, 0, 1);
+  short8[15] = f;
+  reseal(short8);
+  CHECK(g_fixed.load(short8.data(), short8.size()) == Status::kNnBlobBadSize);
+}
+
+TEST_CASE("FixedRnn int16 input weights: the largest networks load on every build, no heap") {
+  // The arena keeps layer 0's second plane even where it reserves one plane (the Cortex-M7):
+  // kFixedArenaBytes, lstm_fixed.hpp.
+  const std::uint8_t f = kFlagInt16InputWeights;
+  const auto blob = make_blob(CellType::kLstm, WeightType::kInt8, kMaxLayers, kMaxInput,
+                              kMaxHidden, kMaxOutput, f, 13);
+  const auto gblob = make_blob(CellType::kGru, WeightType::kInt8, kMaxLayers, kMaxInput,
+                               kMaxHidden, kMaxOutput,
+                               static_cast<std::uint8_t>(f | kFlagLinearBeforeReset), 13);
+  REQUIRE(g_fixed.load(blob.data(), blob.size()) == Status::kOk);
+  REQUIRE(g_fixed2.load(gblob.data(), gblob.size()) == Status::kOk);
+  const auto x = inputs(200, kMaxInput, 5);
+  std::vector<double> y(200 * kMaxOutput);
+  const long n = cubecorr_test::count_allocations([&] {
+    REQUIRE(g_fixed.run(x.data(), 200, kMaxInput, y.data(), kMaxOutput) == Status::kOk);
+    REQUIRE(g_fixed2.run(x.data(), 200, kMaxInput, y.data(), kMaxOutput) == Status::kOk);
+    REQUIRE(g_fixed.load(blob.data(), blob.size()) == Status::kOk);
+  });
+  CHECK(n == 0);
 }

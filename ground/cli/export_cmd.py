@@ -18,13 +18,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--weight-bits", type=int, choices=(8, 16), default=8,
                    help="W, R and head weights as int8 (8, the default) or int16 (16: blob "
                    "dtype 2, twice the weight memory)")
+    p.add_argument("--input-weight-bits", type=int, choices=(8, 16), default=None,
+                   help="layer 0's W alone as int16 (16) in an int8 blob: the matrix that "
+                   "holds most of the int8 error, 4 %% of the weights (default: as "
+                   "--weight-bits)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
 def run(args: argparse.Namespace) -> dict:
     fn = requantize_model if args.requantize else export_model
     return {"model_dir": str(args.model_dir),
-            **fn(args.model_dir, weight_bits=args.weight_bits)}
+            **fn(args.model_dir, weight_bits=args.weight_bits,
+                 input_weight_bits=args.input_weight_bits)}
 
 
 def render(out: dict) -> str:

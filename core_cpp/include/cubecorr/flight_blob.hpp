@@ -44,7 +44,12 @@ inline constexpr int kPlaneShift = 8;
 
 inline constexpr std::uint8_t kFlagHeadRelu = 0x01;           // ReLU after the linear head
 inline constexpr std::uint8_t kFlagLinearBeforeReset = 0x02;  // GRU: ONNX linear_before_reset=1
-inline constexpr std::uint8_t kKnownFlags = kFlagHeadRelu | kFlagLinearBeforeReset;
+// int8 blobs: layer 0's W stored as int16 (two planes, like a dtype-2 matrix), every other
+// matrix int8. That one matrix (gate rows x input) holds almost all of the int8 rounding error
+// of the trained networks (docs/inference.md, "the floor is one matrix"), for 4 % of the weights.
+inline constexpr std::uint8_t kFlagInt16InputWeights = 0x04;
+inline constexpr std::uint8_t kKnownFlags =
+    kFlagHeadRelu | kFlagLinearBeforeReset | kFlagInt16InputWeights;
 
 // The decoded header (field offsets in docs/flight-blob.md).
 struct BlobHeader {
@@ -58,12 +63,17 @@ struct BlobHeader {
   int output_size{0};
   bool head_relu{false};
   bool linear_before_reset{false};  // GRU only
+  bool int16_input_weights{false};  // int8 blobs: layer 0's W is int16 (kFlagInt16InputWeights)
   std::uint8_t cell_frac[kMaxLayers]{};  // fixed-point LSTM: cell scale 2^-cell_frac per layer
 
   int gates() const { return cell == CellType::kLstm ? 4 : 3; }
   int layer_input(int l) const { return l == 0 ? input_size : hidden_size; }
   // Bytes per stored fixed-point weight (int8 / int16 blobs).
   std::size_t weight_bytes() const { return dtype == WeightType::kInt16 ? 2 : 1; }
+  // Bytes per stored weight of layer l's W (layer 0 of an int16-input-weight blob: 2).
+  std::size_t w_bytes(const int l) const {
+    return l == 0 && int16_input_weights ? 2 : weight_bytes();
+  }
 };
 
 // Payload bytes implied by the header's dimensions and dtype (section list in the .md).

@@ -104,9 +104,12 @@ inline constexpr int kRowArray = kMaxRowsPad + kRowBlock;
 inline constexpr int kArenaPlanes = CUBECORR_NN_ARENA_PLANES;
 static_assert(kArenaPlanes == 1 || kArenaPlanes == 2, "CUBECORR_NN_ARENA_PLANES must be 1 or 2");
 
+// A one-plane arena also holds the second plane of layer 0's W, so that an int8 blob with
+// int16 input weights (kFlagInt16InputWeights) loads at every kMax* dimension: 16 KB.
 inline constexpr std::size_t kFixedArenaBytes =
     static_cast<std::size_t>(kArenaPlanes) * static_cast<std::size_t>(kMaxRowsPad) *
-    (kMaxInputPad + (kMaxLayers - 1) * kMaxHiddenPad + kMaxLayers * kMaxHiddenPad);
+        (kMaxInputPad + (kMaxLayers - 1) * kMaxHiddenPad + kMaxLayers * kMaxHiddenPad) +
+    (kArenaPlanes == 1 ? static_cast<std::size_t>(kMaxRowsPad) * kMaxInputPad : 0);
 
 // Which matvec kernel runs. All give identical integers (exact integer sums, no overflow): the
 // host build's AVX-512 VNNI path (chosen at load() when the CPU has it and the blob is int8),
@@ -171,6 +174,7 @@ class FixedRnn {
     int pairs{0};        // padded columns / 2
     int blocks{0};       // ceil(rows / kRowBlock)
     int id{0};           // index of its per-row weight sums (wsum_)
+    bool planes2{false};  // int16 weights: two planes (off, off_lo)
   };
   struct Layer {
     Mat w;   // all gate rows x layer input
@@ -178,7 +182,7 @@ class FixedRnn {
     Mat rb;  // GRU only: n rows (hidden), fed h or r .* h
   };
 
-  bool place(Mat* m, std::size_t* off, int rows, int cols);
+  bool place(Mat* m, std::size_t* off, int rows, int cols, bool planes2);
   // Reads one row-major matrix; false when an int16 weight is outside +-kInt16WeightMax.
   bool read_matrix(BlobReader* rd, const Mat& m, int cols);
   // Byte offset of element (r, c) inside a matrix with `pairs` column pairs (the layout above,
@@ -186,6 +190,10 @@ class FixedRnn {
   static std::size_t arena_index(int r, int c, int pairs, int blocks);
   void advance(const std::int16_t* xq, std::int64_t* yq);  // one step on validated input
   void layer_lstm(int l, const std::int16_t* x);
+  // Cortex-M fused LSTM path: layer l's W pass into pre_ (kShort: some shift below 33; kTwo:
+  // a two-plane W).
+  template <bool kShort, bool kTwo>
+  void w_pass_dsp(int l, const std::int16_t* x);
   void layer_gru(int l, const std::int16_t* x);
   // out[r] = rescale(sum_c W[r,c] x[c], m[r], sh[r]) for every row of the matrix's blocks
   // (int16 blobs: the two planes' terms, summed); hpart: the multipliers of R (else W); row0:
@@ -204,7 +212,9 @@ class FixedRnn {
   void pre_avx2(int l, const std::int16_t* x, int rows);
 
   bool loaded_{false};
-  bool int16_{false};  // int16 weights: two planes per matrix (top of this file)
+  bool int16_{false};  // dtype 2: every matrix two planes, the head int16 (top of this file)
+  bool any_planes2_{false};            // some matrix has two planes (no VNNI kernel)
+  bool planes2_[kMaxLayers]{};         // layer l has a two-plane matrix (the unfused paths)
   NnKernel kernel_{NnKernel::kPortable};
   BlobHeader hdr_{};
   int rows_{0};  // gates x hidden
@@ -269,6 +279,7 @@ class FixedRnn {
   // Per layer: every multiplier shift >= 33, so each rescaled term fits 30 bits and the LSTM
   // pre-activation can be formed with saturating 32-bit adds (lstm_fixed.cpp, layer_lstm).
   bool fast32_[kMaxLayers]{};
+  bool short_x_[kMaxLayers]{};  // fast32_ with some W shift below 33 (rescale_lo32)
   std::int32_t bias_sat_[kMaxLayers][kMaxGateRows]{};  // bias_x + bias_h saturated to int32
 #endif
   NnCounters counters_{};
