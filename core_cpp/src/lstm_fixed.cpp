@@ -453,49 +453,146 @@ CUBECORR_NN_AVX2_TARGET inline void store_rows16(const __m256i* acc, std::int32_
   _mm256_storeu_si256(reinterpret_cast<__m256i*>(rows + 8), h23);
 }
 
-// Exact int32 row sums of every block into acc (16 rows a block, padded rows 0). One block at
-// a time: the loop-carried chain is VPADDD's single cycle, so four accumulators suffice, and
-// GCC spills nothing. (Two blocks at a time, 128 contiguous bytes per quad, measured no
-// faster.)
+// One block's exact int32 row sums (a group's odd block out, see dot_rows_avx2), quad q at
+// wp + q stride, into rows[0 .. 15]. Two quads an iteration, prefetched 8 quads ahead (the
+// hardware prefetchers alone leave the strided stream waiting on L2).
+CUBECORR_NN_AVX2_TARGET void dot_block_avx2(const std::int8_t* wp, const std::size_t stride,
+                                            const int quads, const std::int16_t* x,
+                                            std::int32_t* rows) {
+  __m256i a[4] = {_mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256(),
+                  _mm256_setzero_si256()};
+  for (int q = 0; q + 2 <= quads; q += 2, wp += 2 * stride) {  // quads is even (kColAlign)
+    // PREFETCHT0 never faults, so the lines ahead of the last quads (the next blocks' or past
+    // the arena) need no guard; the address is formed as an integer.
+    const std::uintptr_t ahead = reinterpret_cast<std::uintptr_t>(wp) + 8 * stride;
+    _mm_prefetch(reinterpret_cast<const char*>(ahead), _MM_HINT_T0);
+    _mm_prefetch(reinterpret_cast<const char*>(ahead + stride), _MM_HINT_T0);
+    std::int64_t xq0, xq1;
+    std::memcpy(&xq0, x + kColQuad * q, sizeof xq0);  // four int16 inputs each
+    std::memcpy(&xq1, x + kColQuad * (q + 1), sizeof xq1);
+    const __m256i xv0 = _mm256_set1_epi64x(xq0);
+    const __m256i xv1 = _mm256_set1_epi64x(xq1);
+    for (int k = 0; k < 4; ++k) {
+      a[k] = _mm256_add_epi32(a[k], _mm256_add_epi32(madd_rows4(wp + 16 * k, xv0),
+                                                    madd_rows4(wp + stride + 16 * k, xv1)));
+    }
+  }
+  store_rows16(a, rows);
+}
+
+// Two adjacent blocks of a group (rows 32 g .. 32 g + 31 of it): their quads lie side by side,
+// 128 contiguous bytes per quad q at wp + q stride. Per quad one broadcast of the four inputs
+// serves both blocks: 8 x (VPMOVSXBW m128, VPMADDWD, VPADDD) into 8 accumulators. Those 12 vector
+// ops per 64 weight bytes are the floor of this method on Zen 3's four FP pipes (Agner Fog,
+// "The microarchitecture of Intel, AMD and VIA CPUs", Zen 3 chapter). Measured on the Zen 3
+// host: VPMOVSXBW ymm, m128 and VPMADDWD each 2 per cycle alone and 4 per cycle mixed (disjoint
+// pipes), VPADDD 4 per cycle, and the kernel's mix 3.1 cycles per 64 bytes in registers. So the
+// rest of the loop has to stay out of the way: one broadcast per quad for both blocks (the
+// one-block loop needs one per block), and assembly, because GCC 12 copies the accumulators
+// between registers on every iteration of the intrinsic version (4 VMOVDQA per 2 quads, in the
+// 6-wide dispatch the vector ops need). Two quads an iteration (quads is even: kColAlign), the
+// strided stream (one 128-byte pair of lines per quad) prefetched kPrefetchQuads quads ahead.
+// All dot products (3 x 128 LSTM step) 6.2 -> 5.6 us, ~3.2 cycles per 64 bytes, from L2.
+constexpr int kPrefetchQuads = 8;
+
+CUBECORR_NN_AVX2_TARGET inline void dot_pair_avx2(const std::int8_t* wp, const std::size_t stride,
+                                                  const int quads, const std::int16_t* x,
+                                                  std::int32_t* rows) {
+  long n = quads / 2;
+  const std::int8_t* p = wp;
+  const std::int16_t* xp = x;
+  // PREFETCHT0 never faults, so the lines ahead of the last quads (the next blocks' or past
+  // the arena) need no guard; the address is formed as an integer.
+  std::uintptr_t pf = reinterpret_cast<std::uintptr_t>(wp) + kPrefetchQuads * stride;
+  const std::size_t st = stride;
+#define CUBECORR_AVX2_MAC(OFF, XV, ACC) \
+  "vpmovsxbw " OFF ", %%ymm10\n\t"      \
+  "vpmaddwd %%ymm" XV ", %%ymm10, %%ymm10\n\t" \
+  "vpaddd %%ymm10, %%ymm" ACC ", %%ymm" ACC "\n\t"
+#define CUBECORR_AVX2_MAC2(OFF, XV, ACC) \
+  "vpmovsxbw " OFF ", %%ymm11\n\t"      \
+  "vpmaddwd %%ymm" XV ", %%ymm11, %%ymm11\n\t" \
+  "vpaddd %%ymm11, %%ymm" ACC ", %%ymm" ACC "\n\t"
+  __asm__ volatile(
+      "vpxor %%xmm0, %%xmm0, %%xmm0\n\t"
+      "vpxor %%xmm1, %%xmm1, %%xmm1\n\t"
+      "vpxor %%xmm2, %%xmm2, %%xmm2\n\t"
+      "vpxor %%xmm3, %%xmm3, %%xmm3\n\t"
+      "vpxor %%xmm4, %%xmm4, %%xmm4\n\t"
+      "vpxor %%xmm5, %%xmm5, %%xmm5\n\t"
+      "vpxor %%xmm6, %%xmm6, %%xmm6\n\t"
+      "vpxor %%xmm7, %%xmm7, %%xmm7\n\t"
+      "test %[n], %[n]\n\t"  // no quads (not reached from load()): zero sums
+      "jz 2f\n\t"
+      // The loop on a 32-byte boundary (the fetch window), so that its speed does not move
+      // with the code around it.
+      ".p2align 5\n\t"
+      "1:\n\t"
+      "vpbroadcastq (%[xp]), %%ymm8\n\t"
+      "vpbroadcastq 8(%[xp]), %%ymm9\n\t"
+      "prefetcht0 (%[pf])\n\t"
+      "prefetcht0 64(%[pf])\n\t"
+      "prefetcht0 (%[pf],%[st])\n\t"
+      "prefetcht0 64(%[pf],%[st])\n\t"
+      CUBECORR_AVX2_MAC("0(%[p])", "8", "0")
+      CUBECORR_AVX2_MAC2("16(%[p])", "8", "1")
+      CUBECORR_AVX2_MAC("32(%[p])", "8", "2")
+      CUBECORR_AVX2_MAC2("48(%[p])", "8", "3")
+      CUBECORR_AVX2_MAC("64(%[p])", "8", "4")
+      CUBECORR_AVX2_MAC2("80(%[p])", "8", "5")
+      CUBECORR_AVX2_MAC("96(%[p])", "8", "6")
+      CUBECORR_AVX2_MAC2("112(%[p])", "8", "7")
+      CUBECORR_AVX2_MAC("0(%[p],%[st])", "9", "0")
+      CUBECORR_AVX2_MAC2("16(%[p],%[st])", "9", "1")
+      CUBECORR_AVX2_MAC("32(%[p],%[st])", "9", "2")
+      CUBECORR_AVX2_MAC2("48(%[p],%[st])", "9", "3")
+      CUBECORR_AVX2_MAC("64(%[p],%[st])", "9", "4")
+      CUBECORR_AVX2_MAC2("80(%[p],%[st])", "9", "5")
+      CUBECORR_AVX2_MAC("96(%[p],%[st])", "9", "6")
+      CUBECORR_AVX2_MAC2("112(%[p],%[st])", "9", "7")
+      "lea (%[p],%[st],2), %[p]\n\t"
+      "lea (%[pf],%[st],2), %[pf]\n\t"
+      "add $16, %[xp]\n\t"
+      "dec %[n]\n\t"
+      "jnz 1b\n\t"
+      "2:\n\t"
+      // Rows in order (store_rows16): VPHADDD per 128-bit lane, then the qword permute.
+      "vphaddd %%ymm1, %%ymm0, %%ymm0\n\t"
+      "vphaddd %%ymm3, %%ymm2, %%ymm2\n\t"
+      "vphaddd %%ymm5, %%ymm4, %%ymm4\n\t"
+      "vphaddd %%ymm7, %%ymm6, %%ymm6\n\t"
+      "vpermq $0xD8, %%ymm0, %%ymm0\n\t"
+      "vpermq $0xD8, %%ymm2, %%ymm2\n\t"
+      "vpermq $0xD8, %%ymm4, %%ymm4\n\t"
+      "vpermq $0xD8, %%ymm6, %%ymm6\n\t"
+      "vmovdqu %%ymm0, 0(%[rows])\n\t"
+      "vmovdqu %%ymm2, 32(%[rows])\n\t"
+      "vmovdqu %%ymm4, 64(%[rows])\n\t"
+      "vmovdqu %%ymm6, 96(%[rows])\n\t"
+      : [p] "+r"(p), [pf] "+r"(pf), [xp] "+r"(xp), [n] "+r"(n)
+      : [st] "r"(st), [rows] "r"(rows)
+      : "cc", "memory", "xmm0", "xmm1", "xmm2", "xmm3", "xmm4", "xmm5", "xmm6", "xmm7", "xmm8",
+        "xmm9", "xmm10", "xmm11");
+#undef CUBECORR_AVX2_MAC
+#undef CUBECORR_AVX2_MAC2
+}
+
+static_assert(kColAlign % (2 * kColQuad) == 0, "the AVX2 loops take two quads an iteration");
+
+// Exact int32 row sums of every block into acc (16 rows a block, padded rows 0): the blocks of
+// each group two at a time (dot_pair_avx2), an odd one out alone (dot_block_avx2).
 CUBECORR_NN_AVX2_TARGET void dot_rows_avx2(const std::int8_t* w, const int blocks, const int quads,
                                            const std::int16_t* x, std::int32_t* acc) {
   constexpr std::size_t kQuadBytes = kColQuad * kRowBlock;
-  for (int b = 0; b < blocks; ++b) {
-    const int g0 = b / kBlockGroup * kBlockGroup;
+  for (int g0 = 0; g0 < blocks; g0 += kBlockGroup) {
     const int gsize = blocks - g0 < kBlockGroup ? blocks - g0 : kBlockGroup;
     const std::size_t stride = static_cast<std::size_t>(gsize) * kQuadBytes;  // quad q -> q + 1
-    const std::int8_t* wp = w + block_quad_offset(b, 0, blocks, quads);
-    __m256i a[4] = {_mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256(),
-                    _mm256_setzero_si256()};
-    // Two quads an iteration, and the strided stream (one 64-byte line per quad, the layout of
-    // lstm_fixed.hpp) prefetched 8 quads ahead: 10.5 -> 9.1 us per 3 x 128 LSTM step on the
-    // Zen 3 host (the hardware prefetchers alone leave the loop waiting on L2; the unrolling
-    // alone gave 10.2, the prefetch alone 9.9).
-    int q = 0;
-    for (; q + 2 <= quads; q += 2, wp += 2 * stride) {
-      // Unconditional: near a block's end the lines ahead are the next blocks' (the same
-      // lines, later) or past the arena; PREFETCHT0 never faults, and the address is formed as
-      // an integer so that no out-of-range pointer is made.
-      const std::uintptr_t ahead = reinterpret_cast<std::uintptr_t>(wp) + 8 * stride;
-      _mm_prefetch(reinterpret_cast<const char*>(ahead), _MM_HINT_T0);
-      _mm_prefetch(reinterpret_cast<const char*>(ahead + stride), _MM_HINT_T0);
-      std::int64_t xq0, xq1;
-      std::memcpy(&xq0, x + kColQuad * q, sizeof xq0);  // four int16 inputs each
-      std::memcpy(&xq1, x + kColQuad * (q + 1), sizeof xq1);
-      const __m256i xv0 = _mm256_set1_epi64x(xq0);
-      const __m256i xv1 = _mm256_set1_epi64x(xq1);
-      for (int k = 0; k < 4; ++k) {
-        a[k] = _mm256_add_epi32(a[k], _mm256_add_epi32(madd_rows4(wp + 16 * k, xv0),
-                                                      madd_rows4(wp + stride + 16 * k, xv1)));
-      }
+    const std::int8_t* wg = w + block_quad_offset(g0, 0, blocks, quads);
+    int g = 0;
+    for (; g + 2 <= gsize; g += 2) {
+      dot_pair_avx2(wg + g * kQuadBytes, stride, quads, x, acc + (g0 + g) * kRowBlock);
     }
-    for (; q < quads; ++q, wp += stride) {
-      std::int64_t xq;
-      std::memcpy(&xq, x + kColQuad * q, sizeof xq);
-      const __m256i xv = _mm256_set1_epi64x(xq);
-      for (int k = 0; k < 4; ++k) a[k] = _mm256_add_epi32(a[k], madd_rows4(wp + 16 * k, xv));
-    }
-    store_rows16(a, acc + b * kRowBlock);
+    if (g < gsize) dot_block_avx2(wg + g * kQuadBytes, stride, quads, x, acc + (g0 + g) * kRowBlock);
   }
 }
 
