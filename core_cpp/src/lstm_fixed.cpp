@@ -645,18 +645,40 @@ CUBECORR_NN_AVX2_TARGET void pre_fused_avx2(const FusedRows& f, const int rows, 
   }
 }
 
-// table_lookup (fixed_point.hpp) on 8 int32 lanes of Q3.12 values: one VPGATHERDD from the
-// table packed as (T[k+1] - T[k]) << 16 | T[k] (each fits int16: |T| <= 32767, adjacent
-// entries differ by at most 2048, tanh's slope x 2^15 / 16).
+// table_lookup (fixed_point.hpp) on 8 int32 lanes of Q3.12 values, from the table packed as
+// v[k] = (T[k+1] - T[k]) << 16 | T[k] (each half fits int16: |T| <= 32767, adjacent entries
+// differ by at most 2048, tanh's slope x 2^15 / 16). The entries are fetched by eight scalar
+// loads into VPINSRD rather than one VPGATHERDD: on the Zen 3 host the gather measured ~11-15
+// cycles per 8 lanes, the loads ~9, and the LSTM cells 0.43 -> 0.35 us per 3 x 128 layer.
+CUBECORR_NN_AVX2_TARGET inline __m256i gather8(const std::int32_t* packed, const __m256i k) {
+  const __m128i kl = _mm256_castsi256_si128(k);
+  const __m128i kh = _mm256_extracti128_si256(k, 1);
+  const auto a = static_cast<std::uint64_t>(_mm_cvtsi128_si64(kl));  // indices in [0, 255]
+  const auto b = static_cast<std::uint64_t>(_mm_extract_epi64(kl, 1));
+  const auto c = static_cast<std::uint64_t>(_mm_cvtsi128_si64(kh));
+  const auto d = static_cast<std::uint64_t>(_mm_extract_epi64(kh, 1));
+  __m128i lo = _mm_cvtsi32_si128(packed[static_cast<std::uint32_t>(a)]);
+  lo = _mm_insert_epi32(lo, packed[a >> 32], 1);
+  lo = _mm_insert_epi32(lo, packed[static_cast<std::uint32_t>(b)], 2);
+  lo = _mm_insert_epi32(lo, packed[b >> 32], 3);
+  __m128i hi = _mm_cvtsi32_si128(packed[static_cast<std::uint32_t>(c)]);
+  hi = _mm_insert_epi32(hi, packed[c >> 32], 1);
+  hi = _mm_insert_epi32(hi, packed[static_cast<std::uint32_t>(d)], 2);
+  hi = _mm_insert_epi32(hi, packed[d >> 32], 3);
+  return _mm256_inserti128_si256(_mm256_castsi128_si256(lo), hi, 1);
+}
+
+// The interpolation in one VPMADDWD: the entry's int16 halves (T, D) times (256, t) give
+// 256 T + D t exactly (< 2^23 + 2^19), and (256 T + D t + 128) >> 8 = T + ((D t + 128) >> 8)
+// (256 T is a multiple of 256). t = u & 255 = x & 255 (u = x + 32768), placed as the high
+// int16 of each lane.
 CUBECORR_NN_AVX2_TARGET inline __m256i lookup8(const std::int32_t* packed, const __m256i x) {
-  const __m256i u = _mm256_add_epi32(x, _mm256_set1_epi32(32768));
-  const __m256i k = _mm256_srli_epi32(u, 8);
-  const __m256i t = _mm256_and_si256(u, _mm256_set1_epi32(255));
-  const __m256i v = _mm256_i32gather_epi32(reinterpret_cast<const int*>(packed), k, 4);
-  const __m256i y0 = _mm256_srai_epi32(_mm256_slli_epi32(v, 16), 16);
-  const __m256i dy = _mm256_srai_epi32(v, 16);
-  return _mm256_add_epi32(
-      y0, _mm256_srai_epi32(_mm256_add_epi32(_mm256_mullo_epi32(dy, t), _mm256_set1_epi32(128)), 8));
+  const __m256i k = _mm256_srli_epi32(_mm256_add_epi32(x, _mm256_set1_epi32(32768)), 8);
+  const __m256i v = gather8(packed, k);
+  const __m256i m = _mm256_or_si256(
+      _mm256_and_si256(_mm256_slli_epi32(x, 16), _mm256_set1_epi32(0x00FF0000)),
+      _mm256_set1_epi32(256));
+  return _mm256_srai_epi32(_mm256_add_epi32(_mm256_madd_epi16(v, m), _mm256_set1_epi32(128)), 8);
 }
 
 CUBECORR_NN_AVX2_TARGET inline __m256i clamp16x8(const __m256i v) {
