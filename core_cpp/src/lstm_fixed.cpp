@@ -808,6 +808,52 @@ CUBECORR_NN_AVX2_TARGET void lstm_cells_avx2(const std::int16_t* pre, const int 
   }
 }
 
+// The int8 head on 16 lanes: a[o] = b[o] + sum_k W[o,k] h[k] by VPMADDWD, exact in int32 (every
+// partial sum of an int8 row is within 128 x 32768 x kMaxHidden = 2^29, kMaxHeadBias), then
+// widened; units past the last multiple of 16 as in advance().
+CUBECORR_NN_AVX2_TARGET std::int64_t head_dot_avx2(const std::int16_t* w, const std::int16_t* h,
+                                                   const int hid) {
+  __m256i acc = _mm256_setzero_si256();
+  int k = 0;
+  for (; k + 16 <= hid; k += 16) {
+    acc = _mm256_add_epi32(
+        acc, _mm256_madd_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(w + k)),
+                               _mm256_loadu_si256(reinterpret_cast<const __m256i*>(h + k))));
+  }
+  __m128i s4 = _mm_add_epi32(_mm256_castsi256_si128(acc), _mm256_extracti128_si256(acc, 1));
+  s4 = _mm_add_epi32(s4, _mm_shuffle_epi32(s4, 0x4E));
+  s4 = _mm_add_epi32(s4, _mm_shuffle_epi32(s4, 0xB1));
+  std::int64_t a = _mm_cvtsi128_si32(s4);
+  for (; k < hid; ++k) a += w[k] * h[k];
+  return a;
+}
+
+// quantize_input() on 4 lanes, the same IEEE double operations (VSUBPD, VDIVPD, VADDPD, and
+// VROUNDPD toward -inf: each correctly rounded or exact, Intel SDM vol. 2), so the same q; the
+// clamps are counted. Features past the last multiple of 4 go through quantize_input().
+CUBECORR_NN_AVX2_TARGET std::uint32_t quantize_avx2(const double* x, const float* off,
+                                                    const float* sc, const int n,
+                                                    std::int16_t* q) {
+  const __m256d hi = _mm256_set1_pd(static_cast<double>(kInt16Max));
+  const __m256d lo = _mm256_set1_pd(static_cast<double>(kInt16Min));
+  std::uint32_t clamped = 0;
+  int j = 0;
+  for (; j + 4 <= n; j += 4) {
+    const __m256d o = _mm256_cvtps_pd(_mm_loadu_ps(off + j));  // float -> double: exact
+    const __m256d s = _mm256_cvtps_pd(_mm_loadu_ps(sc + j));
+    const __m256d v = _mm256_floor_pd(_mm256_add_pd(
+        _mm256_div_pd(_mm256_sub_pd(_mm256_loadu_pd(x + j), o), s), _mm256_set1_pd(0.5)));
+    const int over = _mm256_movemask_pd(_mm256_or_pd(_mm256_cmp_pd(v, hi, _CMP_GT_OQ),
+                                                     _mm256_cmp_pd(v, lo, _CMP_LT_OQ)));
+    clamped += static_cast<std::uint32_t>(__builtin_popcount(static_cast<unsigned>(over)));
+    // Clamped, v is an integer in [-32768, 32767]: the truncating conversion is exact.
+    const __m128i qi = _mm256_cvttpd_epi32(_mm256_max_pd(_mm256_min_pd(v, hi), lo));
+    _mm_storel_epi64(reinterpret_cast<__m128i*>(q + j), _mm_packs_epi32(qi, qi));
+  }
+  for (; j < n; ++j) clamped += quantize_input(x[j], off[j], sc[j], q + j) ? 1u : 0u;
+  return clamped;
+}
+
 bool cpu_has_avx2() { return __builtin_cpu_supports("avx2"); }
 
 // lookup8's table entry k: (T[k+1] - T[k]) << 16 | T[k], both halves as int16 bit patterns.
@@ -1357,8 +1403,16 @@ Status FixedRnn::step(const double* x, const std::size_t nx, double* y, const st
     ++counters_.steps_rejected;
     return Status::kNonFinite;
   }
-  for (std::size_t j = 0; j < nx; ++j) {
-    if (quantize_input(x[j], in_offset_[j], in_scale_[j], &x0_[j])) ++counters_.inputs_clamped;
+#ifdef CUBECORR_NN_AVX512
+  if (kernel_ == NnKernel::kAvx2 || kernel_ == NnKernel::kAvx512Vnni) {  // both: AVX2 present
+    counters_.inputs_clamped +=
+        quantize_avx2(x, in_offset_, in_scale_, static_cast<int>(nx), x0_);
+  } else
+#endif
+  {
+    for (std::size_t j = 0; j < nx; ++j) {
+      if (quantize_input(x[j], in_offset_[j], in_scale_[j], &x0_[j])) ++counters_.inputs_clamped;
+    }
   }
   std::int64_t yq[kMaxOutput];
   advance(x0_, yq);
@@ -1627,7 +1681,14 @@ void FixedRnn::advance(const std::int16_t* xq, std::int64_t* yq) {
   for (int o = 0; o < hdr_.output_size; ++o) {
     // |a| < 2^31 for int8 weights (kMaxHeadBias), < 2^38 for int16 ones.
     std::int64_t a = head_b_[o];
-    for (int k = 0; k < hdr_.hidden_size; ++k) a += head_w_[o][k] * hl[k];
+#ifdef CUBECORR_NN_AVX512
+    if ((kernel_ == NnKernel::kAvx2 || kernel_ == NnKernel::kAvx512Vnni) && !int16_) {
+      a += head_dot_avx2(head_w_[o], hl, hdr_.hidden_size);
+    } else
+#endif
+    {
+      for (int k = 0; k < hdr_.hidden_size; ++k) a += head_w_[o][k] * hl[k];
+    }
     if (hdr_.head_relu && a < 0) a = 0;
     yq[o] = a;
   }
