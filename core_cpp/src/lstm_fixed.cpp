@@ -476,49 +476,146 @@ CUBECORR_NN_AVX2_TARGET inline void store_rows16(const __m256i* acc, std::int32_
   _mm256_storeu_si256(reinterpret_cast<__m256i*>(rows + 8), h23);
 }
 
-// Exact int32 row sums of every block into acc (16 rows a block, padded rows 0). One block at
-// a time: the loop-carried chain is VPADDD's single cycle, so four accumulators suffice, and
-// GCC spills nothing. (Two blocks at a time, 128 contiguous bytes per quad, measured no
-// faster.)
+// One block's exact int32 row sums (a group's odd block out, see dot_rows_avx2), quad q at
+// wp + q stride, into rows[0 .. 15]. Two quads an iteration, prefetched 8 quads ahead (the
+// hardware prefetchers alone leave the strided stream waiting on L2).
+CUBECORR_NN_AVX2_TARGET void dot_block_avx2(const std::int8_t* wp, const std::size_t stride,
+                                            const int quads, const std::int16_t* x,
+                                            std::int32_t* rows) {
+  __m256i a[4] = {_mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256(),
+                  _mm256_setzero_si256()};
+  for (int q = 0; q + 2 <= quads; q += 2, wp += 2 * stride) {  // quads is even (kColAlign)
+    // PREFETCHT0 never faults, so the lines ahead of the last quads (the next blocks' or past
+    // the arena) need no guard; the address is formed as an integer.
+    const std::uintptr_t ahead = reinterpret_cast<std::uintptr_t>(wp) + 8 * stride;
+    _mm_prefetch(reinterpret_cast<const char*>(ahead), _MM_HINT_T0);
+    _mm_prefetch(reinterpret_cast<const char*>(ahead + stride), _MM_HINT_T0);
+    std::int64_t xq0, xq1;
+    std::memcpy(&xq0, x + kColQuad * q, sizeof xq0);  // four int16 inputs each
+    std::memcpy(&xq1, x + kColQuad * (q + 1), sizeof xq1);
+    const __m256i xv0 = _mm256_set1_epi64x(xq0);
+    const __m256i xv1 = _mm256_set1_epi64x(xq1);
+    for (int k = 0; k < 4; ++k) {
+      a[k] = _mm256_add_epi32(a[k], _mm256_add_epi32(madd_rows4(wp + 16 * k, xv0),
+                                                    madd_rows4(wp + stride + 16 * k, xv1)));
+    }
+  }
+  store_rows16(a, rows);
+}
+
+// Two adjacent blocks of a group (rows 32 g .. 32 g + 31 of it): their quads lie side by side,
+// 128 contiguous bytes per quad q at wp + q stride. Per quad one broadcast of the four inputs
+// serves both blocks: 8 x (VPMOVSXBW m128, VPMADDWD, VPADDD) into 8 accumulators. Those 12 vector
+// ops per 64 weight bytes are the floor of this method on Zen 3's four FP pipes (Agner Fog,
+// "The microarchitecture of Intel, AMD and VIA CPUs", Zen 3 chapter). Measured on the Zen 3
+// host: VPMOVSXBW ymm, m128 and VPMADDWD each 2 per cycle alone and 4 per cycle mixed (disjoint
+// pipes), VPADDD 4 per cycle, and the kernel's mix 3.1 cycles per 64 bytes in registers. So the
+// rest of the loop has to stay out of the way: one broadcast per quad for both blocks (the
+// one-block loop needs one per block), and assembly, because GCC 12 copies the accumulators
+// between registers on every iteration of the intrinsic version (4 VMOVDQA per 2 quads, in the
+// 6-wide dispatch the vector ops need). Two quads an iteration (quads is even: kColAlign), the
+// strided stream (one 128-byte pair of lines per quad) prefetched kPrefetchQuads quads ahead.
+// All dot products (3 x 128 LSTM step) 6.2 -> 5.6 us, ~3.2 cycles per 64 bytes, from L2.
+constexpr int kPrefetchQuads = 8;
+
+CUBECORR_NN_AVX2_TARGET inline void dot_pair_avx2(const std::int8_t* wp, const std::size_t stride,
+                                                  const int quads, const std::int16_t* x,
+                                                  std::int32_t* rows) {
+  long n = quads / 2;
+  const std::int8_t* p = wp;
+  const std::int16_t* xp = x;
+  // PREFETCHT0 never faults, so the lines ahead of the last quads (the next blocks' or past
+  // the arena) need no guard; the address is formed as an integer.
+  std::uintptr_t pf = reinterpret_cast<std::uintptr_t>(wp) + kPrefetchQuads * stride;
+  const std::size_t st = stride;
+#define CUBECORR_AVX2_MAC(OFF, XV, ACC) \
+  "vpmovsxbw " OFF ", %%ymm10\n\t"      \
+  "vpmaddwd %%ymm" XV ", %%ymm10, %%ymm10\n\t" \
+  "vpaddd %%ymm10, %%ymm" ACC ", %%ymm" ACC "\n\t"
+#define CUBECORR_AVX2_MAC2(OFF, XV, ACC) \
+  "vpmovsxbw " OFF ", %%ymm11\n\t"      \
+  "vpmaddwd %%ymm" XV ", %%ymm11, %%ymm11\n\t" \
+  "vpaddd %%ymm11, %%ymm" ACC ", %%ymm" ACC "\n\t"
+  __asm__ volatile(
+      "vpxor %%xmm0, %%xmm0, %%xmm0\n\t"
+      "vpxor %%xmm1, %%xmm1, %%xmm1\n\t"
+      "vpxor %%xmm2, %%xmm2, %%xmm2\n\t"
+      "vpxor %%xmm3, %%xmm3, %%xmm3\n\t"
+      "vpxor %%xmm4, %%xmm4, %%xmm4\n\t"
+      "vpxor %%xmm5, %%xmm5, %%xmm5\n\t"
+      "vpxor %%xmm6, %%xmm6, %%xmm6\n\t"
+      "vpxor %%xmm7, %%xmm7, %%xmm7\n\t"
+      "test %[n], %[n]\n\t"  // no quads (not reached from load()): zero sums
+      "jz 2f\n\t"
+      // The loop on a 32-byte boundary (the fetch window), so that its speed does not move
+      // with the code around it.
+      ".p2align 5\n\t"
+      "1:\n\t"
+      "vpbroadcastq (%[xp]), %%ymm8\n\t"
+      "vpbroadcastq 8(%[xp]), %%ymm9\n\t"
+      "prefetcht0 (%[pf])\n\t"
+      "prefetcht0 64(%[pf])\n\t"
+      "prefetcht0 (%[pf],%[st])\n\t"
+      "prefetcht0 64(%[pf],%[st])\n\t"
+      CUBECORR_AVX2_MAC("0(%[p])", "8", "0")
+      CUBECORR_AVX2_MAC2("16(%[p])", "8", "1")
+      CUBECORR_AVX2_MAC("32(%[p])", "8", "2")
+      CUBECORR_AVX2_MAC2("48(%[p])", "8", "3")
+      CUBECORR_AVX2_MAC("64(%[p])", "8", "4")
+      CUBECORR_AVX2_MAC2("80(%[p])", "8", "5")
+      CUBECORR_AVX2_MAC("96(%[p])", "8", "6")
+      CUBECORR_AVX2_MAC2("112(%[p])", "8", "7")
+      CUBECORR_AVX2_MAC("0(%[p],%[st])", "9", "0")
+      CUBECORR_AVX2_MAC2("16(%[p],%[st])", "9", "1")
+      CUBECORR_AVX2_MAC("32(%[p],%[st])", "9", "2")
+      CUBECORR_AVX2_MAC2("48(%[p],%[st])", "9", "3")
+      CUBECORR_AVX2_MAC("64(%[p],%[st])", "9", "4")
+      CUBECORR_AVX2_MAC2("80(%[p],%[st])", "9", "5")
+      CUBECORR_AVX2_MAC("96(%[p],%[st])", "9", "6")
+      CUBECORR_AVX2_MAC2("112(%[p],%[st])", "9", "7")
+      "lea (%[p],%[st],2), %[p]\n\t"
+      "lea (%[pf],%[st],2), %[pf]\n\t"
+      "add $16, %[xp]\n\t"
+      "dec %[n]\n\t"
+      "jnz 1b\n\t"
+      "2:\n\t"
+      // Rows in order (store_rows16): VPHADDD per 128-bit lane, then the qword permute.
+      "vphaddd %%ymm1, %%ymm0, %%ymm0\n\t"
+      "vphaddd %%ymm3, %%ymm2, %%ymm2\n\t"
+      "vphaddd %%ymm5, %%ymm4, %%ymm4\n\t"
+      "vphaddd %%ymm7, %%ymm6, %%ymm6\n\t"
+      "vpermq $0xD8, %%ymm0, %%ymm0\n\t"
+      "vpermq $0xD8, %%ymm2, %%ymm2\n\t"
+      "vpermq $0xD8, %%ymm4, %%ymm4\n\t"
+      "vpermq $0xD8, %%ymm6, %%ymm6\n\t"
+      "vmovdqu %%ymm0, 0(%[rows])\n\t"
+      "vmovdqu %%ymm2, 32(%[rows])\n\t"
+      "vmovdqu %%ymm4, 64(%[rows])\n\t"
+      "vmovdqu %%ymm6, 96(%[rows])\n\t"
+      : [p] "+r"(p), [pf] "+r"(pf), [xp] "+r"(xp), [n] "+r"(n)
+      : [st] "r"(st), [rows] "r"(rows)
+      : "cc", "memory", "xmm0", "xmm1", "xmm2", "xmm3", "xmm4", "xmm5", "xmm6", "xmm7", "xmm8",
+        "xmm9", "xmm10", "xmm11");
+#undef CUBECORR_AVX2_MAC
+#undef CUBECORR_AVX2_MAC2
+}
+
+static_assert(kColAlign % (2 * kColQuad) == 0, "the AVX2 loops take two quads an iteration");
+
+// Exact int32 row sums of every block into acc (16 rows a block, padded rows 0): the blocks of
+// each group two at a time (dot_pair_avx2), an odd one out alone (dot_block_avx2).
 CUBECORR_NN_AVX2_TARGET void dot_rows_avx2(const std::int8_t* w, const int blocks, const int quads,
                                            const std::int16_t* x, std::int32_t* acc) {
   constexpr std::size_t kQuadBytes = kColQuad * kRowBlock;
-  for (int b = 0; b < blocks; ++b) {
-    const int g0 = b / kBlockGroup * kBlockGroup;
+  for (int g0 = 0; g0 < blocks; g0 += kBlockGroup) {
     const int gsize = blocks - g0 < kBlockGroup ? blocks - g0 : kBlockGroup;
     const std::size_t stride = static_cast<std::size_t>(gsize) * kQuadBytes;  // quad q -> q + 1
-    const std::int8_t* wp = w + block_quad_offset(b, 0, blocks, quads);
-    __m256i a[4] = {_mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256(),
-                    _mm256_setzero_si256()};
-    // Two quads an iteration, and the strided stream (one 64-byte line per quad, the layout of
-    // lstm_fixed.hpp) prefetched 8 quads ahead: 10.5 -> 9.1 us per 3 x 128 LSTM step on the
-    // Zen 3 host (the hardware prefetchers alone leave the loop waiting on L2; the unrolling
-    // alone gave 10.2, the prefetch alone 9.9).
-    int q = 0;
-    for (; q + 2 <= quads; q += 2, wp += 2 * stride) {
-      // Unconditional: near a block's end the lines ahead are the next blocks' (the same
-      // lines, later) or past the arena; PREFETCHT0 never faults, and the address is formed as
-      // an integer so that no out-of-range pointer is made.
-      const std::uintptr_t ahead = reinterpret_cast<std::uintptr_t>(wp) + 8 * stride;
-      _mm_prefetch(reinterpret_cast<const char*>(ahead), _MM_HINT_T0);
-      _mm_prefetch(reinterpret_cast<const char*>(ahead + stride), _MM_HINT_T0);
-      std::int64_t xq0, xq1;
-      std::memcpy(&xq0, x + kColQuad * q, sizeof xq0);  // four int16 inputs each
-      std::memcpy(&xq1, x + kColQuad * (q + 1), sizeof xq1);
-      const __m256i xv0 = _mm256_set1_epi64x(xq0);
-      const __m256i xv1 = _mm256_set1_epi64x(xq1);
-      for (int k = 0; k < 4; ++k) {
-        a[k] = _mm256_add_epi32(a[k], _mm256_add_epi32(madd_rows4(wp + 16 * k, xv0),
-                                                      madd_rows4(wp + stride + 16 * k, xv1)));
-      }
+    const std::int8_t* wg = w + block_quad_offset(g0, 0, blocks, quads);
+    int g = 0;
+    for (; g + 2 <= gsize; g += 2) {
+      dot_pair_avx2(wg + g * kQuadBytes, stride, quads, x, acc + (g0 + g) * kRowBlock);
     }
-    for (; q < quads; ++q, wp += stride) {
-      std::int64_t xq;
-      std::memcpy(&xq, x + kColQuad * q, sizeof xq);
-      const __m256i xv = _mm256_set1_epi64x(xq);
-      for (int k = 0; k < 4; ++k) a[k] = _mm256_add_epi32(a[k], madd_rows4(wp + 16 * k, xv));
-    }
-    store_rows16(a, acc + b * kRowBlock);
+    if (g < gsize) dot_block_avx2(wg + g * kQuadBytes, stride, quads, x, acc + (g0 + g) * kRowBlock);
   }
 }
 
@@ -571,18 +668,40 @@ CUBECORR_NN_AVX2_TARGET void pre_fused_avx2(const FusedRows& f, const int rows, 
   }
 }
 
-// table_lookup (fixed_point.hpp) on 8 int32 lanes of Q3.12 values: one VPGATHERDD from the
-// table packed as (T[k+1] - T[k]) << 16 | T[k] (each fits int16: |T| <= 32767, adjacent
-// entries differ by at most 2048, tanh's slope x 2^15 / 16).
+// table_lookup (fixed_point.hpp) on 8 int32 lanes of Q3.12 values, from the table packed as
+// v[k] = (T[k+1] - T[k]) << 16 | T[k] (each half fits int16: |T| <= 32767, adjacent entries
+// differ by at most 2048, tanh's slope x 2^15 / 16). The entries are fetched by eight scalar
+// loads into VPINSRD rather than one VPGATHERDD: on the Zen 3 host the gather measured ~11-15
+// cycles per 8 lanes, the loads ~9, and the LSTM cells 0.43 -> 0.35 us per 3 x 128 layer.
+CUBECORR_NN_AVX2_TARGET inline __m256i gather8(const std::int32_t* packed, const __m256i k) {
+  const __m128i kl = _mm256_castsi256_si128(k);
+  const __m128i kh = _mm256_extracti128_si256(k, 1);
+  const auto a = static_cast<std::uint64_t>(_mm_cvtsi128_si64(kl));  // indices in [0, 255]
+  const auto b = static_cast<std::uint64_t>(_mm_extract_epi64(kl, 1));
+  const auto c = static_cast<std::uint64_t>(_mm_cvtsi128_si64(kh));
+  const auto d = static_cast<std::uint64_t>(_mm_extract_epi64(kh, 1));
+  __m128i lo = _mm_cvtsi32_si128(packed[static_cast<std::uint32_t>(a)]);
+  lo = _mm_insert_epi32(lo, packed[a >> 32], 1);
+  lo = _mm_insert_epi32(lo, packed[static_cast<std::uint32_t>(b)], 2);
+  lo = _mm_insert_epi32(lo, packed[b >> 32], 3);
+  __m128i hi = _mm_cvtsi32_si128(packed[static_cast<std::uint32_t>(c)]);
+  hi = _mm_insert_epi32(hi, packed[c >> 32], 1);
+  hi = _mm_insert_epi32(hi, packed[static_cast<std::uint32_t>(d)], 2);
+  hi = _mm_insert_epi32(hi, packed[d >> 32], 3);
+  return _mm256_inserti128_si256(_mm256_castsi128_si256(lo), hi, 1);
+}
+
+// The interpolation in one VPMADDWD: the entry's int16 halves (T, D) times (256, t) give
+// 256 T + D t exactly (< 2^23 + 2^19), and (256 T + D t + 128) >> 8 = T + ((D t + 128) >> 8)
+// (256 T is a multiple of 256). t = u & 255 = x & 255 (u = x + 32768), placed as the high
+// int16 of each lane.
 CUBECORR_NN_AVX2_TARGET inline __m256i lookup8(const std::int32_t* packed, const __m256i x) {
-  const __m256i u = _mm256_add_epi32(x, _mm256_set1_epi32(32768));
-  const __m256i k = _mm256_srli_epi32(u, 8);
-  const __m256i t = _mm256_and_si256(u, _mm256_set1_epi32(255));
-  const __m256i v = _mm256_i32gather_epi32(reinterpret_cast<const int*>(packed), k, 4);
-  const __m256i y0 = _mm256_srai_epi32(_mm256_slli_epi32(v, 16), 16);
-  const __m256i dy = _mm256_srai_epi32(v, 16);
-  return _mm256_add_epi32(
-      y0, _mm256_srai_epi32(_mm256_add_epi32(_mm256_mullo_epi32(dy, t), _mm256_set1_epi32(128)), 8));
+  const __m256i k = _mm256_srli_epi32(_mm256_add_epi32(x, _mm256_set1_epi32(32768)), 8);
+  const __m256i v = gather8(packed, k);
+  const __m256i m = _mm256_or_si256(
+      _mm256_and_si256(_mm256_slli_epi32(x, 16), _mm256_set1_epi32(0x00FF0000)),
+      _mm256_set1_epi32(256));
+  return _mm256_srai_epi32(_mm256_add_epi32(_mm256_madd_epi16(v, m), _mm256_set1_epi32(128)), 8);
 }
 
 CUBECORR_NN_AVX2_TARGET inline __m256i clamp16x8(const __m256i v) {
@@ -710,6 +829,52 @@ CUBECORR_NN_AVX2_TARGET void lstm_cells_avx2(const std::int16_t* pre, const int 
       h[k + j] = t[5][j];
     }
   }
+}
+
+// The int8 head on 16 lanes: a[o] = b[o] + sum_k W[o,k] h[k] by VPMADDWD, exact in int32 (every
+// partial sum of an int8 row is within 128 x 32768 x kMaxHidden = 2^29, kMaxHeadBias), then
+// widened; units past the last multiple of 16 as in advance().
+CUBECORR_NN_AVX2_TARGET std::int64_t head_dot_avx2(const std::int16_t* w, const std::int16_t* h,
+                                                   const int hid) {
+  __m256i acc = _mm256_setzero_si256();
+  int k = 0;
+  for (; k + 16 <= hid; k += 16) {
+    acc = _mm256_add_epi32(
+        acc, _mm256_madd_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(w + k)),
+                               _mm256_loadu_si256(reinterpret_cast<const __m256i*>(h + k))));
+  }
+  __m128i s4 = _mm_add_epi32(_mm256_castsi256_si128(acc), _mm256_extracti128_si256(acc, 1));
+  s4 = _mm_add_epi32(s4, _mm_shuffle_epi32(s4, 0x4E));
+  s4 = _mm_add_epi32(s4, _mm_shuffle_epi32(s4, 0xB1));
+  std::int64_t a = _mm_cvtsi128_si32(s4);
+  for (; k < hid; ++k) a += w[k] * h[k];
+  return a;
+}
+
+// quantize_input() on 4 lanes, the same IEEE double operations (VSUBPD, VDIVPD, VADDPD, and
+// VROUNDPD toward -inf: each correctly rounded or exact, Intel SDM vol. 2), so the same q; the
+// clamps are counted. Features past the last multiple of 4 go through quantize_input().
+CUBECORR_NN_AVX2_TARGET std::uint32_t quantize_avx2(const double* x, const float* off,
+                                                    const float* sc, const int n,
+                                                    std::int16_t* q) {
+  const __m256d hi = _mm256_set1_pd(static_cast<double>(kInt16Max));
+  const __m256d lo = _mm256_set1_pd(static_cast<double>(kInt16Min));
+  std::uint32_t clamped = 0;
+  int j = 0;
+  for (; j + 4 <= n; j += 4) {
+    const __m256d o = _mm256_cvtps_pd(_mm_loadu_ps(off + j));  // float -> double: exact
+    const __m256d s = _mm256_cvtps_pd(_mm_loadu_ps(sc + j));
+    const __m256d v = _mm256_floor_pd(_mm256_add_pd(
+        _mm256_div_pd(_mm256_sub_pd(_mm256_loadu_pd(x + j), o), s), _mm256_set1_pd(0.5)));
+    const int over = _mm256_movemask_pd(_mm256_or_pd(_mm256_cmp_pd(v, hi, _CMP_GT_OQ),
+                                                     _mm256_cmp_pd(v, lo, _CMP_LT_OQ)));
+    clamped += static_cast<std::uint32_t>(__builtin_popcount(static_cast<unsigned>(over)));
+    // Clamped, v is an integer in [-32768, 32767]: the truncating conversion is exact.
+    const __m128i qi = _mm256_cvttpd_epi32(_mm256_max_pd(_mm256_min_pd(v, hi), lo));
+    _mm_storel_epi64(reinterpret_cast<__m128i*>(q + j), _mm_packs_epi32(qi, qi));
+  }
+  for (; j < n; ++j) clamped += quantize_input(x[j], off[j], sc[j], q + j) ? 1u : 0u;
+  return clamped;
 }
 
 bool cpu_has_avx2() { return __builtin_cpu_supports("avx2"); }
@@ -1285,8 +1450,16 @@ Status FixedRnn::step(const double* x, const std::size_t nx, double* y, const st
     ++counters_.steps_rejected;
     return Status::kNonFinite;
   }
-  for (std::size_t j = 0; j < nx; ++j) {
-    if (quantize_input(x[j], in_offset_[j], in_scale_[j], &x0_[j])) ++counters_.inputs_clamped;
+#ifdef CUBECORR_NN_AVX512
+  if (kernel_ == NnKernel::kAvx2 || kernel_ == NnKernel::kAvx512Vnni) {  // both: AVX2 present
+    counters_.inputs_clamped +=
+        quantize_avx2(x, in_offset_, in_scale_, static_cast<int>(nx), x0_);
+  } else
+#endif
+  {
+    for (std::size_t j = 0; j < nx; ++j) {
+      if (quantize_input(x[j], in_offset_[j], in_scale_[j], &x0_[j])) ++counters_.inputs_clamped;
+    }
   }
   std::int64_t yq[kMaxOutput];
   advance(x0_, yq);
@@ -1596,7 +1769,14 @@ void FixedRnn::advance(const std::int16_t* xq, std::int64_t* yq) {
   for (int o = 0; o < hdr_.output_size; ++o) {
     // |a| < 2^31 for int8 weights (kMaxHeadBias), < 2^38 for int16 ones.
     std::int64_t a = head_b_[o];
-    for (int k = 0; k < hdr_.hidden_size; ++k) a += head_w_[o][k] * hl[k];
+#ifdef CUBECORR_NN_AVX512
+    if ((kernel_ == NnKernel::kAvx2 || kernel_ == NnKernel::kAvx512Vnni) && !int16_) {
+      a += head_dot_avx2(head_w_[o], hl, hdr_.hidden_size);
+    } else
+#endif
+    {
+      for (int k = 0; k < hdr_.hidden_size; ++k) a += head_w_[o][k] * hl[k];
+    }
     if (hdr_.head_relu && a < 0) a = 0;
     yq[o] = a;
   }
