@@ -514,12 +514,15 @@ TEST_CASE("FixedRnn int16: loads, steps, resets and rejects out-of-range values"
   CHECK(g_float.load(blob.data(), blob.size()) == Status::kNnBlobBadKind);
 }
 
-TEST_CASE("FixedRnn int16: the largest networks load on hosts and do not allocate") {
-  const auto blob = make_blob(CellType::kLstm, WeightType::kInt16, kMaxLayers, kMaxInput,
-                              kMaxHidden, kMaxOutput, 0, 13);
-  const auto gblob = make_blob(CellType::kGru, WeightType::kInt16, kMaxLayers, kMaxInput,
-                               kMaxHidden, kMaxOutput, 0, 13);
-  static_assert(kArenaPlanes == 2, "the host build reserves both int16 planes");
+namespace {
+// An LSTM and a GRU at every kMax* dimension load, step 200 times and reload without one heap
+// allocation.
+void check_largest_networks_without_heap(const WeightType dt, const std::uint8_t lstm_flags,
+                                         const std::uint8_t gru_flags) {
+  const auto blob = make_blob(CellType::kLstm, dt, kMaxLayers, kMaxInput, kMaxHidden,
+                              kMaxOutput, lstm_flags, 13);
+  const auto gblob = make_blob(CellType::kGru, dt, kMaxLayers, kMaxInput, kMaxHidden,
+                               kMaxOutput, gru_flags, 13);
   REQUIRE(g_fixed.load(blob.data(), blob.size()) == Status::kOk);
   REQUIRE(g_fixed2.load(gblob.data(), gblob.size()) == Status::kOk);
   const auto x = inputs(200, kMaxInput, 5);
@@ -530,6 +533,12 @@ TEST_CASE("FixedRnn int16: the largest networks load on hosts and do not allocat
     REQUIRE(g_fixed.load(blob.data(), blob.size()) == Status::kOk);
   });
   CHECK(n == 0);
+}
+}  // namespace
+
+TEST_CASE("FixedRnn int16: the largest networks load on hosts and do not allocate") {
+  static_assert(kArenaPlanes == 2, "the host build reserves both int16 planes");
+  check_largest_networks_without_heap(WeightType::kInt16, 0, 0);
 }
 
 TEST_CASE("FixedRnn GRU: an n-row bias beyond 2^29 leaves the AVX2 int32 path, same integers") {
@@ -662,20 +671,7 @@ TEST_CASE("FixedRnn int16 input weights: value checks and kinds") {
 TEST_CASE("FixedRnn int16 input weights: the largest networks load on every build, no heap") {
   // The arena keeps layer 0's second plane even where it reserves one plane (the Cortex-M7):
   // kFixedArenaBytes, lstm_fixed.hpp.
-  const std::uint8_t f = kFlagInt16InputWeights;
-  const auto blob = make_blob(CellType::kLstm, WeightType::kInt8, kMaxLayers, kMaxInput,
-                              kMaxHidden, kMaxOutput, f, 13);
-  const auto gblob = make_blob(CellType::kGru, WeightType::kInt8, kMaxLayers, kMaxInput,
-                               kMaxHidden, kMaxOutput,
-                               static_cast<std::uint8_t>(f | kFlagLinearBeforeReset), 13);
-  REQUIRE(g_fixed.load(blob.data(), blob.size()) == Status::kOk);
-  REQUIRE(g_fixed2.load(gblob.data(), gblob.size()) == Status::kOk);
-  const auto x = inputs(200, kMaxInput, 5);
-  std::vector<double> y(200 * kMaxOutput);
-  const long n = cubecorr_test::count_allocations([&] {
-    REQUIRE(g_fixed.run(x.data(), 200, kMaxInput, y.data(), kMaxOutput) == Status::kOk);
-    REQUIRE(g_fixed2.run(x.data(), 200, kMaxInput, y.data(), kMaxOutput) == Status::kOk);
-    REQUIRE(g_fixed.load(blob.data(), blob.size()) == Status::kOk);
-  });
-  CHECK(n == 0);
+  check_largest_networks_without_heap(
+      WeightType::kInt8, kFlagInt16InputWeights,
+      static_cast<std::uint8_t>(kFlagInt16InputWeights | kFlagLinearBeforeReset));
 }
