@@ -16,14 +16,16 @@ import pytest
 
 import ground.cli as cli
 from flight import _core
+from flight.errors import InputError
 from ground.flight_blob import write_float_blob
 from ground.hil import packets
 from ground.hil.faults import parse_faults
 from ground.hil.link import Link, LinkSettings
 from ground.hil.packets import Apid, Mode
 from ground.hil.process import FswProcess
-from ground.hil.proxy import FswRejectedError, HilFlightSoftware, target_fields
+from ground.hil.proxy import FswRejectedError, HilFlightSoftware, config_fields, target_fields
 from ground.hil.runner import HilSettings, run_hil, shutdown
+from ground.learned import SHIPPED_MODELS
 from ground.nn_synthetic import N_FEATURES, random_weights
 from ground.scenario import load_scenario
 from ground.simulation import SimulationSettings, fsw_config, make_corrector, simulate
@@ -193,6 +195,59 @@ def test_model_blob_uploads_in_segments(scenario):
         assert shutdown(proxy, proc, 5.0) == 0
 
 
+@pytest.mark.parametrize("cell", ["lstm", "gru"])
+def test_learned_corrector_flies_the_uploaded_blob_bit_for_bit(scenario, in_process, cell):
+    """The shipped network in the FSW process: the ground uploads its flight blob in segments
+    and selects it (load configuration, corrector 2, the residual form on feedback); the
+    mission equals the in-process one bit for bit and is not feedback's (the network acts)."""
+    mine = simulate(scenario, cell, seed=SEED, alpha_deg=ALPHA)
+    res = run_hil(scenario, cell, seed=SEED, alpha_deg=ALPHA, settings=FAST)
+    hil = res.simulation
+    assert hil.final_r_eci_m == mine.final_r_eci_m
+    assert hil.final_v_eci_mps == mine.final_v_eci_mps
+    assert hil.miss_distance_m == mine.miss_distance_m
+    assert hil.fsw_counters == mine.fsw_counters
+    assert hil.final_r_eci_m != in_process.final_r_eci_m  # feedback's mission, same seed
+    hk = res.housekeeping
+    blob = (SHIPPED_MODELS / cell / "flight.blob").read_bytes()
+    assert hk["blob_loaded"] == 1 and hk["blob_crc32"] == zlib.crc32(blob)
+    assert res.fsw_exit_code == 0
+
+
+def test_learned_corrector_refusals(scenario):
+    """Corrector 2 without a validated blob, with a float blob, or with out-of-range fields:
+    each refused with its status, the FSW stays in SAFE and unconfigured."""
+    s = SimulationSettings()
+    lstm = make_corrector("lstm", s)
+    with FswProcess() as proc, Link(proc.address) as link:
+        proxy, req, x0, p0 = _started_proxy(scenario, link)
+        proxy.corrector = lstm
+        fields = config_fields(proxy.config, lstm)
+        assert fields["corrector"] == 2 and fields["nn_residual"] == 1
+        with pytest.raises(FswRejectedError, match="nn_not_loaded"):
+            proxy.telecommand(Apid.TC_LOAD_CONFIG, fields)
+        with pytest.raises(InputError, match=r"HilFlightSoftware\.blob is empty"):
+            proxy.start(req, x0, p0, 0)
+        rng = np.random.default_rng(5)
+        proxy.upload_blob(write_float_blob(random_weights(rng, "lstm", N_FEATURES, 8, 4, 1)))
+        with pytest.raises(FswRejectedError, match="nn_blob_bad_kind"):
+            proxy.telecommand(Apid.TC_LOAD_CONFIG, fields)
+        proxy.upload_blob((SHIPPED_MODELS / "lstm" / "flight.blob").read_bytes())
+        for patch, words in (({"corrector": 3}, "tc_bad_value"),
+                             ({"nn_residual": 2}, "tc_bad_value"),
+                             ({"nn_cap_fraction": math.nan}, "tc_bad_value"),
+                             ({"nn_cap_abs_mps": -1.0}, "fsw_bad_config")):
+            with pytest.raises(FswRejectedError, match=words):
+                proxy.telecommand(Apid.TC_LOAD_CONFIG, {**fields, **patch})
+        hk = proxy.housekeeping()
+        assert hk["configured"] == 0 and hk["mode"] == Mode.SAFE
+        proxy.telecommand(Apid.TC_LOAD_CONFIG, fields)
+        assert proxy.housekeeping()["configured"] == 1
+        with pytest.raises(InputError, match=r"lstm-float.*do not run in the flight software"):
+            config_fields(proxy.config, make_corrector("lstm-float", s))
+        assert shutdown(proxy, proc, 5.0) == 0
+
+
 def test_cli_hil_json_and_bad_faults(capsys, tmp_path, in_process):
     path = tmp_path / "short.toml"
     path.write_text(SHORT_J2J6_MISSION)
@@ -206,3 +261,10 @@ def test_cli_hil_json_and_bad_faults(capsys, tmp_path, in_process):
     code = cli.main(["hil", str(path), "--faults", "loss=1.5"])
     err = capsys.readouterr().err
     assert code == 2 and "loss must be a probability" in err and err.count("\n") == 1
+    for ctrl in ("oracle", "lstm-float", "pid"):
+        code = cli.main(["hil", str(path), "--controller", ctrl])
+        err = capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1, err
+        assert "--controller must be one of open-loop, feedback, lstm, gru" in err
+    assert cli.main(["hil", str(path), "--controller", "oracle"]) == 2
+    assert "ground-only" in capsys.readouterr().err

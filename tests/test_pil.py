@@ -56,12 +56,12 @@ def test_wide_case_exercises_the_64_bit_epilogue():
         m = quantize(w, feature_sequences(rng, 4, 300) * spec.input_gain)
         return min(int(min(la.shift_x.min(), la.shift_h.min())) for la in m.layers)
 
-    assert min_shift(pil.WIDE) < 28 and 33 <= min_shift(pil.SMALL)
+    assert min_shift(pil.WIDE) < 28 and min_shift(pil.SMALL) >= 33
     from ground.flight_blob import read_fixed_blob
 
     shipped = read_fixed_blob(pil.golden(pil.SHIPPED_LSTM).blob)
     sx0 = shipped.layers[0].shift_x
-    assert 28 <= sx0.min() and sx0.max() < 33
+    assert sx0.min() >= 28 and sx0.max() < 33
 
 
 def test_instruction_counts_positive_and_identical_across_runs(two_runs):

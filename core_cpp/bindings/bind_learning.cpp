@@ -107,6 +107,8 @@ void bind_learning(py::module_& m) {
           },
           py::arg("inp"))
       .def_property_readonly("residual", &NnCorrector::residual)
+      .def_property_readonly("config", &NnCorrector::config,
+                             "the NnCorrectorConfig it was built with (a copy)")
       .def_property_readonly("steps", [](const NnCorrector& c) {
         return c.network().counters().steps;
       })

@@ -351,10 +351,12 @@ Status FswNode::on_load_config(const SpacePacketView& p) noexcept {
   Status s = decode_payload(p.payload, p.payload_len, &c);
   if (!ok(s)) return s;
   // +inf is meaningful for the NIS gate (no gating); NaN never is.
-  if (!all_finite(c, true) || c.corrector > 1 || c.pl_mode > 1 || c.compensate_bias > 1 ||
-      c.second_order_reference > 1 || c.have_target_e_center > 1) {
+  if (!all_finite(c, true) || c.corrector > 2 || c.pl_mode > 1 || c.compensate_bias > 1 ||
+      c.second_order_reference > 1 || c.have_target_e_center > 1 || c.nn_residual > 1) {
     return Status::kTcBadValue;
   }
+  // The learned corrector needs a validated blob first (the upload's own status otherwise).
+  if (c.corrector == 2 && !blob_loaded_) return Status::kNnNotLoaded;
   FswConfig cfg;
   cfg.ekf.mu = c.ekf_mu;
   cfg.ekf.j2 = c.ekf_j2;
@@ -399,7 +401,7 @@ Status FswNode::on_load_config(const SpacePacketView& p) noexcept {
   cfg.target_e_center_ex = c.target_e_center_ex;
   cfg.target_e_center_ey = c.target_e_center_ey;
   Corrector* corrector = &open_loop_;
-  if (c.corrector == 1) {
+  if (c.corrector >= 1) {
     FeedbackConfig fb;
     fb.replan_threshold_m = c.fb_replan_threshold_m;
     fb.damping_fraction = c.fb_damping_fraction;
@@ -415,9 +417,20 @@ Status FswNode::on_load_config(const SpacePacketView& p) noexcept {
     fb.coast_keep_min_time_s = c.fb_coast_keep_min_time_s;
     fb.coast_keep_min_dv_mps = c.fb_coast_keep_min_dv_mps;
     fb.spread_corrections = c.fb_spread_corrections != 0;
-    s = feedback_.init(fb);
-    if (!ok(s)) return s;
-    corrector = &feedback_;
+    if (c.corrector == 1) {
+      s = feedback_.init(fb);
+      if (!ok(s)) return s;
+      corrector = &feedback_;
+    } else {
+      NnCorrectorConfig nc;
+      nc.residual = c.nn_residual != 0;
+      nc.cap_fraction = c.nn_cap_fraction;
+      nc.cap_abs_mps = c.nn_cap_abs_mps;
+      nc.feedback = fb;
+      s = nn_.init(blob_, blob_total_, nc);  // the network from zero state, as a new episode
+      if (!ok(s)) return s;
+      corrector = &nn_;
+    }
   }
   // init() clears the previous configuration and plan whatever its outcome (SAFE only, so no
   // plan in use is lost).

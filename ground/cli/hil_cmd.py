@@ -16,6 +16,9 @@ from ground.scenario import load_scenario
 from ground.simulation import CONTROLLERS, LATER_CONTROLLERS
 from ground.units import KM
 
+#: The correctors the flight software process flies (the others are ground-only: the ONNX
+#: Runtime lstm-float and the clairvoyant oracle).
+HIL_CONTROLLERS = ("open-loop", "feedback", "lstm", "gru")
 #: ``--faults sweep``: the fault-free run and then each preset, one at a time.
 SWEEP = tuple(PRESETS)
 
@@ -32,7 +35,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("scenario", help="scenario TOML file (docs/scenario.md)")
     p.add_argument("--controller", default=None,
-                   help=f"corrector: {', '.join(CONTROLLERS)} (default: the scenario's)")
+                   help=f"corrector: {', '.join(HIL_CONTROLLERS)} (lstm, gru: the shipped "
+                   "flight blob, uploaded to the FSW; default: the scenario's)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: [run] seed)")
     p.add_argument("--alpha", type=float_arg, default=None,
                    help="pointing error sigma [deg], 0..90 (default: the scenario's)")
@@ -47,10 +51,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _check(args: argparse.Namespace, controller: str) -> None:
-    if controller not in CONTROLLERS:
-        later = " (not built yet)" if controller in LATER_CONTROLLERS else ""
-        raise InputError(f"--controller must be one of {', '.join(CONTROLLERS)} "
-                         f"(got {controller!r}{later})")
+    if controller not in HIL_CONTROLLERS:
+        why = (" (not built yet)" if controller in LATER_CONTROLLERS else
+               " (ground-only: it does not run in the flight software)"
+               if controller in CONTROLLERS else "")
+        raise InputError(f"--controller must be one of {', '.join(HIL_CONTROLLERS)} "
+                         f"(got {controller!r}{why})")
     if args.alpha is not None and not (0.0 <= args.alpha <= 90.0):
         raise InputError(f"--alpha must be a finite pointing sigma in [0, 90] deg "
                          f"(got {args.alpha})")

@@ -50,16 +50,24 @@ def _check(fields: dict, what: str) -> dict:
 
 
 def config_fields(cfg: _core.FswConfig, corrector: _core.Corrector) -> dict:
-    """The load-configuration payload (APID 0x300) of a tick configuration and corrector."""
+    """The load-configuration payload (APID 0x300) of a tick configuration and corrector
+    (corrector 2, the learned network, flies the blob uploaded before it: ``upload_blob``)."""
+    nn = _core.NnCorrectorConfig()
     if isinstance(corrector, _core.FeedbackCorrector):
         kind, fb = 1, corrector.config
     elif isinstance(corrector, _core.OpenLoopCorrector):
         kind, fb = 0, _core.FeedbackConfig()
+    elif isinstance(corrector, _core.NnCorrector):
+        kind, nn = 2, corrector.config
+        fb = nn.feedback
     else:
-        raise InputError(f"HIL: corrector {corrector.name!r} has no telecommand (open-loop and "
-                         "feedback only)")
+        raise InputError(f"HIL: corrector {corrector.name!r} has no telecommand (open-loop, "
+                         "feedback, lstm and gru; the ONNX Runtime lstm-float and the "
+                         "ground-only oracle do not run in the flight software)")
     e, p = cfg.ekf, cfg.planner
     return {
+        "nn_residual": int(nn.residual), "nn_cap_fraction": nn.cap_fraction,
+        "nn_cap_abs_mps": nn.cap_abs_mps,
         "corrector": kind, "fb_replan_threshold_m": fb.replan_threshold_m,
         "fb_damping_fraction": fb.damping_fraction, "fb_cap_fraction": fb.cap_fraction,
         "fb_cap_abs_mps": fb.cap_abs_mps, "fb_deadband_m": fb.deadband_m,
@@ -176,6 +184,9 @@ class HilFlightSoftware:
     config: _core.FswConfig
     corrector: _core.Corrector
     faults: FaultSpec = field(default_factory=FaultSpec)
+    #: The flight blob of a learned corrector (``NnCorrector``), uploaded before the
+    #: configuration that selects it (``start``).
+    blob: bytes | None = None
     commands_seen: int = 0
     thruster_failures_injected: int = 0
     fixes_withheld: int = 0
@@ -204,8 +215,13 @@ class HilFlightSoftware:
 
     def start(self, request: _core.PlanRequest, x0: np.ndarray, p0: np.ndarray,
               t0_ns: int = 0) -> None:
-        self.telecommand(Apid.TC_LOAD_CONFIG, config_fields(self.config, self.corrector),
-                         "load configuration")
+        fields = config_fields(self.config, self.corrector)
+        if fields["corrector"] == 2:
+            if not self.blob:
+                raise InputError(f"HIL: the {self.corrector.name} corrector flies an uploaded "
+                                 "flight blob: HilFlightSoftware.blob is empty")
+            self.upload_blob(self.blob)
+        self.telecommand(Apid.TC_LOAD_CONFIG, fields, "load configuration")
         # Planning takes milliseconds: a generous first timeout spares retransmissions.
         hk = self.telecommand(Apid.TC_LOAD_TARGET, target_fields(request, x0, p0, t0_ns),
                               "load target", timeout_s=0.5)

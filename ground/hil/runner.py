@@ -83,6 +83,16 @@ def shutdown(proxy: HilFlightSoftware, proc: FswProcess, timeout_s: float) -> in
     return proc.wait(timeout_s)
 
 
+def learned_blob(controller: str, sim_settings: SimulationSettings | None) -> bytes | None:
+    """The flight blob the FSW must fly for a learned corrector (the file simulate's own
+    ``lstm`` / ``gru`` corrector loads), None for the others."""
+    if controller not in ("lstm", "gru"):
+        return None
+    from ground.learned import model_path
+
+    return model_path(controller, (sim_settings or SimulationSettings()).model_dir).read_bytes()
+
+
 def run_hil(scenario: Scenario, controller: str, seed: int | None = None,
             alpha_deg: float | None = None, faults: FaultSpec | None = None,
             settings: HilSettings | None = None,
@@ -93,6 +103,7 @@ def run_hil(scenario: Scenario, controller: str, seed: int | None = None,
     settings = settings or HilSettings()
     run_seed = scenario.seed if seed is None else int(seed)
     injector = FaultInjector(faults, seed=run_seed) if faults.any_link_fault else None
+    blob = learned_blob(controller, sim_settings)
     wall0 = time.perf_counter()
     proxies: list[HilFlightSoftware] = []
     with FswProcess(binary=settings.binary, bind=settings.bind,
@@ -100,7 +111,7 @@ def run_hil(scenario: Scenario, controller: str, seed: int | None = None,
             Link(proc.address, settings.link, injector) as link:
 
         def factory(cfg: _core.FswConfig, corrector: _core.Corrector) -> HilFlightSoftware:
-            proxies.append(HilFlightSoftware(link, cfg, corrector, faults))
+            proxies.append(HilFlightSoftware(link, cfg, corrector, faults, blob=blob))
             return proxies[-1]
 
         sim = simulate(scenario, controller, seed=seed, alpha_deg=alpha_deg,

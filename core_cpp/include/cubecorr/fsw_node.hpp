@@ -29,6 +29,7 @@
 #include "cubecorr/fsw_tick.hpp"
 #include "cubecorr/hil_packets.hpp"
 #include "cubecorr/mode_manager.hpp"
+#include "cubecorr/nn_corrector.hpp"
 #include "cubecorr/sequence_check.hpp"
 #include "cubecorr/space_packet.hpp"
 #include "cubecorr/status.hpp"
@@ -96,6 +97,9 @@ class FswNode {
   FlightSoftware fsw_{};
   OpenLoopCorrector open_loop_{};
   FeedbackCorrector feedback_{};
+  // The learned corrector, loaded from blob_ by a load configuration with corrector 2: it holds
+  // its own copy of the network, so a later upload changes nothing until the next one.
+  NnCorrector nn_{};
   ModeManager modes_{};
   SequenceChecker seq_{};
   HilCounters counters_{};

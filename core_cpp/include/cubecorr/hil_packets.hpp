@@ -239,7 +239,8 @@ void visit(V& v, P& p, HousekeepingPayload*) {
 // Load configuration: FswConfig (fsw_tick.hpp) with its EkfConfig and PlannerConfig, and the
 // corrector. Accepted in SAFE only.
 struct LoadConfigPayload {
-  std::uint8_t corrector{0};  // 0 open-loop, 1 feedback
+  // 0 open-loop, 1 feedback, 2 the learned network of the uploaded flight blob (nn_corrector.hpp)
+  std::uint8_t corrector{0};
   double fb_replan_threshold_m{0.0}, fb_damping_fraction{0.0}, fb_cap_fraction{0.0},
       fb_cap_abs_mps{0.0}, fb_deadband_m{0.0};
   double ekf_mu{0.0}, ekf_j2{0.0}, ekf_r_ref{0.0}, ekf_omega_earth{0.0}, ekf_ballistic_m2kg{0.0},
@@ -267,6 +268,10 @@ struct LoadConfigPayload {
   double fb_coast_keep_min_time_s{0.0}, fb_coast_keep_min_dv_mps{0.0};
   // Feedback's correction spreading over the manoeuvre's remaining arcs (corrector.hpp).
   std::uint8_t fb_spread_corrections{0};
+  // The learned corrector (corrector 2; NnCorrectorConfig, nn_corrector.hpp): the residual form
+  // on feedback (the fb_ fields above), and the cap on the network's correction.
+  std::uint8_t nn_residual{0};
+  double nn_cap_fraction{0.0}, nn_cap_abs_mps{0.0};
 };
 template <class V, class P>
 void visit(V& v, P& p, LoadConfigPayload*) {
@@ -327,6 +332,9 @@ void visit(V& v, P& p, LoadConfigPayload*) {
   v.f64("fb_coast_keep_min_time_s", p.fb_coast_keep_min_time_s);
   v.f64("fb_coast_keep_min_dv_mps", p.fb_coast_keep_min_dv_mps);
   v.u8("fb_spread_corrections", p.fb_spread_corrections);
+  v.u8("nn_residual", p.nn_residual);
+  v.f64("nn_cap_fraction", p.nn_cap_fraction);
+  v.f64("nn_cap_abs_mps", p.nn_cap_abs_mps);
 }
 
 // Load target: the plan request (mean elements of the spacecraft and of the target slot at the
