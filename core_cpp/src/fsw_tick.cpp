@@ -162,6 +162,48 @@ std::int64_t FlightSoftware::next_event_ns() const noexcept {
   return t;
 }
 
+// After a gap longer than the filter predicts (kFswGapTooLong: more than 1.9 days without a
+// tick, e.g. a computer held in reset or safe mode), every later tick would be further from
+// the filter's time and refused as well, until start(). A finite fix at the tick's time ends
+// that: the filter is re-seeded there, position and velocity from the fix at the GNSS sigmas
+// (as after gate_reset_count gated fixes, after_fix), the pointing-bias and drag states and
+// their covariance kept. Arcs whose start passed in the gap are skipped, not flown late (at
+// another argument of latitude they would add to the error); the corrector takes the missed
+// dv and the drift from the next decision on (feedback: its re-targeting and re-plan). A tick
+// without a fix cannot re-seed and stays refused.
+Status FlightSoftware::reacquire(const std::int64_t t_ns, const GnssMeasurement* const fix) noexcept {
+  if (fix == nullptr || !fix->r_eci.allFinite() || !fix->v_eci.allFinite()) {
+    return Status::kFswGapTooLong;
+  }
+  EkfVec x = ekf_.state();
+  x.segment<3>(kEkfIdxR) = fix->r_eci;
+  x.segment<3>(kEkfIdxV) = fix->v_eci;
+  EkfMat p = ekf_.covariance();
+  p.topRows<6>().setZero();
+  p.leftCols<6>().setZero();
+  p.block<3, 3>(kEkfIdxR, kEkfIdxR) = cfg_.ekf.sigma_pos_m * cfg_.ekf.sigma_pos_m * Mat3::Identity();
+  p.block<3, 3>(kEkfIdxV, kEkfIdxV) =
+      cfg_.ekf.sigma_vel_mps * cfg_.ekf.sigma_vel_mps * Mat3::Identity();
+  const Status s = ekf_.reset(x, p, t_ns);
+  if (!ok(s)) return s;
+  ++counters_.ekf_reseeds;
+  ++counters_.fixes_offered;  // the fix is used (as the re-seed), not updated on again
+  ++counters_.fixes_accepted;
+  arc_on_ = false;  // any arc on before the gap ended in it (the thruster runs its duration)
+  decided_ = false;
+  pending_correction_ = Vec3::Zero();
+  coast_burn_pending_ = false;
+  const std::int64_t lead = seconds_to_ns(cfg_.decision_lead_s);
+  for (int k = 0; k < kPlanMaxArcs && next_arc_ < plan_.n_arcs; ++k) {
+    if (plan_to_ns(arc_start_s_plan(next_arc_)) - lead > t_ns) break;
+    ++next_arc_;
+  }
+  gated_run_ = 0;
+  reset_arc_estimate();
+  reset_average();
+  return Status::kOk;
+}
+
 Status FlightSoftware::check_gap(const std::int64_t t_ns) const noexcept {
   // The chunks predict_to would take from the filter's time (split at the arc's end).
   const std::int64_t t_now = ekf_.time_ns();
@@ -611,21 +653,30 @@ Status FlightSoftware::tick(const std::int64_t t_ns, const GnssMeasurement* cons
     ++counters_.ticks_rejected;
     return Status::kFswBadTime;
   }
+  const GnssMeasurement* use_fix = fix;
   if (!pending_ || t_ns > pending_t_ns_) {
     // A new tick time: refused when its predict is longer than kFswMaxPredictChunks chunks
-    // (then nothing changes); else it replaces a tick still catching up, whose fix is dropped.
-    const Status g = check_gap(t_ns);
+    // (then nothing changes) unless its fix re-seeds the filter there (reacquire); else it
+    // replaces a tick still catching up, whose fix is dropped.
+    Status g = check_gap(t_ns);
+    bool reacquired = false;
+    if (g == Status::kFswGapTooLong) {
+      drop_held_fix();
+      g = reacquire(t_ns, fix);
+      reacquired = ok(g);
+    }
     if (!ok(g)) {
       ++counters_.ticks_rejected;
       return g;
     }
+    if (reacquired) use_fix = nullptr;  // the re-seed used it: no second update with it
     drop_held_fix();
     pending_ = true;
     pending_t_ns_ = t_ns;
   }
-  if (fix != nullptr) {
+  if (use_fix != nullptr) {
     drop_held_fix();  // a second fix for the same time replaces the first
-    held_fix_ = *fix;
+    held_fix_ = *use_fix;
     have_held_fix_ = true;
   }
   int steps = 0;

@@ -685,3 +685,59 @@ TEST_CASE("fsw catch-up: the longest accepted gap completes within kFswMaxSlices
   CHECK(f->tick(t + kFswMaxPredictChunks * chunk + chunk, nullptr, &cmd) ==
         Status::kFswGapTooLong);
 }
+
+TEST_CASE("fsw: after a gap too long, a fix re-seeds the filter and the mission goes on") {
+  auto f = std::make_unique<FlightSoftware>();
+  OpenLoopCorrector open;
+  FswConfig cfg = default_config();
+  REQUIRE(f->init(cfg, &open) == Status::kOk);
+  const PlanRequest req = default_request();
+  REQUIRE(f->start(req, initial_state(req), initial_cov(), 0) == Status::kOk);
+  ThrustCommand cmd;
+  REQUIRE(tick_complete(*f, 100 * kSec, nullptr, &cmd) == Status::kOk);
+  const std::int64_t t = 100 * kSec + 3 * 86400 * kSec;  // 3 days: beyond 64 chunks
+  // Without a fix, or with a non-finite one, the tick is refused and nothing changes.
+  CHECK(tick_complete(*f, t, nullptr, &cmd) == Status::kFswGapTooLong);
+  GnssMeasurement bad{t, Vec3(7.1e6, 0.0, 0.0), Vec3(0.0, std::nan(""), 7.5e3)};
+  CHECK(tick_complete(*f, t, &bad, &cmd) == Status::kFswGapTooLong);
+  CHECK(f->ekf().time_ns() == 100 * kSec);
+  CHECK(f->counters().ticks_rejected == 2);
+  CHECK(f->counters().ekf_reseeds == 0);
+  const EkfVec before = f->ekf().state();
+  const EkfMat p_before = f->ekf().covariance();
+  // A finite fix: re-seeded at t from it (position and velocity at the GNSS sigmas, the bias
+  // and drag states kept), counted, and the tick completes.
+  const GnssMeasurement fix{t, Vec3(-2.1e6, 6.5e6, 1.2e6), Vec3(-1.1e3, -1.6e3, 7.2e3)};
+  const std::uint32_t ticks = f->counters().ticks;
+  REQUIRE(tick_complete(*f, t, &fix, &cmd) == Status::kOk);
+  CHECK(f->ekf().time_ns() == t);
+  CHECK(f->ekf().state().segment<3>(kEkfIdxR) == fix.r_eci);
+  CHECK(f->ekf().state().segment<3>(kEkfIdxV) == fix.v_eci);
+  CHECK(f->ekf().state().tail<3>() == before.tail<3>());
+  CHECK(f->ekf().covariance().bottomRightCorner<3, 3>() == p_before.bottomRightCorner<3, 3>());
+  CHECK(f->ekf().covariance()(kEkfIdxR, kEkfIdxR) == cfg.ekf.sigma_pos_m * cfg.ekf.sigma_pos_m);
+  CHECK(f->ekf().covariance()(kEkfIdxR, kEkfIdxV) == 0.0);
+  CHECK(f->counters().ekf_reseeds == 1);
+  CHECK(f->counters().ticks == ticks + 1);
+  CHECK(f->counters().ticks_rejected == 2);
+  // The arcs whose start passed in the gap are skipped: the next command is the first arc
+  // still ahead, at its own time; the ticks after the gap are accepted again.
+  const Plan& plan = f->plan();
+  int ahead = 0;
+  while (ahead < plan.n_arcs &&
+         std::llround(plan.arcs[static_cast<std::size_t>(ahead)].t_start_s * 1e9) -
+                 static_cast<std::int64_t>(std::llround(cfg.decision_lead_s * 1e9)) <= t) {
+    ++ahead;
+  }
+  REQUIRE(ahead > 0);
+  REQUIRE(ahead < plan.n_arcs);
+  bool fired = false;
+  for (int k = 0; k < 100000 && !fired; ++k) {
+    REQUIRE(tick_complete(*f, f->next_event_ns(), nullptr, &cmd) == Status::kOk);
+    fired = cmd.fire;
+  }
+  REQUIRE(fired);
+  CHECK(cmd.arc_index == ahead);
+  CHECK(cmd.t_start_ns > t);
+  CHECK(f->counters().commands == 1);
+}

@@ -179,7 +179,8 @@ struct FswCounters {
   std::uint32_t commands{0};             // arcs commanded
   std::uint32_t replans{0};
   std::uint32_t replan_failures{0};      // the planner refused: the old plan is kept
-  std::uint32_t ekf_reseeds{0};          // EKF re-seeded from a fix after gate_reset_count
+  std::uint32_t ekf_reseeds{0};          // EKF re-seeded from a fix: gate_reset_count gated
+                                         // fixes in a row, or a fix after a gap too long
   double dv_commanded_mps{0.0};          // sum of |dv| commanded
   double dv_corrections_mps{0.0};        // sum of |dv correction|
   double last_predicted_miss_m{0.0};     // the corrector's proxy at the last decision
@@ -248,6 +249,8 @@ class FlightSoftware {
   // progress; *done when the filter is at t_ns.
   Status predict_to(std::int64_t t_ns, int max_steps, int* steps, bool* done) noexcept;
   Status check_gap(std::int64_t t_ns) const noexcept;  // kFswGapTooLong beyond the chunk bound
+  // A fix after a gap check_gap refuses: re-seed the filter at t_ns from it (tick()).
+  Status reacquire(std::int64_t t_ns, const GnssMeasurement* fix) noexcept;
   void drop_held_fix() noexcept;
   void after_fix(const GnssMeasurement& fix) noexcept;
   void inflate_velocity(double var_m2s2) noexcept;
