@@ -719,29 +719,38 @@ CUBECORR_NN_AVX2_TARGET inline void store16x8(std::int16_t* p, const __m256i v) 
 }
 
 // lstm_cells_body from Q3.12 pre-activations, 8 units a step on int32 lanes (its integers: the
-// same products, roundings and clamps; every product < 2^30).
+// same products, roundings and clamps; every product < 2^30), in two passes over the units:
+// the cell states (i, f, g), then the outputs (o, tanh of the new cell). In one pass a group
+// of 8 is one dependency chain with two lookups in series, ~70 cycles by its latencies and
+// about the group's measured time on the Zen 3 host (~71 cycles): its ~180 uops leave the
+// 256-entry reorder buffer little room to overlap the next group. Each pass has one lookup per
+// chain and half the uops; perf on the 3 x 128 step: the cells' share 13.0 -> 11.5 %.
 struct CellConsts {  // per layer, from the cell fraction cf
   __m128i sc, up, dn;  // shift counts: i g -> 2^-cf; cell -> Q3.12 (cell_to_q12)
   __m256i rc, rdn;     // their rounding constants
 };
 
-CUBECORR_NN_AVX2_TARGET inline void lstm_eight_avx2(const CellConsts& k, const std::int32_t* sig,
-                                                    const std::int32_t* tnh,
-                                                    const std::int16_t* pi, const std::int16_t* pf,
-                                                    const std::int16_t* pg, const std::int16_t* po,
-                                                    std::int16_t* ck, std::int16_t* hk) {
+CUBECORR_NN_AVX2_TARGET inline void lstm_c8_avx2(const CellConsts& k, const std::int32_t* sig,
+                                                 const std::int32_t* tnh, const std::int16_t* pi,
+                                                 const std::int16_t* pf, const std::int16_t* pg,
+                                                 std::int16_t* ck) {
   const __m256i half = _mm256_set1_epi32(1 << (kQ15Frac - 1));
   const __m256i i = lookup8(sig, load16x8(pi));
   const __m256i f = lookup8(sig, load16x8(pf));
   const __m256i g = lookup8(tnh, load16x8(pg));
-  const __m256i o = lookup8(sig, load16x8(po));
   const __m256i fc = _mm256_srai_epi32(_mm256_add_epi32(_mm256_mullo_epi32(f, load16x8(ck)), half),
                                        kQ15Frac);
   const __m256i ig = _mm256_sra_epi32(_mm256_add_epi32(_mm256_mullo_epi32(i, g), k.rc), k.sc);
-  const __m256i cn = clamp16x8(_mm256_add_epi32(fc, ig));
-  store16x8(ck, cn);
-  const __m256i cq =
-      clamp16x8(_mm256_sra_epi32(_mm256_add_epi32(_mm256_sll_epi32(cn, k.up), k.rdn), k.dn));
+  store16x8(ck, clamp16x8(_mm256_add_epi32(fc, ig)));
+}
+
+CUBECORR_NN_AVX2_TARGET inline void lstm_h8_avx2(const CellConsts& k, const std::int32_t* sig,
+                                                 const std::int32_t* tnh, const std::int16_t* po,
+                                                 const std::int16_t* ck, std::int16_t* hk) {
+  const __m256i half = _mm256_set1_epi32(1 << (kQ15Frac - 1));
+  const __m256i o = lookup8(sig, load16x8(po));
+  const __m256i cq = clamp16x8(
+      _mm256_sra_epi32(_mm256_add_epi32(_mm256_sll_epi32(load16x8(ck), k.up), k.rdn), k.dn));
   const __m256i hv =
       _mm256_srai_epi32(_mm256_add_epi32(_mm256_mullo_epi32(o, lookup8(tnh, cq)), half), kQ15Frac);
   store16x8(hk, clamp16x8(hv));
@@ -811,22 +820,21 @@ CUBECORR_NN_AVX2_TARGET void lstm_cells_avx2(const std::int16_t* pre, const int 
   const int dn = cf > kPreFrac ? cf - kPreFrac : 0;
   const CellConsts kc{_mm_cvtsi32_si128(sc), _mm_cvtsi32_si128(up), _mm_cvtsi32_si128(dn),
                       _mm256_set1_epi32(1 << (sc - 1)), _mm256_set1_epi32(dn > 0 ? 1 << (dn - 1) : 0)};
-  int k = 0;
-  for (; k + 8 <= hid; k += 8) {
-    lstm_eight_avx2(kc, sig, tnh, pre + k, pre + hid + k, pre + 2 * hid + k, pre + 3 * hid + k,
-                    c + k, h + k);
-  }
-  if (k < hid) {
-    const int n = hid - k;
+  const int k8 = hid / 8 * 8;
+  for (int k = 0; k < k8; k += 8) lstm_c8_avx2(kc, sig, tnh, pre + k, pre + hid + k, pre + 2 * hid + k, c + k);
+  for (int k = 0; k < k8; k += 8) lstm_h8_avx2(kc, sig, tnh, pre + 3 * hid + k, c + k, h + k);
+  if (k8 < hid) {
+    const int n = hid - k8;
     std::int16_t t[6][8] = {};
     for (int j = 0; j < n; ++j) {
-      for (int gate = 0; gate < 4; ++gate) t[gate][j] = pre[gate * hid + k + j];
-      t[4][j] = c[k + j];
+      for (int gate = 0; gate < 4; ++gate) t[gate][j] = pre[gate * hid + k8 + j];
+      t[4][j] = c[k8 + j];
     }
-    lstm_eight_avx2(kc, sig, tnh, t[0], t[1], t[2], t[3], t[4], t[5]);
+    lstm_c8_avx2(kc, sig, tnh, t[0], t[1], t[2], t[4]);
+    lstm_h8_avx2(kc, sig, tnh, t[3], t[4], t[5]);
     for (int j = 0; j < n; ++j) {
-      c[k + j] = t[4][j];
-      h[k + j] = t[5][j];
+      c[k8 + j] = t[4][j];
+      h[k8 + j] = t[5][j];
     }
   }
 }
