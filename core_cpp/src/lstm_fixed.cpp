@@ -695,13 +695,16 @@ CUBECORR_NN_AVX2_TARGET inline __m256i gather8(const std::int32_t* packed, const
 // 256 T + D t exactly (< 2^23 + 2^19), and (256 T + D t + 128) >> 8 = T + ((D t + 128) >> 8)
 // (256 T is a multiple of 256). t = u & 255 = x & 255 (u = x + 32768), placed as the high
 // int16 of each lane.
-CUBECORR_NN_AVX2_TARGET inline __m256i lookup8(const std::int32_t* packed, const __m256i x) {
-  const __m256i k = _mm256_srli_epi32(_mm256_add_epi32(x, _mm256_set1_epi32(32768)), 8);
-  const __m256i v = gather8(packed, k);
+CUBECORR_NN_AVX2_TARGET inline __m256i interp8(const __m256i v, const __m256i x) {
   const __m256i m = _mm256_or_si256(
       _mm256_and_si256(_mm256_slli_epi32(x, 16), _mm256_set1_epi32(0x00FF0000)),
       _mm256_set1_epi32(256));
   return _mm256_srai_epi32(_mm256_add_epi32(_mm256_madd_epi16(v, m), _mm256_set1_epi32(128)), 8);
+}
+
+CUBECORR_NN_AVX2_TARGET inline __m256i lookup8(const std::int32_t* packed, const __m256i x) {
+  const __m256i k = _mm256_srli_epi32(_mm256_add_epi32(x, _mm256_set1_epi32(32768)), 8);
+  return interp8(gather8(packed, k), x);
 }
 
 CUBECORR_NN_AVX2_TARGET inline __m256i clamp16x8(const __m256i v) {
@@ -712,6 +715,24 @@ CUBECORR_NN_AVX2_TARGET inline __m256i clamp16x8(const __m256i v) {
 CUBECORR_NN_AVX2_TARGET inline __m256i load16x8(const std::int16_t* p) {
   return _mm256_cvtepi16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
 }
+
+// lookup8 of x = p[0 .. 7] in memory: for int16 x, k = (x + 32768) >> 8 = (x >> 8) + 128, so
+// the entry is (packed + 128)[x >> 8] with x >> 8 the sign-extended high byte (one MOVSX load
+// a lane), no index vector to extract lane by lane on the vector pipes.
+CUBECORR_NN_AVX2_TARGET inline __m256i lookup8_mem(const std::int32_t* packed,
+                                                   const std::int16_t* p) {
+  const std::int32_t* centre = packed + kTableIntervals / 2;
+  __m128i lo = _mm_cvtsi32_si128(centre[p[0] >> 8]);
+  lo = _mm_insert_epi32(lo, centre[p[1] >> 8], 1);
+  lo = _mm_insert_epi32(lo, centre[p[2] >> 8], 2);
+  lo = _mm_insert_epi32(lo, centre[p[3] >> 8], 3);
+  __m128i hi = _mm_cvtsi32_si128(centre[p[4] >> 8]);
+  hi = _mm_insert_epi32(hi, centre[p[5] >> 8], 1);
+  hi = _mm_insert_epi32(hi, centre[p[6] >> 8], 2);
+  hi = _mm_insert_epi32(hi, centre[p[7] >> 8], 3);
+  return interp8(_mm256_inserti128_si256(_mm256_castsi128_si256(lo), hi, 1), load16x8(p));
+}
+
 
 CUBECORR_NN_AVX2_TARGET inline void store16x8(std::int16_t* p, const __m256i v) {  // v in int16
   const __m256i packed = _mm256_permute4x64_epi64(_mm256_packs_epi32(v, v), 0x08);
@@ -735,9 +756,9 @@ CUBECORR_NN_AVX2_TARGET inline void lstm_c8_avx2(const CellConsts& k, const std:
                                                  const std::int16_t* pf, const std::int16_t* pg,
                                                  std::int16_t* ck) {
   const __m256i half = _mm256_set1_epi32(1 << (kQ15Frac - 1));
-  const __m256i i = lookup8(sig, load16x8(pi));
-  const __m256i f = lookup8(sig, load16x8(pf));
-  const __m256i g = lookup8(tnh, load16x8(pg));
+  const __m256i i = lookup8_mem(sig, pi);
+  const __m256i f = lookup8_mem(sig, pf);
+  const __m256i g = lookup8_mem(tnh, pg);
   const __m256i fc = _mm256_srai_epi32(_mm256_add_epi32(_mm256_mullo_epi32(f, load16x8(ck)), half),
                                        kQ15Frac);
   const __m256i ig = _mm256_sra_epi32(_mm256_add_epi32(_mm256_mullo_epi32(i, g), k.rc), k.sc);
@@ -748,7 +769,7 @@ CUBECORR_NN_AVX2_TARGET inline void lstm_h8_avx2(const CellConsts& k, const std:
                                                  const std::int32_t* tnh, const std::int16_t* po,
                                                  const std::int16_t* ck, std::int16_t* hk) {
   const __m256i half = _mm256_set1_epi32(1 << (kQ15Frac - 1));
-  const __m256i o = lookup8(sig, load16x8(po));
+  const __m256i o = lookup8_mem(sig, po);
   const __m256i cq = clamp16x8(
       _mm256_sra_epi32(_mm256_add_epi32(_mm256_sll_epi32(load16x8(ck), k.up), k.rdn), k.dn));
   const __m256i hv =
