@@ -695,13 +695,16 @@ CUBECORR_NN_AVX2_TARGET inline __m256i gather8(const std::int32_t* packed, const
 // 256 T + D t exactly (< 2^23 + 2^19), and (256 T + D t + 128) >> 8 = T + ((D t + 128) >> 8)
 // (256 T is a multiple of 256). t = u & 255 = x & 255 (u = x + 32768), placed as the high
 // int16 of each lane.
-CUBECORR_NN_AVX2_TARGET inline __m256i lookup8(const std::int32_t* packed, const __m256i x) {
-  const __m256i k = _mm256_srli_epi32(_mm256_add_epi32(x, _mm256_set1_epi32(32768)), 8);
-  const __m256i v = gather8(packed, k);
+CUBECORR_NN_AVX2_TARGET inline __m256i interp8(const __m256i v, const __m256i x) {
   const __m256i m = _mm256_or_si256(
       _mm256_and_si256(_mm256_slli_epi32(x, 16), _mm256_set1_epi32(0x00FF0000)),
       _mm256_set1_epi32(256));
   return _mm256_srai_epi32(_mm256_add_epi32(_mm256_madd_epi16(v, m), _mm256_set1_epi32(128)), 8);
+}
+
+CUBECORR_NN_AVX2_TARGET inline __m256i lookup8(const std::int32_t* packed, const __m256i x) {
+  const __m256i k = _mm256_srli_epi32(_mm256_add_epi32(x, _mm256_set1_epi32(32768)), 8);
+  return interp8(gather8(packed, k), x);
 }
 
 CUBECORR_NN_AVX2_TARGET inline __m256i clamp16x8(const __m256i v) {
@@ -713,35 +716,62 @@ CUBECORR_NN_AVX2_TARGET inline __m256i load16x8(const std::int16_t* p) {
   return _mm256_cvtepi16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
 }
 
+// lookup8 of x = p[0 .. 7] in memory: for int16 x, k = (x + 32768) >> 8 = (x >> 8) + 128, so
+// the entry is (packed + 128)[x >> 8] with x >> 8 the sign-extended high byte (one MOVSX load
+// a lane), no index vector to extract lane by lane on the vector pipes.
+CUBECORR_NN_AVX2_TARGET inline __m256i lookup8_mem(const std::int32_t* packed,
+                                                   const std::int16_t* p) {
+  const std::int32_t* centre = packed + kTableIntervals / 2;
+  __m128i lo = _mm_cvtsi32_si128(centre[p[0] >> 8]);
+  lo = _mm_insert_epi32(lo, centre[p[1] >> 8], 1);
+  lo = _mm_insert_epi32(lo, centre[p[2] >> 8], 2);
+  lo = _mm_insert_epi32(lo, centre[p[3] >> 8], 3);
+  __m128i hi = _mm_cvtsi32_si128(centre[p[4] >> 8]);
+  hi = _mm_insert_epi32(hi, centre[p[5] >> 8], 1);
+  hi = _mm_insert_epi32(hi, centre[p[6] >> 8], 2);
+  hi = _mm_insert_epi32(hi, centre[p[7] >> 8], 3);
+  return interp8(_mm256_inserti128_si256(_mm256_castsi128_si256(lo), hi, 1), load16x8(p));
+}
+
+
 CUBECORR_NN_AVX2_TARGET inline void store16x8(std::int16_t* p, const __m256i v) {  // v in int16
   const __m256i packed = _mm256_permute4x64_epi64(_mm256_packs_epi32(v, v), 0x08);
   _mm_storeu_si128(reinterpret_cast<__m128i*>(p), _mm256_castsi256_si128(packed));
 }
 
 // lstm_cells_body from Q3.12 pre-activations, 8 units a step on int32 lanes (its integers: the
-// same products, roundings and clamps; every product < 2^30).
+// same products, roundings and clamps; every product < 2^30), in two passes over the units:
+// the cell states (i, f, g), then the outputs (o, tanh of the new cell). In one pass a group
+// of 8 is one dependency chain with two lookups in series, ~70 cycles by its latencies and
+// about the group's measured time on the Zen 3 host (~71 cycles): its ~180 uops leave the
+// 256-entry reorder buffer little room to overlap the next group. Each pass has one lookup per
+// chain and half the uops; perf on the 3 x 128 step: the cells' share 13.0 -> 11.5 %.
 struct CellConsts {  // per layer, from the cell fraction cf
   __m128i sc, up, dn;  // shift counts: i g -> 2^-cf; cell -> Q3.12 (cell_to_q12)
   __m256i rc, rdn;     // their rounding constants
 };
 
-CUBECORR_NN_AVX2_TARGET inline void lstm_eight_avx2(const CellConsts& k, const std::int32_t* sig,
-                                                    const std::int32_t* tnh,
-                                                    const std::int16_t* pi, const std::int16_t* pf,
-                                                    const std::int16_t* pg, const std::int16_t* po,
-                                                    std::int16_t* ck, std::int16_t* hk) {
+CUBECORR_NN_AVX2_TARGET inline void lstm_c8_avx2(const CellConsts& k, const std::int32_t* sig,
+                                                 const std::int32_t* tnh, const std::int16_t* pi,
+                                                 const std::int16_t* pf, const std::int16_t* pg,
+                                                 std::int16_t* ck) {
   const __m256i half = _mm256_set1_epi32(1 << (kQ15Frac - 1));
-  const __m256i i = lookup8(sig, load16x8(pi));
-  const __m256i f = lookup8(sig, load16x8(pf));
-  const __m256i g = lookup8(tnh, load16x8(pg));
-  const __m256i o = lookup8(sig, load16x8(po));
+  const __m256i i = lookup8_mem(sig, pi);
+  const __m256i f = lookup8_mem(sig, pf);
+  const __m256i g = lookup8_mem(tnh, pg);
   const __m256i fc = _mm256_srai_epi32(_mm256_add_epi32(_mm256_mullo_epi32(f, load16x8(ck)), half),
                                        kQ15Frac);
   const __m256i ig = _mm256_sra_epi32(_mm256_add_epi32(_mm256_mullo_epi32(i, g), k.rc), k.sc);
-  const __m256i cn = clamp16x8(_mm256_add_epi32(fc, ig));
-  store16x8(ck, cn);
-  const __m256i cq =
-      clamp16x8(_mm256_sra_epi32(_mm256_add_epi32(_mm256_sll_epi32(cn, k.up), k.rdn), k.dn));
+  store16x8(ck, clamp16x8(_mm256_add_epi32(fc, ig)));
+}
+
+CUBECORR_NN_AVX2_TARGET inline void lstm_h8_avx2(const CellConsts& k, const std::int32_t* sig,
+                                                 const std::int32_t* tnh, const std::int16_t* po,
+                                                 const std::int16_t* ck, std::int16_t* hk) {
+  const __m256i half = _mm256_set1_epi32(1 << (kQ15Frac - 1));
+  const __m256i o = lookup8_mem(sig, po);
+  const __m256i cq = clamp16x8(
+      _mm256_sra_epi32(_mm256_add_epi32(_mm256_sll_epi32(load16x8(ck), k.up), k.rdn), k.dn));
   const __m256i hv =
       _mm256_srai_epi32(_mm256_add_epi32(_mm256_mullo_epi32(o, lookup8(tnh, cq)), half), kQ15Frac);
   store16x8(hk, clamp16x8(hv));
@@ -811,22 +841,21 @@ CUBECORR_NN_AVX2_TARGET void lstm_cells_avx2(const std::int16_t* pre, const int 
   const int dn = cf > kPreFrac ? cf - kPreFrac : 0;
   const CellConsts kc{_mm_cvtsi32_si128(sc), _mm_cvtsi32_si128(up), _mm_cvtsi32_si128(dn),
                       _mm256_set1_epi32(1 << (sc - 1)), _mm256_set1_epi32(dn > 0 ? 1 << (dn - 1) : 0)};
-  int k = 0;
-  for (; k + 8 <= hid; k += 8) {
-    lstm_eight_avx2(kc, sig, tnh, pre + k, pre + hid + k, pre + 2 * hid + k, pre + 3 * hid + k,
-                    c + k, h + k);
-  }
-  if (k < hid) {
-    const int n = hid - k;
+  const int k8 = hid / 8 * 8;
+  for (int k = 0; k < k8; k += 8) lstm_c8_avx2(kc, sig, tnh, pre + k, pre + hid + k, pre + 2 * hid + k, c + k);
+  for (int k = 0; k < k8; k += 8) lstm_h8_avx2(kc, sig, tnh, pre + 3 * hid + k, c + k, h + k);
+  if (k8 < hid) {
+    const int n = hid - k8;
     std::int16_t t[6][8] = {};
     for (int j = 0; j < n; ++j) {
-      for (int gate = 0; gate < 4; ++gate) t[gate][j] = pre[gate * hid + k + j];
-      t[4][j] = c[k + j];
+      for (int gate = 0; gate < 4; ++gate) t[gate][j] = pre[gate * hid + k8 + j];
+      t[4][j] = c[k8 + j];
     }
-    lstm_eight_avx2(kc, sig, tnh, t[0], t[1], t[2], t[3], t[4], t[5]);
+    lstm_c8_avx2(kc, sig, tnh, t[0], t[1], t[2], t[4]);
+    lstm_h8_avx2(kc, sig, tnh, t[3], t[4], t[5]);
     for (int j = 0; j < n; ++j) {
-      c[k + j] = t[4][j];
-      h[k + j] = t[5][j];
+      c[k8 + j] = t[4][j];
+      h[k8 + j] = t[5][j];
     }
   }
 }
