@@ -1,6 +1,9 @@
 """Benchmark: one step at batch 1 of the paper-sized network (3 x 128, 23 features, 4 outputs).
 
-Four figures in one run, same weights, same inputs (smooth synthetic features):
+Four figures in one run, same weights, same inputs (smooth synthetic features), measured in
+interleaved rounds (each round times a block of every engine and the floor's probes back to
+back; ratios are medians of the per-round ratios, so a slow phase of the shared host slows
+every peer of a round alike):
 
 - ``C++ fixed``: FixedRnn (int8 weights, Q0.15 state), ``time_steps(n)`` runs n steps in one
   native loop (steady_clock inside the call, no Python between steps); the median over blocks
@@ -51,6 +54,7 @@ from ground.nn_synthetic import N_FEATURES, N_OUTPUTS, feature_sequences
 from ground.quantize import quantize
 
 HIDDEN, LAYERS = 128, 3  # paper Table 1
+ENGINES = ("cpp_fixed", "cpp_float", "onnxruntime", "torch_eager")
 #: int16 x int8 MACs per multiply instruction of each kernel: a 512-bit VPDPBUSD (64 byte
 #: products = 32 MACs), a 256-bit VPMADDWD (16), scalar.
 MACS_PER_INSTR = {"avx512_vnni": 32, "avx2": 16, "portable": 1}
@@ -107,81 +111,109 @@ def main() -> None:
     fixed = FixedNetwork(write_fixed_blob(quantize(weights, feature_sequences(rng, 8, 500))))
     flt = FloatNetwork(write_float_blob(weights))
 
-    res: dict[str, float] = {}
-    blocks = max(args.steps // args.block, 1)
-    for name, eng in (("cpp_fixed", fixed), ("cpp_float", flt)):
-        eng.time_steps(2000, xs)  # warm-up
-        per = [eng.time_steps(args.block, xs) / args.block for _ in range(blocks)]
-        res[name] = statistics.median(per)
-
     so = ort.SessionOptions()
     so.intra_op_num_threads = 1
     so.inter_op_num_threads = 1
     so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     sess = ort.InferenceSession(model, so, providers=["CPUExecutionProvider"])
     x32 = xs.astype(np.float32)
-    h = np.zeros((LAYERS, 1, HIDDEN), np.float32)
-    c = np.zeros_like(h)
-    ts = []
-    for k in range(4000):
-        feed = {"x": x32[k % len(x32)].reshape(1, 1, -1), "h0": h}
-        if lstm:
-            feed["c0"] = c
+    ort_state = {"h0": np.zeros((LAYERS, 1, HIDDEN), np.float32)}
+    if lstm:
+        ort_state["c0"] = np.zeros_like(ort_state["h0"])
+    xt = torch.from_numpy(x32)
+    torch_state = [torch.zeros(LAYERS, 1, HIDDEN), torch.zeros(LAYERS, 1, HIDDEN)]
+    step_k = [0]
+
+    def ort_call() -> float:
+        k = step_k[0] = step_k[0] + 1
+        feed = {"x": x32[k % len(x32)].reshape(1, 1, -1), **ort_state}
         t0 = time.perf_counter_ns()
         out = sess.run(None, feed)
-        ts.append(time.perf_counter_ns() - t0)
-        h = out[1]
+        dt = time.perf_counter_ns() - t0
+        ort_state["h0"] = out[1]
         if lstm:
-            c = out[2]
-    res["onnxruntime"] = statistics.median(ts[500:]) * 1e-9
+            ort_state["c0"] = out[2]
+        return dt * 1e-9
 
-    xt = torch.from_numpy(x32)
-    ts = []
-    with torch.inference_mode():
-        ht, ct = torch.zeros(LAYERS, 1, HIDDEN), torch.zeros(LAYERS, 1, HIDDEN)
-        for k in range(1500):
-            xk = xt[k % len(xt)].reshape(1, 1, -1)
+    def torch_call() -> float:
+        k = step_k[0] = step_k[0] + 1
+        xk = xt[k % len(xt)].reshape(1, 1, -1)
+        with torch.inference_mode():
             t0 = time.perf_counter_ns()
-            out = net(xk, ht, ct) if lstm else net(xk, ht)
-            ts.append(time.perf_counter_ns() - t0)
-            ht = out[1]
-            if lstm:
-                ct = out[2]
-    res["torch_eager"] = statistics.median(ts[200:]) * 1e-9
+            out = net(xk, *torch_state) if lstm else net(xk, torch_state[0])
+            dt = time.perf_counter_ns() - t0
+        torch_state[0] = out[1]
+        if lstm:
+            torch_state[1] = out[2]
+        return dt * 1e-9
 
+    # Warm-up, then interleaved rounds: each round times a block of every engine back to back,
+    # so a slow phase of the shared host (it swings by 1.5x over seconds) slows all four alike;
+    # the ratios are the medians of the per-round ratios (paired), the step times the medians
+    # of the per-round values. (Timing each engine in its own phase, as before session 7,
+    # let a phase change between them move the ORT ratio between 8x and 14x.)
+    for eng in (fixed, flt):
+        eng.time_steps(2000, xs)
+    for _ in range(300):
+        ort_call()
+    for _ in range(100):
+        torch_call()
     macs = macs_per_step(args.cell)
     weight_bytes = macs  # one int8 weight per MAC
-    # The probes, like the engines, as medians of short runs (~0.1 ms each).
-    n_clock = 100_000
-    clock_s = statistics.median(_core._nn_bench_clock(n_clock)[0] for _ in range(1000))
-    clock_hz = 4.0 * n_clock / clock_s  # 4-cycle dependent imul + add chain
-    bw_s = statistics.median(_core._nn_bench_stream(weight_bytes, 20)[0] for _ in range(1000))
-    bandwidth = weight_bytes / bw_s
+    n_clock = 20_000
+    rounds = max(args.steps // args.block, 1)
+    per: dict[str, list[float]] = {k: [] for k in ENGINES}
+    clock_hz_r: list[float] = []
+    bandwidth_r: list[float] = []
+    for _ in range(rounds):
+        # The floor's probes in the same round (the ratio to the floor is paired too): a
+        # 4-cycle dependent imul + add chain for the clock, a read of a buffer the size of the
+        # weights for the bandwidth.
+        clock_hz_r.append(4.0 * n_clock / _core._nn_bench_clock(n_clock)[0])
+        bandwidth_r.append(weight_bytes / _core._nn_bench_stream(weight_bytes, 4)[0])
+        per["cpp_fixed"].append(fixed.time_steps(args.block, xs) / args.block)
+        per["cpp_float"].append(flt.time_steps(max(args.block // 8, 1), xs)
+                                / max(args.block // 8, 1))
+        per["onnxruntime"].append(statistics.median(ort_call() for _ in range(8)))
+        per["torch_eager"].append(torch_call())
+    res = {k: statistics.median(v) for k, v in per.items()}
+
+    def paired(num: str, den: str) -> float:
+        return statistics.median(a / b for a, b in zip(per[num], per[den], strict=True))
+
     kernel = fixed._core.kernel
     lanes = MACS_PER_INSTR[kernel]
+    clock_hz = statistics.median(clock_hz_r)
+    bandwidth = statistics.median(bandwidth_r)
     compute_floor = macs / (lanes * MAC_INSTR_PER_CYCLE * clock_hz)
     memory_floor = weight_bytes / bandwidth
     floor = max(compute_floor, memory_floor)
-    achieved_macs_per_cycle = macs / (res["cpp_fixed"] * clock_hz)
+    # Per round: the step over that round's floor, and the MAC rate at that round's clock.
+    over_floor = statistics.median(
+        t / max(macs / (lanes * MAC_INSTR_PER_CYCLE * hz), weight_bytes / bw)
+        for t, hz, bw in zip(per["cpp_fixed"], clock_hz_r, bandwidth_r, strict=True))
+    achieved_macs_per_cycle = statistics.median(
+        macs / (t * hz) for t, hz in zip(per["cpp_fixed"], clock_hz_r, strict=True))
     report = {
         "cell": args.cell, "layers": LAYERS, "hidden": HIDDEN, "features": N_FEATURES,
         "outputs": N_OUTPUTS, "macs_per_step": macs, "weight_bytes": weight_bytes,
         "fixed_kernel": kernel,
         "median_step_us": {k: v * 1e6 for k, v in res.items()},
+        "rounds": rounds,
         "ratios": {
-            "onnxruntime / cpp_fixed": res["onnxruntime"] / res["cpp_fixed"],
-            "onnxruntime / cpp_float": res["onnxruntime"] / res["cpp_float"],
-            "torch_eager / cpp_fixed": res["torch_eager"] / res["cpp_fixed"],
-            "cpp_float / cpp_fixed": res["cpp_float"] / res["cpp_fixed"],
+            "onnxruntime / cpp_fixed": paired("onnxruntime", "cpp_fixed"),
+            "onnxruntime / cpp_float": paired("onnxruntime", "cpp_float"),
+            "torch_eager / cpp_fixed": paired("torch_eager", "cpp_fixed"),
+            "cpp_float / cpp_fixed": paired("cpp_float", "cpp_fixed"),
         },
         "clock_ghz_estimate": clock_hz * 1e-9,
         "read_bandwidth_gbs": bandwidth * 1e-9,
         "floor_us": {"compute": compute_floor * 1e6, "memory": memory_floor * 1e6,
                      "floor": floor * 1e6},
-        "fixed_over_floor": res["cpp_fixed"] / floor,
+        "fixed_over_floor": over_floor,
         "share_of_peak_mac_rate": achieved_macs_per_cycle / (lanes * MAC_INSTR_PER_CYCLE),
-        "targets": {"fixed >= 10x faster than ORT": res["onnxruntime"] / res["cpp_fixed"] >= 10,
-                    "fixed within 3x of floor": res["cpp_fixed"] / floor <= 3},
+        "targets": {"fixed >= 10x faster than ORT": paired("onnxruntime", "cpp_fixed") >= 10,
+                    "fixed within 3x of floor": over_floor <= 3},
     }
     if args.json:
         print(json.dumps(report))
@@ -191,7 +223,7 @@ def main() -> None:
     for k, v in report["median_step_us"].items():
         print(f"  {k:12s} {v:9.2f} us/step (median)")
     for k, v in report["ratios"].items():
-        print(f"  {k:26s} {v:7.1f}x")
+        print(f"  {k:26s} {v:7.1f}x  (median of {rounds} interleaved rounds' ratios)")
     fl = report["floor_us"]
     print(f"  clock ~{report['clock_ghz_estimate']:.2f} GHz, read bandwidth "
           f"{report['read_bandwidth_gbs']:.0f} GB/s for {weight_bytes / 1024:.0f} KiB")
