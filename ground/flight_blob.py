@@ -43,6 +43,8 @@ FLAG_LINEAR_BEFORE_RESET = 0x02
 #: An int8 blob whose layer-0 W alone is int16 ("<i2", the dtype-2 rules for that matrix and
 #: its shift_x): flight_blob.hpp kFlagInt16InputWeights.
 FLAG_INT16_INPUT_WEIGHTS = 0x04
+#: Every flag bit a loader knows (flight_blob.hpp kKnownFlags); any other is refused.
+KNOWN_FLAGS = FLAG_HEAD_RELU | FLAG_LINEAR_BEFORE_RESET | FLAG_INT16_INPUT_WEIGHTS
 #: The NumPy type of the W, R and head weights per fixed-point weight type (in the blob:
 #: little-endian, "i1" / "<i2").
 WEIGHT_DTYPES = {DTYPE_INT8: np.dtype(np.int8), DTYPE_INT16: np.dtype(np.int16)}
@@ -327,6 +329,9 @@ def read_header(blob: bytes) -> BlobHeader:
     names = {v: k for k, v in CELL_CODES.items()}
     if cell not in names:
         raise ValueError(f"flight blob cell must be 1 (LSTM) or 2 (GRU), got {cell}")
+    if flags & ~KNOWN_FLAGS:
+        raise ValueError(f"flight blob flags: only bits 0x{KNOWN_FLAGS:02x} are defined, got "
+                         f"0x{flags:02x}")
     return BlobHeader(version, total, names[cell], dtype, layers, flags, n_in, hid, out,
                       tuple(cf[:layers]))
 

@@ -243,6 +243,16 @@ def test_learned_corrector_refusals(scenario):
         assert hk["configured"] == 0 and hk["mode"] == Mode.SAFE
         proxy.telecommand(Apid.TC_LOAD_CONFIG, fields)
         assert proxy.housekeeping()["configured"] == 1
+        # A configuration the corrector refuses clears the one before (whose corrector object
+        # it re-initialised): not left configured with a network that no longer loads.
+        with pytest.raises(FswRejectedError, match="fsw_bad_config"):
+            proxy.telecommand(Apid.TC_LOAD_CONFIG, {**fields, "nn_cap_fraction": -0.5})
+        assert proxy.housekeeping()["configured"] == 0
+        # A value refused before anything changes keeps the configuration.
+        proxy.telecommand(Apid.TC_LOAD_CONFIG, fields)
+        with pytest.raises(FswRejectedError, match="tc_bad_value"):
+            proxy.telecommand(Apid.TC_LOAD_CONFIG, {**fields, "nn_residual": 7})
+        assert proxy.housekeeping()["configured"] == 1
         with pytest.raises(InputError, match=r"lstm-float.*do not run in the flight software"):
             config_fields(proxy.config, make_corrector("lstm-float", s))
         assert shutdown(proxy, proc, 5.0) == 0

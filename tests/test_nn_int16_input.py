@@ -181,6 +181,10 @@ def test_corrupted_blobs_are_refused():
     set8[_FLAGS_OFFSET] |= FLAG_INT16_INPUT_WEIGHTS
     _both_refuse(reseal(bytes(set8)), "truncated|size")
     assert blob[_DTYPE_OFFSET] == DTYPE_INT8
+    # An undefined flag bit: refused by the reader as by the loader.
+    odd = bytearray(blob)
+    odd[_FLAGS_OFFSET] |= 0x08
+    _both_refuse(reseal(bytes(odd)), r"flags: only bits 0x07 are defined, got 0x0c")
 
 
 def test_writer_refuses_what_the_loaders_refuse():

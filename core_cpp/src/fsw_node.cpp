@@ -357,6 +357,9 @@ Status FswNode::on_load_config(const SpacePacketView& p) noexcept {
   }
   // The learned corrector needs a validated blob first (the upload's own status otherwise).
   if (c.corrector == 2 && !blob_loaded_) return Status::kNnNotLoaded;
+  // From here a refusal clears the previous configuration (as FlightSoftware::init's does):
+  // the corrector inits below reset the objects the old configuration may still fly with.
+  configured_ = false;
   FswConfig cfg;
   cfg.ekf.mu = c.ekf_mu;
   cfg.ekf.j2 = c.ekf_j2;

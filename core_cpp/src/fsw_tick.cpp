@@ -168,11 +168,17 @@ std::int64_t FlightSoftware::next_event_ns() const noexcept {
 // that: the filter is re-seeded there, position and velocity from the fix at the GNSS sigmas
 // (as after gate_reset_count gated fixes, after_fix), the pointing-bias and drag states and
 // their covariance kept. Arcs whose start passed in the gap are skipped, not flown late (at
-// another argument of latitude they would add to the error); the corrector takes the missed
-// dv and the drift from the next decision on (feedback: its re-targeting and re-plan). A tick
-// without a fix cannot re-seed and stays refused.
+// another argument of latitude they would add to the error), with the rest of a manoeuvre
+// the gap cut; the corrector takes the missed dv and the drift from the next decision on
+// (feedback: its re-targeting and re-plan). A tick without a fix, or with a fix of another
+// time, cannot re-seed and stays refused.
 Status FlightSoftware::reacquire(const std::int64_t t_ns, const GnssMeasurement* const fix) noexcept {
-  if (fix == nullptr || !fix->r_eci.allFinite() || !fix->v_eci.allFinite()) {
+  if (fix == nullptr) return Status::kFswGapTooLong;
+  // The fix must be of this tick (an old buffered one would seed the filter days off, as
+  // Ekf::update_gnss refuses it with kBadTime) and finite; Ekf::reset checks the radius.
+  if (fix->t_ns != t_ns || !fix->r_eci.allFinite() || !fix->v_eci.allFinite()) {
+    ++counters_.fixes_offered;
+    ++counters_.fixes_rejected;
     return Status::kFswGapTooLong;
   }
   EkfVec x = ekf_.state();
@@ -185,18 +191,33 @@ Status FlightSoftware::reacquire(const std::int64_t t_ns, const GnssMeasurement*
   p.block<3, 3>(kEkfIdxV, kEkfIdxV) =
       cfg_.ekf.sigma_vel_mps * cfg_.ekf.sigma_vel_mps * Mat3::Identity();
   const Status s = ekf_.reset(x, p, t_ns);
-  if (!ok(s)) return s;
+  ++counters_.fixes_offered;
+  if (!ok(s)) {
+    ++counters_.fixes_rejected;
+    return s;
+  }
+  ++counters_.fixes_accepted;  // used as the re-seed, not updated on again
   ++counters_.ekf_reseeds;
-  ++counters_.fixes_offered;  // the fix is used (as the re-seed), not updated on again
-  ++counters_.fixes_accepted;
+  drop_held_fix();  // the tick that was catching up is replaced by this one
   arc_on_ = false;  // any arc on before the gap ended in it (the thruster runs its duration)
   decided_ = false;
   pending_correction_ = Vec3::Zero();
   coast_burn_pending_ = false;
-  const std::int64_t lead = seconds_to_ns(cfg_.decision_lead_s);
+  // Skip the arcs that should have started by now, and the rest of a manoeuvre the gap cut
+  // (a tangential pair flown half would leave the e and a errors it was planned to cancel);
+  // an arc still ahead is decided and flown as usual, from this tick on.
+  const int first_skipped = next_arc_;
   for (int k = 0; k < kPlanMaxArcs && next_arc_ < plan_.n_arcs; ++k) {
-    if (plan_to_ns(arc_start_s_plan(next_arc_)) - lead > t_ns) break;
+    if (plan_to_ns(arc_start_s_plan(next_arc_)) > t_ns) break;
     ++next_arc_;
+  }
+  if (next_arc_ > first_skipped) {
+    const int cut = plan_.arcs[static_cast<std::size_t>(next_arc_ - 1)].maneuver;
+    for (int k = 0; k < kPlanMaxArcs && next_arc_ < plan_.n_arcs; ++k) {
+      if (plan_.arcs[static_cast<std::size_t>(next_arc_)].maneuver != cut) break;
+      ++next_arc_;
+    }
+    last_maneuver_ = cut;
   }
   gated_run_ = 0;
   reset_arc_estimate();
@@ -661,8 +682,7 @@ Status FlightSoftware::tick(const std::int64_t t_ns, const GnssMeasurement* cons
     Status g = check_gap(t_ns);
     bool reacquired = false;
     if (g == Status::kFswGapTooLong) {
-      drop_held_fix();
-      g = reacquire(t_ns, fix);
+      g = reacquire(t_ns, fix);  // a refusal changes nothing (a tick caught up keeps its fix)
       reacquired = ok(g);
     }
     if (!ok(g)) {

@@ -700,8 +700,12 @@ TEST_CASE("fsw: after a gap too long, a fix re-seeds the filter and the mission 
   CHECK(tick_complete(*f, t, nullptr, &cmd) == Status::kFswGapTooLong);
   GnssMeasurement bad{t, Vec3(7.1e6, 0.0, 0.0), Vec3(0.0, std::nan(""), 7.5e3)};
   CHECK(tick_complete(*f, t, &bad, &cmd) == Status::kFswGapTooLong);
+  // A fix of another time (an old buffered one) would seed the filter days off: refused.
+  const GnssMeasurement stale{0, Vec3(-2.1e6, 6.5e6, 1.2e6), Vec3(-1.1e3, -1.6e3, 7.2e3)};
+  CHECK(tick_complete(*f, t, &stale, &cmd) == Status::kFswGapTooLong);
   CHECK(f->ekf().time_ns() == 100 * kSec);
-  CHECK(f->counters().ticks_rejected == 2);
+  CHECK(f->counters().ticks_rejected == 3);
+  CHECK(f->counters().fixes_rejected == 2);  // the NaN and the stale fix, offered and refused
   CHECK(f->counters().ekf_reseeds == 0);
   const EkfVec before = f->ekf().state();
   const EkfMat p_before = f->ekf().covariance();
@@ -719,18 +723,23 @@ TEST_CASE("fsw: after a gap too long, a fix re-seeds the filter and the mission 
   CHECK(f->ekf().covariance()(kEkfIdxR, kEkfIdxV) == 0.0);
   CHECK(f->counters().ekf_reseeds == 1);
   CHECK(f->counters().ticks == ticks + 1);
-  CHECK(f->counters().ticks_rejected == 2);
-  // The arcs whose start passed in the gap are skipped: the next command is the first arc
-  // still ahead, at its own time; the ticks after the gap are accepted again.
+  CHECK(f->counters().ticks_rejected == 3);
+  // The arcs whose start passed in the gap are skipped, with the rest of the manoeuvre the gap
+  // cut: the next command is the first arc of the next manoeuvre still ahead, at its own time;
+  // the ticks after the gap are accepted again.
   const Plan& plan = f->plan();
   int ahead = 0;
   while (ahead < plan.n_arcs &&
-         std::llround(plan.arcs[static_cast<std::size_t>(ahead)].t_start_s * 1e9) -
-                 static_cast<std::int64_t>(std::llround(cfg.decision_lead_s * 1e9)) <= t) {
+         std::llround(plan.arcs[static_cast<std::size_t>(ahead)].t_start_s * 1e9) <= t) {
     ++ahead;
   }
   REQUIRE(ahead > 0);
+  const int cut = plan.arcs[static_cast<std::size_t>(ahead - 1)].maneuver;
+  while (ahead < plan.n_arcs && plan.arcs[static_cast<std::size_t>(ahead)].maneuver == cut) {
+    ++ahead;
+  }
   REQUIRE(ahead < plan.n_arcs);
+  CHECK(plan.arcs[static_cast<std::size_t>(ahead)].maneuver != cut);
   bool fired = false;
   for (int k = 0; k < 100000 && !fired; ++k) {
     REQUIRE(tick_complete(*f, f->next_event_ns(), nullptr, &cmd) == Status::kOk);
@@ -740,4 +749,27 @@ TEST_CASE("fsw: after a gap too long, a fix re-seeds the filter and the mission 
   CHECK(cmd.arc_index == ahead);
   CHECK(cmd.t_start_ns > t);
   CHECK(f->counters().commands == 1);
+}
+
+TEST_CASE("fsw: a refused gap tick leaves the tick being caught up with its fix") {
+  auto f = std::make_unique<FlightSoftware>();
+  OpenLoopCorrector open;
+  const FswConfig cfg = default_config();
+  Ekf ref;
+  start_with_reference(f.get(), &open, cfg, &ref);
+  ThrustCommand cmd;
+  const std::int64_t t2 = 150 * kSec;  // 15 substeps: the first call holds the fix
+  reference_predict(&ref, cfg, t2);
+  const CartesianState s = ref.cartesian();
+  const GnssMeasurement fix{t2, s.r_eci, s.v_eci};
+  REQUIRE(f->tick(t2, &fix, &cmd) == Status::kOk);
+  REQUIRE(f->catching_up());
+  // Beyond the gap bound without a fix: refused, and the held fix is not dropped.
+  CHECK(f->tick(t2 + 3 * 86400 * kSec, nullptr, &cmd) == Status::kFswGapTooLong);
+  CHECK(f->counters().fixes_dropped == 0);
+  CHECK(f->counters().fixes_offered == 0);
+  REQUIRE(tick_complete(*f, t2, nullptr, &cmd) == Status::kOk);
+  CHECK(f->counters().fixes_accepted == 1);
+  REQUIRE(ref.update_gnss(fix) == Status::kOk);
+  CHECK(f->ekf().state() == ref.state());
 }
