@@ -623,6 +623,12 @@ TEST_CASE("fsw catch-up: the held fix, the deferred decisions, a replaced tick a
   CHECK(f->ekf().time_ns() == t2);
   CHECK(f->counters().fixes_offered == 0);
   CHECK(f->counters().ticks == 0);
+  // A tick beyond the gap bound without a fix (FlightSoftware::reacquire cannot re-seed) is
+  // refused and changes nothing: the held fix stays for the tick being caught up.
+  CHECK(f->tick(t2 + 3 * 86400 * kSec, nullptr, &cmd) == Status::kFswGapTooLong);
+  CHECK(f->catching_up());
+  CHECK(f->counters().fixes_dropped == 0);
+  CHECK(f->counters().fixes_offered == 0);
   REQUIRE(f->tick(t2, nullptr, &cmd) == Status::kOk);
   CHECK_FALSE(f->catching_up());
   CHECK(f->counters().ticks == 1);
@@ -649,7 +655,7 @@ TEST_CASE("fsw catch-up: the held fix, the deferred decisions, a replaced tick a
   CHECK(f->catching_up());
   CHECK(f->next_event_ns() == t4);
   CHECK(f->tick(t3, nullptr, &cmd) == Status::kFswBadTime);  // before the tick in progress
-  CHECK(f->counters().ticks_rejected == 1);
+  CHECK(f->counters().ticks_rejected == 2);  // and the gap tick above
   int slices = 0;
   REQUIRE(tick_complete(*f, t4, nullptr, &cmd, &slices) == Status::kOk);
   CHECK(slices >= 1);
@@ -749,27 +755,4 @@ TEST_CASE("fsw: after a gap too long, a fix re-seeds the filter and the mission 
   CHECK(cmd.arc_index == ahead);
   CHECK(cmd.t_start_ns > t);
   CHECK(f->counters().commands == 1);
-}
-
-TEST_CASE("fsw: a refused gap tick leaves the tick being caught up with its fix") {
-  auto f = std::make_unique<FlightSoftware>();
-  OpenLoopCorrector open;
-  const FswConfig cfg = default_config();
-  Ekf ref;
-  start_with_reference(f.get(), &open, cfg, &ref);
-  ThrustCommand cmd;
-  const std::int64_t t2 = 150 * kSec;  // 15 substeps: the first call holds the fix
-  reference_predict(&ref, cfg, t2);
-  const CartesianState s = ref.cartesian();
-  const GnssMeasurement fix{t2, s.r_eci, s.v_eci};
-  REQUIRE(f->tick(t2, &fix, &cmd) == Status::kOk);
-  REQUIRE(f->catching_up());
-  // Beyond the gap bound without a fix: refused, and the held fix is not dropped.
-  CHECK(f->tick(t2 + 3 * 86400 * kSec, nullptr, &cmd) == Status::kFswGapTooLong);
-  CHECK(f->counters().fixes_dropped == 0);
-  CHECK(f->counters().fixes_offered == 0);
-  REQUIRE(tick_complete(*f, t2, nullptr, &cmd) == Status::kOk);
-  CHECK(f->counters().fixes_accepted == 1);
-  REQUIRE(ref.update_gnss(fix) == Status::kOk);
-  CHECK(f->ekf().state() == ref.state());
 }
