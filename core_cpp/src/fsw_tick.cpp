@@ -162,6 +162,23 @@ std::int64_t FlightSoftware::next_event_ns() const noexcept {
   return t;
 }
 
+// The filter at t_ns from a fix: position and velocity from it at the GNSS sigmas (no
+// correlation with the rest), the pointing-bias and drag states and their covariance kept.
+Status FlightSoftware::reseed(const GnssMeasurement& fix, const std::int64_t t_ns) noexcept {
+  EkfVec x = ekf_.state();
+  x.segment<3>(kEkfIdxR) = fix.r_eci;
+  x.segment<3>(kEkfIdxV) = fix.v_eci;
+  EkfMat p = ekf_.covariance();
+  p.topRows<6>().setZero();
+  p.leftCols<6>().setZero();
+  p.block<3, 3>(kEkfIdxR, kEkfIdxR) = cfg_.ekf.sigma_pos_m * cfg_.ekf.sigma_pos_m * Mat3::Identity();
+  p.block<3, 3>(kEkfIdxV, kEkfIdxV) =
+      cfg_.ekf.sigma_vel_mps * cfg_.ekf.sigma_vel_mps * Mat3::Identity();
+  const Status s = ekf_.reset(x, p, t_ns);
+  if (ok(s)) ++counters_.ekf_reseeds;
+  return s;
+}
+
 // After a gap longer than the filter predicts (kFswGapTooLong: more than 1.9 days without a
 // tick, e.g. a computer held in reset or safe mode), every later tick would be further from
 // the filter's time and refused as well, until start(). A finite fix at the tick's time ends
@@ -181,23 +198,13 @@ Status FlightSoftware::reacquire(const std::int64_t t_ns, const GnssMeasurement*
     ++counters_.fixes_rejected;
     return Status::kFswGapTooLong;
   }
-  EkfVec x = ekf_.state();
-  x.segment<3>(kEkfIdxR) = fix->r_eci;
-  x.segment<3>(kEkfIdxV) = fix->v_eci;
-  EkfMat p = ekf_.covariance();
-  p.topRows<6>().setZero();
-  p.leftCols<6>().setZero();
-  p.block<3, 3>(kEkfIdxR, kEkfIdxR) = cfg_.ekf.sigma_pos_m * cfg_.ekf.sigma_pos_m * Mat3::Identity();
-  p.block<3, 3>(kEkfIdxV, kEkfIdxV) =
-      cfg_.ekf.sigma_vel_mps * cfg_.ekf.sigma_vel_mps * Mat3::Identity();
-  const Status s = ekf_.reset(x, p, t_ns);
+  const Status s = reseed(*fix, t_ns);
   ++counters_.fixes_offered;
   if (!ok(s)) {
     ++counters_.fixes_rejected;
     return s;
   }
   ++counters_.fixes_accepted;  // used as the re-seed, not updated on again
-  ++counters_.ekf_reseeds;
   drop_held_fix();  // the tick that was catching up is replaced by this one
   arc_on_ = false;  // any arc on before the gap ended in it (the thruster runs its duration)
   decided_ = false;
@@ -341,17 +348,7 @@ void FlightSoftware::after_fix(const GnssMeasurement& fix) noexcept {
     if (r == EkfUpdateResult::kGated) ++gated_run_;
   }
   if (gated_run_ >= cfg_.gate_reset_count && fix.r_eci.allFinite() && fix.v_eci.allFinite()) {
-    EkfVec x = ekf_.state();
-    x.segment<3>(kEkfIdxR) = fix.r_eci;
-    x.segment<3>(kEkfIdxV) = fix.v_eci;
-    EkfMat p = ekf_.covariance();
-    p.topRows<6>().setZero();
-    p.leftCols<6>().setZero();
-    p.block<3, 3>(kEkfIdxR, kEkfIdxR) = cfg_.ekf.sigma_pos_m * cfg_.ekf.sigma_pos_m *
-                                        Mat3::Identity();
-    p.block<3, 3>(kEkfIdxV, kEkfIdxV) = cfg_.ekf.sigma_vel_mps * cfg_.ekf.sigma_vel_mps *
-                                        Mat3::Identity();
-    if (ok(ekf_.reset(x, p, ekf_.time_ns()))) ++counters_.ekf_reseeds;
+    (void)reseed(fix, ekf_.time_ns());  // a refusal keeps the filter (Ekf::reset's checks)
     gated_run_ = 0;
     reset_average();
     return;

@@ -251,6 +251,8 @@ class FlightSoftware {
   Status check_gap(std::int64_t t_ns) const noexcept;  // kFswGapTooLong beyond the chunk bound
   // A fix after a gap check_gap refuses: re-seed the filter at t_ns from it (tick()).
   Status reacquire(std::int64_t t_ns, const GnssMeasurement* fix) noexcept;
+  // The filter re-seeded at t_ns from a finite fix (ekf_reseeds on success).
+  Status reseed(const GnssMeasurement& fix, std::int64_t t_ns) noexcept;
   void drop_held_fix() noexcept;
   void after_fix(const GnssMeasurement& fix) noexcept;
   void inflate_velocity(double var_m2s2) noexcept;
