@@ -156,8 +156,9 @@ def closed_loop_errors(cell: str, flown_by: str,
 # Issue 8's target is missed by the LSTM on the episodes it flies itself: max 1.006 % of the
 # dv_t range (0.68, 1.01, 0.59, 0.51 %), no clamped input (the export's margin 8; at margin 4
 # three dv_cmd_r inputs clamped and dv_r read 1.31 %). Margins 6 and 16 give 0.97 and 0.98 %:
-# the figure sits on the int8 weights' floor, not on the calibration (docs/inference.md). The
-# GRU meets it (0.65 %). Strict xfail: the day it passes the marker has to go.
+# the figure sits on the int8 rounding of layer 0's W, not on the calibration (docs/inference.md,
+# "the floor is one matrix"; with that matrix int16 it is 0.50 %, the test at the end of this
+# file). The GRU meets it (0.65 %). Strict xfail: the day it passes the marker has to go.
 LEARNED_MISS = pytest.mark.xfail(strict=True, raises=AssertionError,
                                  reason="issue 8 open: LSTM fixed vs float 1.006 % of the dv_t "
                                  "range on the episodes it flies itself")
