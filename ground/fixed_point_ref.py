@@ -10,11 +10,10 @@ Formats and rules (``docs/inference.md``):
 - rounding everywhere: round half up, ``(v + 2^(s-1)) >> s`` (arithmetic shift);
 - saturation: clamp to [-32768, 32767];
 - sigmoid/tanh: 257 breakpoints x_k = -8 + k/16 with linear interpolation on the low 8 bits;
-- int16 weights (blob dtype 2): each W, R weight splits exactly as w = 256 hi + lo,
-  ``lo = ((w + 128) & 255) - 128``, ``hi = (w - lo) >> 8`` (both int8-sized), and every rescaled
-  term is ``rescale(W_hi x, m, sh - 8) + rescale(W_lo x, m, sh)`` (the int8 path's
-  ``rescale(W x, m, sh)`` with the same accumulator bounds); the head accumulates in int64
-  (|a| < 2^38) without a split.
+- int16 weights (blob dtype 2, and layer 0's W with int16 input weights): the term is one
+  rounding of the exact sum, ``floor(S m / 2^sh + 1/2)`` with ``S = W x`` (|S| < 2^37, so
+  ``S m`` needs up to 68 bits: computed here with Python's unbounded integers, in C++ from
+  32-bit pieces, ``rescale_wide``); the head accumulates in int64 (|a| < 2^38).
 
 All integer work is int64 NumPy; every intermediate is bounded well inside int64 (bounds in
 ``fixed_point.hpp``), so NumPy's wrap-around never occurs.
@@ -123,12 +122,18 @@ def split_int16(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return lo, (w - lo) >> 8
 
 
+def rescale_exact(acc: np.ndarray, m: np.ndarray, sh: np.ndarray) -> np.ndarray:
+    """floor(acc m / 2^sh + 1/2) in unbounded integers (an int16 matrix's |acc m| < 2^68)."""
+    a, mm, s = (np.asarray(v, np.int64).astype(object) for v in (acc, m, sh))
+    return ((a * mm + (1 << (s - 1))) >> s).astype(np.int64)
+
+
 def _term(mat: _Mat, x: np.ndarray, m: np.ndarray, sh: np.ndarray) -> np.ndarray:
-    """The rescaled matvec term in 2^-20 units: rescale(W x, m, sh), split for int16."""
-    t = rescale(mat.lo @ x, m, sh)
-    if mat.hi is not None:
-        t = t + rescale(mat.hi @ x, m, sh - 8)
-    return t
+    """The rescaled matvec term in 2^-20 units: rescale(W x, m, sh); for an int16 matrix one
+    rounding of the exact sum 256 (W_hi x) + W_lo x."""
+    if mat.hi is None:
+        return rescale(mat.lo @ x, m, sh)
+    return rescale_exact((mat.hi @ x) * 256 + mat.lo @ x, m, sh)
 
 
 @dataclass

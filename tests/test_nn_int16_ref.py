@@ -3,9 +3,9 @@ NumPy reference and the export CLI's ``--weight-bits`` (pure Python; the C++ loa
 are held to the reference by tests/test_nn_fixed_bitexact.py).
 
 - int16 blob round trip, field for field; mixed or other weight types refused by the writer;
-- the split w = 256 hi + lo (exact, both parts int8-sized), the split term within one 2^-20
-  unit of the exact rescale, and an int16 model whose weights fit int8 gives the int8 model's
-  integers;
+- the split w = 256 hi + lo (exact, both parts int8-sized) that hosts keep as two planes, the
+  term as one rounding of the exact sum (Fraction arithmetic), and an int16 model whose
+  weights fit int8 gives the int8 model's integers;
 - accuracy against float64 (the reference, not C++): 2 x 32 LSTM and GRU (both
   linear_before_reset values) and the 3 x 128 LSTM of tests/test_nn_fixed_vs_float.py (PyTorch
   default init, seed 21), int8 against int16 weights, max |fixed - float| / output range
@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 import struct
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -109,18 +111,29 @@ def test_split_is_exact_and_int8_sized():
     assert hi.min() >= -127 and hi.max() <= 127
 
 
-def test_split_term_within_one_unit_of_the_exact_rescale():
-    """t = rescale(W_hi x, m, sh - 8) + rescale(W_lo x, m, sh): two roundings, each <= 1/2."""
+def test_int16_term_is_the_exact_rounding_of_the_exact_sum():
+    """t = floor(S m / 2^sh + 1/2), S = W x: one rounding of the exact sum (|S m| up to 2^68,
+    beyond int64), checked here with Fraction arithmetic, and half-up at exact ties."""
     rng = np.random.default_rng(43)
     w = rng.integers(-INT16W_MAX, INT16W_MAX + 1, (64, 128)).astype(np.int16)
     x = rng.integers(-32768, 32768, 128)
+    w[0] = INT16W_MAX * np.where(x < 0, -1, 1)  # the largest sums: sum |x| 32639
     m = rng.integers(2**30, 2**31, 64)
     sh = rng.integers(24, 63, 64)
     t = _term(_Mat.of(w), x, m, sh)
     acc = [int(v) for v in w.astype(np.int64) @ x]  # exact, Python ints
-    exact = np.array([a * int(mi) / 2.0 ** int(s) for a, mi, s in zip(acc, m, sh, strict=True)])
-    assert np.max(np.abs(t - exact)) <= 1.0
-    # int8 matrices take the one-term path of today.
+    want = [math.floor(Fraction(a * int(mi), 2 ** int(s)) + Fraction(1, 2))
+            for a, mi, s in zip(acc, m, sh, strict=True)]
+    assert t.tolist() == want
+    assert max(abs(a * int(mi)) for a, mi in zip(acc, m, strict=True)) > 2**63  # beyond int64
+    # A tie, S m = (2k + 1) 2^(sh-1), rounds up: S = 3, m = 2^30, sh = 31 gives 1.5 -> 2.
+    one = np.zeros((1, 128), np.int16)
+    one[0, 0] = 3
+    xs = np.zeros(128, np.int64)
+    xs[0] = 1
+    assert _term(_Mat.of(one), xs, np.array([2**30]), np.array([31])).tolist() == [2]
+    assert _term(_Mat.of(-one), xs, np.array([2**30]), np.array([31])).tolist() == [-1]
+    # int8 matrices take the one-term int64 path.
     w8 = rng.integers(-127, 128, (64, 128)).astype(np.int8)
     assert np.array_equal(_term(_Mat.of(w8), x, m, sh), rescale(w8.astype(np.int64) @ x, m, sh))
 

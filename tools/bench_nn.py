@@ -28,7 +28,14 @@ Then the floor of a fixed-point step on this CPU:
 - memory: weight bytes streamed per step / the measured read bandwidth of a buffer that size
   (it lives in L2); the floor is the larger of the two.
 
-Usage: python tools/bench_nn.py [--cell lstm|gru] [--steps N] [--block B] [--json]
+``--input-weight-bits 16`` benchmarks the blob with layer 0's W in int16 (what the shipped LSTM
+flies since session 8): hosts run that matrix as two int8 planes, so 512 x 23 more byte
+products than the network's MACs (the compute floor counts the network's MACs alone, so the
+second plane is overhead against it; the memory floor counts its bytes), and VNNI hosts use
+the AVX2 kernel for such blobs (set_kernel).
+
+Usage: python tools/bench_nn.py [--cell lstm|gru] [--steps N] [--block B]
+[--input-weight-bits 8|16] [--json]
 """
 
 from __future__ import annotations
@@ -51,7 +58,7 @@ from flight import _core
 from flight.inference import FixedNetwork, FloatNetwork
 from ground.flight_blob import weights_from_onnx, write_fixed_blob, write_float_blob
 from ground.nn_synthetic import N_FEATURES, N_OUTPUTS, feature_sequences
-from ground.quantize import quantize
+from ground.quantize import QuantConfig, quantize
 
 HIDDEN, LAYERS = 128, 3  # paper Table 1
 ENGINES = ("cpp_fixed", "cpp_float", "onnxruntime", "torch_eager")
@@ -88,6 +95,8 @@ def main() -> None:
     ap.add_argument("--cell", choices=["lstm", "gru"], default="lstm")
     ap.add_argument("--steps", type=int, default=20_000)
     ap.add_argument("--block", type=int, default=50, help="steps per timed block (C++ engines)")
+    ap.add_argument("--input-weight-bits", type=int, choices=[8, 16], default=8,
+                    help="16: layer 0's W int16 (the shipped LSTM's blob, docs/inference.md)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 
@@ -108,7 +117,8 @@ def main() -> None:
     weights = weights_from_onnx(model)
     rng = np.random.default_rng(13)
     xs = feature_sequences(rng, 1, 2000)[0]
-    fixed = FixedNetwork(write_fixed_blob(quantize(weights, feature_sequences(rng, 8, 500))))
+    qcfg = QuantConfig(input_weight_bits=None if args.input_weight_bits == 8 else 16)
+    fixed = FixedNetwork(write_fixed_blob(quantize(weights, feature_sequences(rng, 8, 500), qcfg)))
     flt = FloatNetwork(write_float_blob(weights))
 
     so = ort.SessionOptions()
@@ -159,7 +169,9 @@ def main() -> None:
     for _ in range(100):
         torch_call()
     macs = macs_per_step(args.cell)
-    weight_bytes = macs  # one int8 weight per MAC
+    # One int8 weight per MAC, and layer 0's W a second byte when it is int16.
+    w0 = (4 if args.cell == "lstm" else 3) * HIDDEN * N_FEATURES
+    weight_bytes = macs + (w0 if args.input_weight_bits == 16 else 0)
     n_clock = 20_000
     rounds = max(args.steps // args.block, 1)
     per: dict[str, list[float]] = {k: [] for k in ENGINES}
@@ -197,7 +209,7 @@ def main() -> None:
     report = {
         "cell": args.cell, "layers": LAYERS, "hidden": HIDDEN, "features": N_FEATURES,
         "outputs": N_OUTPUTS, "macs_per_step": macs, "weight_bytes": weight_bytes,
-        "fixed_kernel": kernel,
+        "fixed_kernel": kernel, "input_weight_bits": args.input_weight_bits,
         "median_step_us": {k: v * 1e6 for k, v in res.items()},
         "rounds": rounds,
         "ratios": {

@@ -35,28 +35,21 @@ bool finite_all(const double* x, const std::size_t n) {
 }
 
 #ifndef CUBECORR_NN_ARM_DSP
-// Portable kernel, blocked layout (lstm_fixed.hpp). Per row the int32 sum is exact:
-// |sum| <= 127 * 32768 * kMaxHiddenPad < 2^29, so no overflow and any order gives the same value.
-// out[row] = (kAdd ? out[row] : 0) + rescale(sum, m[row], sh[row] - sh_off): sh_off = 8 and
-// kAdd for an int16 blob's hi plane and lo plane in turn (FixedRnn::matvec), 0 and plain int8.
-template <bool kAdd>
-void matvec_portable(const std::int8_t* w, const int blocks, const int quads,
-                     const std::int16_t* x, const std::int32_t* m, const std::uint8_t* sh,
-                     const int sh_off, std::int64_t* out) {
+// Portable kernel, blocked layout (lstm_fixed.hpp): the exact int32 row sums of every block into
+// acc. |sum| <= 128 * 32768 * kMaxHiddenPad < 2^30, so no overflow and any order gives the same
+// value (an int16 matrix's planes too: |hi|, |lo| <= 128).
+void dot_rows_portable(const std::int8_t* w, const int blocks, const int quads,
+                       const std::int16_t* x, std::int32_t* acc) {
   for (int b = 0; b < blocks; ++b) {
-    std::int32_t acc[kRowBlock] = {};
+    std::int32_t* a = acc + b * kRowBlock;
+    for (int r = 0; r < kRowBlock; ++r) a[r] = 0;
     for (int q = 0; q < quads; ++q) {
       const std::int16_t* xq = x + kColQuad * q;
       const std::int8_t* wq = w + block_quad_offset(b, q, blocks, quads);
       for (int r = 0; r < kRowBlock; ++r) {
         const std::int8_t* wr = wq + kColQuad * r;
-        acc[r] += wr[0] * xq[0] + wr[1] * xq[1] + wr[2] * xq[2] + wr[3] * xq[3];
+        a[r] += wr[0] * xq[0] + wr[1] * xq[1] + wr[2] * xq[2] + wr[3] * xq[3];
       }
-    }
-    for (int r = 0; r < kRowBlock; ++r) {
-      const int row = b * kRowBlock + r;
-      const std::int64_t t = rescale(acc[r], m[row], sh[row] - sh_off);
-      out[row] = kAdd ? out[row] + t : t;
     }
   }
 }
@@ -85,7 +78,7 @@ void matvec_portable(const std::int8_t* w, const int blocks, const int quads,
 // for any int8, |x| <= 32768, at most kMaxHiddenPad = 128 columns). So no partial sum
 // overflows, and the int32 result equals the exact integer dot product, whatever the order of
 // the additions: the same integers as matvec_portable and the AVX-512 kernel.
-inline void dot4x8_dsp(const std::int8_t*& wp, const std::int16_t* x, const std::int16_t* xe,
+CUBECORR_DSP_INLINE void dot4x8_dsp(const std::int8_t*& wp, const std::int16_t* x, const std::int16_t* xe,
                        std::int32_t* acc) {
   std::int32_t a0 = 0, a1 = 0, a2 = 0, a3 = 0;
   const std::int16_t* xp = x;
@@ -141,14 +134,81 @@ CUBECORR_DSP_INLINE void matvec_dsp_rows(const std::int8_t* w, const int blocks,
   }
 }
 
-// As matvec_portable (kAdd, sh_off: the int16 planes).
-template <bool kAdd>
+// int16 matrices (blob dtype 2, or layer 0's W with int16 input weights) are stored as int16 on
+// this target and multiplied natively by SMLALD (two signed 16 x 16 products added to a 64-bit
+// accumulator; Armv7-M ARM A7.7.140), so the exact int64 sum S of their single-rounding term
+// (lstm_fixed.hpp) comes straight from the hardware. Layout (arena_index16): 2-row sub-blocks;
+// per 8 columns, row a's 8 weights then row b's (32 bytes), so each weight word (w0, w1) pairs
+// with the input word (x0, x1) as both lie in memory.
+//
+// Inner loop, per 8 columns and 2 rows (16 MACs): 2 LDRD for the inputs, 4 LDRD for the
+// weights, 8 SMLALD, CMP + BNE = 16 instructions, 1.0 per MAC (the int8 kernel's 1.25 came from
+// its SXTB16 widening, which int16 weights do not need). Two 64-bit accumulators, four input
+// words, two temporaries and three pointers: 13 registers.
+//
+// Exactness: |S| <= 32639 * 32768 * kMaxHiddenPad < 2^37, far inside the 64-bit accumulator.
+CUBECORR_DSP_INLINE void dot2x8_smlald(const std::int8_t*& wp, const std::int16_t* x, const std::int16_t* xe,
+                          std::uint32_t* s0, std::int32_t* s1) {
+  std::uint32_t a0 = 0, b0 = 0;
+  std::int32_t a1 = 0, b1 = 0;
+  const std::int16_t* xp = x;
+  std::uint32_t x0, x1, x2, x3, t1, t2;
+  __asm__ volatile(
+      "1:\n\t"
+      "ldrd   %[x2], %[x3], [%[xp], #8]\n\t"
+      "ldrd   %[x0], %[x1], [%[xp]], #16\n\t"
+      "ldrd   %[t1], %[t2], [%[wp]], #8\n\t"
+      "smlald %[a0], %[a1], %[t1], %[x0]\n\t"
+      "smlald %[a0], %[a1], %[t2], %[x1]\n\t"
+      "ldrd   %[t1], %[t2], [%[wp]], #8\n\t"
+      "smlald %[a0], %[a1], %[t1], %[x2]\n\t"
+      "smlald %[a0], %[a1], %[t2], %[x3]\n\t"
+      "ldrd   %[t1], %[t2], [%[wp]], #8\n\t"
+      "smlald %[b0], %[b1], %[t1], %[x0]\n\t"
+      "smlald %[b0], %[b1], %[t2], %[x1]\n\t"
+      "ldrd   %[t1], %[t2], [%[wp]], #8\n\t"
+      "smlald %[b0], %[b1], %[t1], %[x2]\n\t"
+      "smlald %[b0], %[b1], %[t2], %[x3]\n\t"
+      "cmp    %[xp], %[xe]\n\t"
+      "bne    1b\n\t"
+      : [a0] "+r"(a0), [a1] "+r"(a1), [b0] "+r"(b0), [b1] "+r"(b1), [wp] "+r"(wp),
+        [xp] "+r"(xp), [x0] "=&r"(x0), [x1] "=&r"(x1), [x2] "=&r"(x2), [x3] "=&r"(x3),
+        [t1] "=&r"(t1), [t2] "=&r"(t2)
+      : [xe] "r"(xe)
+      : "cc", "memory");
+  s0[0] = a0;
+  s1[0] = a1;
+  s0[1] = b0;
+  s1[1] = b1;
+}
+
+// An int16 matrix: blocks x 16 rows, 2 * pairs columns (a multiple of 8). `epi(row, s0, s1)`
+// consumes each row's exact sum S = s1 2^32 + s0.
+template <class Epilogue>
+CUBECORR_DSP_INLINE void matvec16_dsp_rows(const std::int8_t* w, const int blocks,
+                                           const int pairs, const std::int16_t* x, Epilogue epi) {
+  const std::int16_t* xe = x + 2 * pairs;
+  const std::int8_t* wp = w;
+  const int subs = blocks * (kRowBlock / 2);
+  for (int sb = 0; sb < subs; ++sb) {
+    std::uint32_t s0[2];
+    std::int32_t s1[2];
+    dot2x8_smlald(wp, x, xe, s0, s1);
+    epi(2 * sb, s0[0], s1[0]);
+    epi(2 * sb + 1, s0[1], s1[1]);
+  }
+}
+
+// The exact sum as int64.
+CUBECORR_DSP_INLINE std::int64_t wide_sum(const std::uint32_t s0, const std::int32_t s1) {
+  return static_cast<std::int64_t>((static_cast<std::uint64_t>(static_cast<std::uint32_t>(s1)) << 32) | s0);
+}
+
+// out[r] = rescale(W x, m, sh) for an int8 matrix (the unfused paths).
 void matvec_dsp(const std::int8_t* w, const int blocks, const int pairs, const std::int16_t* x,
-                const std::int32_t* m, const std::uint8_t* sh, const int sh_off,
-                std::int64_t* out) {
+                const std::int32_t* m, const std::uint8_t* sh, std::int64_t* out) {
   matvec_dsp_rows(w, blocks, pairs, x, [=](const int r, const std::int32_t a) {
-    const std::int64_t t = rescale_split(a, m[r], sh[r] - sh_off);
-    out[r] = kAdd ? out[r] + t : t;
+    out[r] = rescale_split(a, m[r], sh[r]);
   });
 }
 
@@ -616,19 +676,6 @@ CUBECORR_NN_AVX2_TARGET void dot_rows_avx2(const std::int8_t* w, const int block
       dot_pair_avx2(wg + g * kQuadBytes, stride, quads, x, acc + (g0 + g) * kRowBlock);
     }
     if (g < gsize) dot_block_avx2(wg + g * kQuadBytes, stride, quads, x, acc + (g0 + g) * kRowBlock);
-  }
-}
-
-// As matvec_portable (kAdd, sh_off: the int16 planes).
-template <bool kAdd>
-CUBECORR_NN_AVX2_TARGET void matvec_avx2(const std::int8_t* w, const int blocks, const int quads,
-                                         const std::int16_t* x, const std::int32_t* m,
-                                         const std::uint8_t* sh, const int sh_off,
-                                         std::int32_t* acc, std::int64_t* out) {
-  dot_rows_avx2(w, blocks, quads, x, acc);
-  for (int r = 0; r < blocks * kRowBlock; ++r) {
-    const std::int64_t t = rescale(acc[r], m[r], sh[r] - sh_off);
-    out[r] = kAdd ? out[r] + t : t;
   }
 }
 
@@ -1240,6 +1287,16 @@ bool FixedRnn::place(Mat* m, std::size_t* off, const int rows, const int cols,
   return *off <= kFixedArenaBytes;
 }
 
+#ifdef CUBECORR_NN_ARM_DSP
+std::size_t FixedRnn::arena_index16(const int r, const int c, const int pairs) {
+  // 2-row sub-blocks; per 8 columns row a's 8 int16 then row b's (matvec16_dsp_rows). Two int8
+  // planes' bytes: the matrix takes the room place() gives it.
+  const auto cols = static_cast<std::size_t>(2 * pairs);
+  return 2 * (static_cast<std::size_t>(r / 2) * 2 * cols + static_cast<std::size_t>(c / 8) * 16 +
+              static_cast<std::size_t>(r % 2) * 8 + static_cast<std::size_t>(c % 8));
+}
+#endif
+
 std::size_t FixedRnn::arena_index(const int r, const int c, const int pairs, const int blocks) {
   const auto blk = static_cast<std::size_t>(r / kRowBlock);
   const auto cols = static_cast<std::size_t>(2 * pairs);
@@ -1260,23 +1317,31 @@ std::size_t FixedRnn::arena_index(const int r, const int c, const int pairs, con
 }
 
 bool FixedRnn::read_matrix(BlobReader* rd, const Mat& m, const int cols) {
-  // Row-major int8 / int16 in the blob -> blocked layout (lstm_fixed.hpp), int16 as two planes.
+  // Row-major int8 / int16 in the blob -> blocked layout (lstm_fixed.hpp): int16 as two int8
+  // planes on hosts, as int16 in the SMLALD layout on Armv7E-M.
   bool good = true;
   for (int r = 0; r < m.rows; ++r) {
     std::int32_t sum = 0;
     for (int c = 0; c < cols; ++c) {
-      const std::size_t at = arena_index(r, c, m.pairs, m.blocks);
       if (!m.planes2) {
         const std::int8_t v = rd->i8();
-        arena_[m.off + at] = v;
+        arena_[m.off + arena_index(r, c, m.pairs, m.blocks)] = v;
         sum += v;
         continue;
       }
       const std::int32_t w = rd->i16();
       good = good && w <= kInt16WeightMax && w >= -kInt16WeightMax;
+#ifdef CUBECORR_NN_ARM_DSP
+      const std::size_t at = m.off + arena_index16(r, c, m.pairs);
+      const auto u = static_cast<std::uint16_t>(w);  // little-endian, as SMLALD reads it
+      arena_[at] = static_cast<std::int8_t>(u & 0xFF);
+      arena_[at + 1] = static_cast<std::int8_t>(u >> 8);
+#else
+      const std::size_t at = arena_index(r, c, m.pairs, m.blocks);
       const std::int32_t lo = ((w + 128) & 255) - 128;  // exact: w - lo is a multiple of 256
       arena_[m.off + at] = static_cast<std::int8_t>((w - lo) / 256);  // |hi| <= 127 when in range
       arena_[m.off_lo + at] = static_cast<std::int8_t>(lo);
+#endif
     }
 #ifndef CUBECORR_NN_ARM_DSP
     if (!m.planes2) wsum_[m.id][r] = -128 * sum;  // |.| <= 128 * 128 * kMaxHiddenPad (matvec_avx512)
@@ -1402,17 +1467,18 @@ Status FixedRnn::load(const std::uint8_t* blob, const std::size_t n) {
 #endif
 #ifdef CUBECORR_NN_ARM_DSP
     // The fused int32 path (layer_lstm): R shifts >= 33 (|th| < 2^27 for <= 128 columns), and
-    // W shifts (the hi plane's, sh - 8, for a two-plane W) down to 23 + log2(padded columns):
-    // |acc| <= 128 x 32768 x cols = 2^22 cols and m < 2^31 bound every W term by 2^30 + 1,
-    // which the saturation argument there allows; below 33 rescale_lo32 forms them.
+    // every W term within 2^30 + 1, which the saturation argument there allows. int8 W:
+    // |acc| <= 128 x 32768 x cols = 2^22 cols and m < 2^31, so shifts down to 23 + log2(padded
+    // columns) (below 33 rescale_lo32 forms them). int16 W: |S| < 2^30 cols, so shifts from
+    // 31 + log2(padded columns) (>= 34: rescale_wide_hi32).
     const int cols = 2 * L.w.pairs;
-    int min_fast_x = 23;
-    while ((1 << (min_fast_x - 23)) < cols) ++min_fast_x;
-    const int w_off = L.w.planes2 ? kPlaneShift : 0;
+    const int base = L.w.planes2 ? 31 : 23;
+    int min_fast_x = base;
+    while ((1 << (min_fast_x - base)) < cols) ++min_fast_x;
     fast32_[l] = !L.ra.planes2;
     short_x_[l] = false;
     for (int r = 0; r < rows_; ++r) {
-      const int sxr = shift_x_[l][r] - w_off;
+      const int sxr = shift_x_[l][r];
       fast32_[l] = fast32_[l] && sxr >= min_fast_x && shift_h_[l][r] >= 33;
       short_x_[l] = short_x_[l] || sxr < 33;
       const std::int64_t b = bias_sum_[l][r];
@@ -1420,7 +1486,8 @@ Status FixedRnn::load(const std::uint8_t* blob, const std::size_t n) {
           b > INT32_MAX ? std::int64_t{INT32_MAX} : (b < INT32_MIN ? std::int64_t{INT32_MIN} : b));
     }
 #endif
-    // int16 matrices: the hi plane's shift, sh - 8, must itself be a valid shift.
+    // int16 matrices: shifts >= kMinShift + 8 bound their terms by |S m| / 2^24 < 2^44, as
+    // kMinShift bounds an int8 term (< 2^46), so the same int64 sums hold.
     const int min_sx = L.w.planes2 ? kMinShift + kPlaneShift : kMinShift;
     const int min_sh = int16_ ? kMinShift + kPlaneShift : kMinShift;
     for (int r = 0; r < rows_; ++r) {
@@ -1520,41 +1587,60 @@ void FixedRnn::matvec(const Mat& mat, const std::int16_t* x, const int l, const 
   const std::int32_t* m = (hpart ? mult_h_[l] : mult_x_[l]) + row0;
   const std::uint8_t* sh = (hpart ? shift_h_[l] : shift_x_[l]) + row0;
   if (!mat.planes2) {
-    matvec_plane<false>(mat.off, mat, x, m, sh, 0, l, hpart, row0, out);
+    matvec_plane(mat, x, m, sh, l, hpart, row0, out);
     return;
   }
-  // int16: t = rescale(W_hi x, m, sh - 8) + rescale(W_lo x, m, sh) (lstm_fixed.hpp); each term
-  // |.| < 2^46 (fixed_point.hpp kMinShift), the sum inside int64.
-  matvec_plane<false>(mat.off, mat, x, m, sh, kPlaneShift, l, hpart, row0, out);
-  matvec_plane<true>(mat.off_lo, mat, x, m, sh, 0, l, hpart, row0, out);
+  // int16: t = rescale_wide(S, m, sh), one rounding of the exact sum S = W x (lstm_fixed.hpp).
+#ifdef CUBECORR_NN_ARM_DSP
+  matvec16_dsp_rows(arena_ + mat.off, mat.blocks, mat.pairs, x,
+                    [=](const int r, const std::uint32_t s0, const std::int32_t s1) {
+                      out[r] = rescale_wide(wide_sum(s0, s1), m[r], sh[r]);
+                    });
+#else
+  // Hosts keep the two int8 planes, W = 256 W_hi + W_lo, for the int8 kernels: S is exactly
+  // 256 (W_hi x) + W_lo x, each plane's sum an exact int32.
+  dot_plane(mat.off, mat, x, acc_);
+  dot_plane(mat.off_lo, mat, x, acc2_);
+  for (int r = 0; r < mat.blocks * kRowBlock; ++r) {
+    out[r] = rescale_wide(std::int64_t{acc_[r]} * 256 + acc2_[r], m[r], sh[r]);
+  }
+#endif
 }
 
-template <bool kAdd>
-void FixedRnn::matvec_plane(const std::size_t off, const Mat& mat, const std::int16_t* x,
-                            const std::int32_t* m, const std::uint8_t* sh, const int sh_off,
-                            const int l, const bool hpart, const int row0,
+#ifndef CUBECORR_NN_ARM_DSP
+void FixedRnn::dot_plane(const std::size_t off, const Mat& mat, const std::int16_t* x,
+                         std::int32_t* acc) const {
+#ifdef CUBECORR_NN_AVX512
+  if (kernel_ == NnKernel::kAvx2) {
+    dot_rows_avx2(arena_ + off, mat.blocks, mat.pairs / 2, x, acc);
+    return;
+  }
+#endif
+  dot_rows_portable(arena_ + off, mat.blocks, mat.pairs / 2, x, acc);
+}
+#endif
+
+void FixedRnn::matvec_plane(const Mat& mat, const std::int16_t* x, const std::int32_t* m,
+                            const std::uint8_t* sh, const int l, const bool hpart, const int row0,
                             std::int64_t* out) const {
-  const std::int8_t* w = arena_ + off;
+  const std::int8_t* w = arena_ + mat.off;
   (void)l;  // l, hpart and row0 pick the VNNI kernel's per-row constants
   (void)hpart;
   (void)row0;
 #ifdef CUBECORR_NN_ARM_DSP
-  matvec_dsp<kAdd>(w, mat.blocks, mat.pairs, x, m, sh, sh_off, out);
+  matvec_dsp(w, mat.blocks, mat.pairs, x, m, sh, out);
 #else
 #ifdef CUBECORR_NN_AVX512
-  // The VNNI kernel serves int8 blobs only (set_kernel): one plane, no offset, no add.
+  // The VNNI kernel serves one-plane blobs only (set_kernel).
   if (kernel_ == NnKernel::kAvx512Vnni) {
     matvec_avx512(w, mat.blocks, mat.pairs / 2, x, wsum_[mat.id], m,
                   (hpart ? rnd_h_[l] : rnd_x_[l]) + row0, (hpart ? sh64_h_[l] : sh64_x_[l]) + row0,
                   acc_, out);
     return;
   }
-  if (kernel_ == NnKernel::kAvx2) {
-    matvec_avx2<kAdd>(w, mat.blocks, mat.pairs / 2, x, m, sh, sh_off, acc_, out);
-    return;
-  }
 #endif
-  matvec_portable<kAdd>(w, mat.blocks, mat.pairs / 2, x, m, sh, sh_off, out);
+  dot_plane(mat.off, mat, x, acc_);
+  for (int r = 0; r < mat.blocks * kRowBlock; ++r) out[r] = rescale(acc_[r], m[r], sh[r]);
 #endif
 }
 
@@ -1586,25 +1672,40 @@ void FixedRnn::pre_avx2(const int l, const std::int16_t* x, const int rows) {
 #endif
 
 #ifdef CUBECORR_NN_ARM_DSP
-// The fused path's W pass (layer_lstm): pre = QADD(t + sat32(b)); kTwo: a two-plane W, the hi
-// plane's term at sh - 8, then the lo plane's QADDed by a second pass. Templates, so that the
-// int8 path's epilogue is the one it had before the options (no per-row offset or branch).
+// The fused path's W pass (layer_lstm): pre = QADD(t + sat32(b)); kTwo: an int16 W (the
+// SMLALD kernel and the single rounding, |t| <= 2^30 + 1 by load()'s shift bound). Templates,
+// so that the int8 path's epilogue is the one it had before the options (no per-row branch).
 template <bool kShort, bool kTwo>
-void FixedRnn::w_pass_dsp(const int l, const std::int16_t* x) {
+__attribute__((noinline)) void FixedRnn::w_pass_dsp(const int l, const std::int16_t* x) {
   const Layer& L = layers_[l];
   const std::int32_t* mx = mult_x_[l];
   const std::uint8_t* sx = shift_x_[l];
   const std::int32_t* bias = bias_sat_[l];
   std::int32_t* pre = pre_;
-  constexpr int kOff = kTwo ? kPlaneShift : 0;
+  if (kTwo) {
+    matvec16_dsp_rows(arena_ + L.w.off, L.w.blocks, L.w.pairs, x,
+                      [=](const int r, const std::uint32_t s0, const std::int32_t s1) {
+                        pre[r] = __qadd(rescale_wide_hi32(s0, s1, mx[r], sx[r]), bias[r]);
+                      });
+    return;
+  }
   matvec_dsp_rows(arena_ + L.w.off, L.w.blocks, L.w.pairs, x,
                   [=](const int r, const std::int32_t a) {
-                    pre[r] = __qadd(rescale_w32<kShort>(a, mx[r], sx[r] - kOff), bias[r]);
+                    pre[r] = __qadd(rescale_w32<kShort>(a, mx[r], sx[r]), bias[r]);
                   });
-  if (!kTwo) return;
-  matvec_dsp_rows(arena_ + L.w.off_lo, L.w.blocks, L.w.pairs, x,
+}
+
+// The fused path's R pass (layer_lstm): pre = SSAT16(QADD(QADD(pre, th), 128) >> 8).
+__attribute__((noinline)) void FixedRnn::r_pass_dsp(const int l) {
+  const Layer& L = layers_[l];
+  const std::int32_t* mh = mult_h_[l];
+  const std::uint8_t* shh = shift_h_[l];
+  std::int32_t* pre = pre_;
+  matvec_dsp_rows(arena_ + L.ra.off, L.ra.blocks, L.ra.pairs, h_[l],
                   [=](const int r, const std::int32_t a) {
-                    pre[r] = __qadd(pre[r], rescale_w32<kShort>(a, mx[r], sx[r]));
+                    const std::int32_t v = __qadd(__qadd(pre[r], rescale_hi(a, mh[r], shh[r])),
+                                                  1 << (kSumToPre - 1));
+                    pre[r] = __ssat(v >> kSumToPre, 16);
                   });
 }
 #endif
@@ -1616,30 +1717,22 @@ void FixedRnn::layer_lstm(const int l, const std::int16_t* x) {
   // epilogue forms the Q3.12 pre-activation, so the cells only look up and combine. int16
   // blobs (two-plane R) take the unfused path at the end.
   if (fast32_[l]) {
-    // Every R shift >= 33 (|th| < 2^27) and every W term within 2^30 + 1 (fast32_ in load();
-    // a two-plane W's lo term, at a shift 8 longer, within 2^23). With saturating int32 adds
-    // (QADD), pre = SSAT16(QADD(QADD(QADD(tx, sat32(b)), th), 128) >> 8) (tx: one term, or
-    // QADD(t_hi + sat32(b), t_lo)) equals sat16(round_shift(tx + th + b, 8)): without
+    // Every R shift >= 33 (|th| < 2^27) and every W term within 2^30 + 1 (fast32_ in load(),
+    // for an int16 W as for an int8 one). With saturating int32 adds (QADD),
+    // pre = SSAT16(QADD(QADD(QADD(tx, sat32(b)), th), 128) >> 8) equals
+    // sat16(round_shift(tx + th + b, 8)): without
     // saturation the sums are exact; once a partial sum saturates at +-(2^31 - 1), the true
     // sum is beyond it in the same direction, and the terms still to come (at most 2^23 + 2^27
     // + 128, far short of the 2^31 - 2^23 that crossing back needs) leave both the true and
     // the saturated value beyond the Q3.12 limit 2^23, so both give the same clamp.
     if (L.w.planes2) {
-      w_pass_dsp<true, true>(l, x);  // its hi plane's shifts are short in practice
+      w_pass_dsp<false, true>(l, x);
     } else if (short_x_[l]) {
       w_pass_dsp<true, false>(l, x);
     } else {
       w_pass_dsp<false, false>(l, x);
     }
-    const std::int32_t* mh = mult_h_[l];
-    const std::uint8_t* shh = shift_h_[l];
-    std::int32_t* pre = pre_;
-    matvec_dsp_rows(arena_ + L.ra.off, L.ra.blocks, L.ra.pairs, h_[l],
-                    [=](const int r, const std::int32_t a) {
-                      const std::int32_t v = __qadd(__qadd(pre[r], rescale_hi(a, mh[r], shh[r])),
-                                                    1 << (kSumToPre - 1));
-                      pre[r] = __ssat(v >> kSumToPre, 16);
-                    });
+    r_pass_dsp(l);
     lstm_cells_dsp(pre_, hdr_.hidden_size, hdr_.cell_frac[l], c_[l], h_[l]);
     return;
   }
@@ -1652,18 +1745,12 @@ void FixedRnn::layer_lstm(const int l, const std::int16_t* x) {
     std::int64_t* u = tx_;
     std::int32_t* pre = pre_;
     if (L.w.planes2) {
-      // int16 input weights (layer 0 of an int8 blob): the hi plane's term at sh - 8, then the
-      // lo plane's added, tx = rescale(W_hi x, m, sh - 8) + rescale(W_lo x, m, sh) as in
-      // matvec(); the R pass below stays fused (about 40,000 instructions a 3 x 128 step
-      // less than the unfused path at the end, docs/pil.md).
-      matvec_dsp_rows(arena_ + L.w.off, L.w.blocks, L.w.pairs, x,
-                      [=](const int r, const std::int32_t a) {
-                        u[r] = rescale_split(a, mx[r], sx[r] - kPlaneShift) + bias[r];
-                      });
-      matvec_dsp_rows(arena_ + L.w.off_lo, L.w.blocks, L.w.pairs, x,
-                      [=](const int r, const std::int32_t a) {
-                        u[r] += rescale_split(a, mx[r], sx[r]);
-                      });
+      // int16 input weights (layer 0 of an int8 blob) whose shifts are too short for the
+      // fused bound: the SMLALD sums, rescaled in int64; the R pass below stays fused.
+      matvec16_dsp_rows(arena_ + L.w.off, L.w.blocks, L.w.pairs, x,
+                        [=](const int r, const std::uint32_t s0, const std::int32_t s1) {
+                          u[r] = rescale_wide(wide_sum(s0, s1), mx[r], sx[r]) + bias[r];
+                        });
     } else {
       matvec_dsp_rows(arena_ + L.w.off, L.w.blocks, L.w.pairs, x,
                       [=](const int r, const std::int32_t a) {

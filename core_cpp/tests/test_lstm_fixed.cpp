@@ -235,6 +235,62 @@ TEST_CASE("fixed point: rescale_split equals rescale for every shift") {
   CHECK(checked > 47 * 4000);
 }
 
+// floor(s m / 2^sh + 1/2) exactly, in 128 bits (GCC / Clang on 64-bit hosts): the independent
+// reference for rescale_wide's 32-bit pieces.
+__extension__ typedef __int128 Int128;
+static std::int64_t rescale_wide_ref(const std::int64_t s, const std::int32_t m, const int sh) {
+  const Int128 p = static_cast<Int128>(s) * m + (static_cast<Int128>(1) << (sh - 1));
+  return static_cast<std::int64_t>(p >> sh);
+}
+
+TEST_CASE("fixed point: rescale_wide is the exact rounding of the int64 sum, every shift") {
+  // An int16 matrix's sums reach |S| < 2^37 (32639 x 32768 x 128); tested to 2^40, with the
+  // extremes, rounding ties and a deterministic spread, at every shift of the blob's range.
+  const std::int64_t big = (std::int64_t{1} << 40) - 1;
+  const std::int64_t sums[] = {0, 1, -1, 2, -2, 255, -256, (std::int64_t{1} << 32) - 1,
+                               std::int64_t{1} << 32, -(std::int64_t{1} << 32),
+                               -(std::int64_t{1} << 32) - 1, 32639LL * 32768 * 128,
+                               -32639LL * 32768 * 128, big, -big};
+  const std::int32_t mults[] = {0, 1, (1 << 30), (1 << 30) + 1, 1518500250,
+                                std::numeric_limits<std::int32_t>::max()};
+  std::uint64_t lcg = 0x2545F4914F6CDD1Dull;
+  long checked = 0;
+  for (int sh = 1; sh <= kMaxShift; ++sh) {
+    for (const std::int64_t s : sums) {
+      for (const std::int32_t m : mults) {
+        REQUIRE(rescale_wide(s, m, sh) == rescale_wide_ref(s, m, sh));
+        ++checked;
+      }
+    }
+    if (sh - 1 <= 30) {  // ties: s m = (2k + 1) 2^(sh-1)
+      const std::int32_t m = std::int32_t{1} << (sh - 1);
+      for (const std::int64_t s : {1LL, -1LL, 3LL, -3LL, (1LL << 35) + 1, -(1LL << 35) - 1}) {
+        REQUIRE(rescale_wide(s, m, sh) == rescale_wide_ref(s, m, sh));
+      }
+    }
+    for (int k = 0; k < 4000; ++k) {
+      lcg = lcg * 6364136223846793005ull + 1442695040888963407ull;
+      const auto s = static_cast<std::int64_t>(lcg) >> 24;  // |s| < 2^39
+      const auto m = static_cast<std::int32_t>((lcg >> 7) & 0x7FFFFFFFu);
+      const std::int64_t want = rescale_wide_ref(s, m, sh);
+      REQUIRE(rescale_wide(s, m, sh) == want);
+      ++checked;
+      // The Cortex-M7's fused form, wherever its precondition (sh >= 33, an int32 result) holds.
+      if (sh >= 33 && want >= std::numeric_limits<std::int32_t>::min() &&
+          want <= std::numeric_limits<std::int32_t>::max()) {
+        const auto s0 = static_cast<std::uint32_t>(static_cast<std::uint64_t>(s));
+        const auto s1 = static_cast<std::int32_t>(s >> 32);
+        REQUIRE(rescale_wide_hi32(s0, s1, m, sh) == want);
+      }
+    }
+  }
+  CHECK(checked > 62 * 4000);
+  // An int8-sized sum: the same value as rescale() (the int8 and int16 definitions agree there).
+  for (int sh = kMinShift; sh <= kMaxShift; ++sh) {
+    REQUIRE(rescale_wide(-123456789, 1518500250, sh) == rescale(-123456789, 1518500250, sh));
+  }
+}
+
 TEST_CASE("flight blob: a valid blob loads; each corruption is rejected with its status") {
   const auto good = make_blob(CellType::kLstm, WeightType::kInt8, 2, 5, 8, 3, 0, 1);
   REQUIRE(g_fixed.load(good.data(), good.size()) == Status::kOk);

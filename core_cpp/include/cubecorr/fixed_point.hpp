@@ -68,6 +68,39 @@ constexpr std::int64_t rescale_split(const std::int32_t acc, const std::int32_t 
   return (hi + (std::int32_t{1} << (sh - 33))) >> (sh - 32);
 }
 
+// s * m / 2^sh rounded half up, exact, for the int64 sum of an int16 matrix (|s| < 2^40,
+// m in [0, 2^31), sh in [1, 62]): the one rounding that defines an int16 matrix's term
+// (lstm_fixed.hpp). s m needs up to 71 bits, so it is formed from 32-bit pieces that every
+// build has (no __int128, which 32-bit Arm lacks): s = S1 2^32 + S0 (S0 = s mod 2^32), so
+// s m + 2^(sh-1) = B 2^32 + A' with B = S1 m (|B| < 2^39) and A' = S0 m + 2^(sh-1) < 2^64
+// (unsigned). With Q = B + (A' >> 32) and L = A' mod 2^32, the value is Q 2^32 + L, and
+// floor(./2^sh) = Q >> (sh - 32) for sh >= 32 (L / 2^32 < 1 cannot reach the next multiple of
+// 2^(sh-32)), Q 2^(32-sh) + (L >> sh) below. tests: test_lstm_fixed.cpp against exact
+// 128-bit products; ground/fixed_point_ref.py computes it with Python's unbounded integers.
+constexpr std::int64_t rescale_wide(const std::int64_t s, const std::int32_t m, const int sh) {
+  const auto s1 = static_cast<std::int32_t>(s >> 32);
+  const auto s0 = static_cast<std::uint32_t>(static_cast<std::uint64_t>(s));
+  const std::int64_t b = static_cast<std::int64_t>(s1) * m;
+  const std::uint64_t a = static_cast<std::uint64_t>(s0) * static_cast<std::uint32_t>(m) +
+                          (std::uint64_t{1} << (sh - 1));
+  const std::int64_t q = b + static_cast<std::int64_t>(a >> 32);
+  if (sh >= 32) return q >> (sh - 32);
+  return q * (std::int64_t{1} << (32 - sh)) + static_cast<std::int64_t>((a & 0xFFFFFFFFu) >> sh);
+}
+
+// rescale_wide() for sh in [33, 62] where the result is known to fit int32 (the Cortex-M7's
+// fused LSTM path, FixedRnn::load's bound), from the sum's two words s = s1 2^32 + s0 as the
+// SMLALD kernel leaves them: for sh >= 33 the rounding constant 2^(sh-1) = 2^(sh-33) 2^32 adds
+// to Q alone, so Q = s1 m + ((s0 m) >> 32) + 2^(sh-33) (UMULL, SMLAL) and the result is the low
+// word of Q >> (sh - 32). Equal to rescale_wide() there (test_lstm_fixed.cpp).
+constexpr std::int32_t rescale_wide_hi32(const std::uint32_t s0, const std::int32_t s1,
+                                         const std::int32_t m, const int sh) {
+  const auto a_hi = static_cast<std::uint32_t>(
+      (static_cast<std::uint64_t>(s0) * static_cast<std::uint32_t>(m)) >> 32);
+  const std::int64_t q = static_cast<std::int64_t>(s1) * m + a_hi + (std::int64_t{1} << (sh - 33));
+  return static_cast<std::int32_t>(q >> (sh - 32));
+}
+
 // Q0.15 x Q0.15 -> Q0.15, rounded half up and saturated (only -1 * -1 saturates).
 constexpr std::int16_t mul_q15(const std::int16_t a, const std::int16_t b) {
   return sat16(round_shift(static_cast<std::int32_t>(a) * b, kQ15Frac));

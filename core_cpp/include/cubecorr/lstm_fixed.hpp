@@ -26,13 +26,16 @@
 // Head on the last layer's h: a[o] = sum_k Wo[o,k] h[k] + bo[o] (int64; int32 range for int8
 //   weights), ReLU optional, y[o] = double(a[o]) * double(scale_o[o]).
 //
-// int16 weights (the option, WeightType::kInt16): each matrix is held as two int8 planes,
-// W = 256 W_hi + W_lo with W_lo = ((W + 128) & 255) - 128, and each rescaled term is
-//   t = rescale(W_hi x, m, sh - 8) + rescale(W_lo x, m, sh)
-// so every int8 kernel and its exact int32 sums serve unchanged (two passes, the second on the
-// residual the first plane leaves); the head sums int16 weights in int64. The planes need twice
-// the arena: hosts reserve it (kArenaPlanes), the Cortex-M7 build does not, so there an int16
-// blob loads only where both planes fit the int8 capacity (a 3 x 128 one does not: kNnBlobBadDims).
+// int16 weights (the option, WeightType::kInt16, and layer 0's W alone with
+// kFlagInt16InputWeights): each such matrix's term is one rounding of its exact sum,
+//   t = rescale_wide(S, m, sh),  S = sum_j W[r,j] x[j]  (int64, |S| < 2^37)
+// Hosts hold the matrix as two int8 planes, W = 256 W_hi + W_lo with
+// W_lo = ((W + 128) & 255) - 128, so that their int8 kernels give S exactly as
+// 256 (W_hi x) + W_lo x; the Cortex-M7 holds it as int16 and sums it natively (SMLALD). Either
+// way the matrix takes twice an int8 one's bytes: hosts reserve that arena (kArenaPlanes), the
+// Cortex-M7 build reserves it for layer 0's W only, so there a full int16 blob loads only where
+// it fits the int8 capacity (a 3 x 128 one does not: kNnBlobBadDims). The head sums int16
+// weights in int64.
 //
 // Flight discipline: all storage is inside the object (no heap anywhere; ~399 KB on Armv7E-M,
 // ~846 KB on hosts, whose arena has room for both int16 planes and whose SIMD kernels keep
@@ -168,13 +171,13 @@ class FixedRnn {
  private:
   // One weight matrix in arena_ (layout above).
   struct Mat {
-    std::size_t off{0};     // byte offset in arena_ (int16 blobs: the hi plane)
-    std::size_t off_lo{0};  // int16 blobs: the lo plane
+    std::size_t off{0};     // byte offset in arena_ (int16 on hosts: the hi plane)
+    std::size_t off_lo{0};  // int16 on hosts: the lo plane
     int rows{0};         // logical rows
     int pairs{0};        // padded columns / 2
     int blocks{0};       // ceil(rows / kRowBlock)
     int id{0};           // index of its per-row weight sums (wsum_)
-    bool planes2{false};  // int16 weights: two planes (off, off_lo)
+    bool planes2{false};  // int16 weights: two int8 planes' bytes (hosts: off, off_lo)
   };
   struct Layer {
     Mat w;   // all gate rows x layer input
@@ -188,23 +191,30 @@ class FixedRnn {
   // Byte offset of element (r, c) inside a matrix with `pairs` column pairs (the layout above,
   // or the DSP one on Armv7E-M).
   static std::size_t arena_index(int r, int c, int pairs, int blocks);
+#ifdef CUBECORR_NN_ARM_DSP
+  // Byte offset of int16 element (r, c) in the SMLALD layout (lstm_fixed.cpp).
+  static std::size_t arena_index16(int r, int c, int pairs);
+#endif
   void advance(const std::int16_t* xq, std::int64_t* yq);  // one step on validated input
   void layer_lstm(int l, const std::int16_t* x);
   // Cortex-M fused LSTM path: layer l's W pass into pre_ (kShort: some shift below 33; kTwo:
   // a two-plane W).
   template <bool kShort, bool kTwo>
   void w_pass_dsp(int l, const std::int16_t* x);
+  void r_pass_dsp(int l);  // its R pass
   void layer_gru(int l, const std::int16_t* x);
   // out[r] = rescale(sum_c W[r,c] x[c], m[r], sh[r]) for every row of the matrix's blocks
-  // (int16 blobs: the two planes' terms, summed); hpart: the multipliers of R (else W); row0:
-  // the matrix's first gate row.
+  // (int16 matrices: rescale_wide of the exact sum); hpart: the multipliers of R (else W);
+  // row0: the matrix's first gate row.
   void matvec(const Mat& mat, const std::int16_t* x, int l, bool hpart, int row0,
               std::int64_t* out) const;
-  // One int8 plane at byte offset off, its shifts sh - sh_off, written (kAdd: added) to out.
-  template <bool kAdd>
-  void matvec_plane(std::size_t off, const Mat& mat, const std::int16_t* x, const std::int32_t* m,
-                    const std::uint8_t* sh, int sh_off, int l, bool hpart, int row0,
-                    std::int64_t* out) const;
+  // An int8 matrix's terms.
+  void matvec_plane(const Mat& mat, const std::int16_t* x, const std::int32_t* m,
+                    const std::uint8_t* sh, int l, bool hpart, int row0, std::int64_t* out) const;
+#ifndef CUBECORR_NN_ARM_DSP
+  // Exact int32 row sums of the int8 plane at byte offset off (AVX2 or portable kernel).
+  void dot_plane(std::size_t off, const Mat& mat, const std::int16_t* x, std::int32_t* acc) const;
+#endif
   // Host SIMD: the Q3.12 pre-activations of gate rows 0 .. rows-1 of layer l into pre16_
   // (W x and R_a h; W x is left in accw_).
   void pre_simd(int l, const std::int16_t* x, int rows);
@@ -259,6 +269,7 @@ class FixedRnn {
   alignas(64) std::int16_t pre16_[kRowArray]{};
   alignas(64) mutable std::int32_t acc_[kRowArray]{};  // matvec scratch: exact row sums
   alignas(64) std::int32_t accw_[kRowArray]{};         // the same for W x (pre_simd)
+  alignas(64) mutable std::int32_t acc2_[kRowArray]{};  // an int16 matrix's lo-plane sums
   // pre_fused_avx512's 32-bit rescale (every shift of the layer >= 33: simd32_), and the
   // summed biases clamped to +-2^29 (exact there, see lstm_fixed.cpp).
   bool simd32_[kMaxLayers]{};
