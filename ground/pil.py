@@ -83,9 +83,12 @@ class PilCaseSpec:
     #: 16: layer 0's W alone int16 (QuantConfig.input_weight_bits; two planes for that matrix).
     input_weight_bits: int | None = None
     #: The shipped trained model of ``cell`` (ground/data/models) instead of a seeded synthetic
-    #: network: its flight blob (re-quantised with ``input_weight_bits`` when set) on the
-    #: first ``steps`` decisions of the episodes it flies (tests/data/nn_closed_loop_<cell>.npz).
+    #: network: its flight blob on the first ``steps`` decisions of the episodes it flies
+    #: (tests/data/nn_closed_loop_<cell>.npz).
     shipped: bool = False
+    #: With ``shipped``: the model re-quantised with ``weight_bits`` / ``input_weight_bits``
+    #: (``cubecorr export --requantize``) instead of the blob that ships.
+    requantize: bool = False
 
 
 def step_key(spec: PilCaseSpec) -> str:
@@ -101,21 +104,22 @@ SMALL_GRU = PilCaseSpec("small_gru_2x32", "gru", 2, 32, 12, 5)
 #: 3 x 128 int16 network does not fit the Cortex-M7 build's one-plane arena.
 SMALL_INT16 = PilCaseSpec("small_lstm_int16_2x32", "lstm", 2, 32, 12, 9, weight_bits=16)
 SMALL_GRU_INT16 = PilCaseSpec("small_gru_int16_2x32", "gru", 2, 32, 8, 6, weight_bits=16)
-#: int8 with int16 input weights: layer 0's W as two planes (the one-plane arena keeps a second
-#: plane for it), the other matrices one. The shipped LSTM (27 inputs) with and without the
-#: option: what the network that flies costs on the target.
+#: int8 with int16 input weights: layer 0's W int16 (the SMLALD kernel; the one-plane arena keeps
+#: room for it), the other matrices int8. The shipped LSTM (27 inputs, int16 input weights since
+#: session 8) and the same model re-quantised all int8: what the network that flies costs on
+#: the target, and what the option changes.
 SMALL_INT16_INPUT = PilCaseSpec("small_lstm_int16_input_2x32", "lstm", 2, 32, 12, 10,
                                 input_weight_bits=16)
 SHIPPED_LSTM = PilCaseSpec("shipped_lstm_3x128", "lstm", 3, 128, 8, 0, shipped=True)
-SHIPPED_LSTM_INT16_INPUT = PilCaseSpec("shipped_lstm_int16_input_3x128", "lstm", 3, 128, 8, 0,
-                                       input_weight_bits=16, shipped=True)
+SHIPPED_LSTM_INT8 = PilCaseSpec("shipped_lstm_int8_3x128", "lstm", 3, 128, 8, 0, shipped=True,
+                                requantize=True)
 PAPER_GRU = PilCaseSpec("paper_gru_3x128", "gru", 3, 128, 6, 4)
 #: The cases the test suite builds: every kernel path of the target, each a few seconds.
 TEST_CASES = [SMALL, WIDE, SMALL_GRU, SMALL_INT16, SMALL_GRU_INT16, SMALL_INT16_INPUT]
 #: Everything: the test cases, the shipped LSTM and the paper-sized networks the budgets are
 #: about (PAPER last of the 3 x 128 LSTMs: of cases of one size, the last gives the function
 #: keys).
-ALL_CASES = [*TEST_CASES, SHIPPED_LSTM, SHIPPED_LSTM_INT16_INPUT, PAPER, PAPER_GRU]
+ALL_CASES = [*TEST_CASES, SHIPPED_LSTM, SHIPPED_LSTM_INT8, PAPER, PAPER_GRU]
 
 
 @dataclass
@@ -227,15 +231,15 @@ def golden(spec: PilCaseSpec) -> GoldenCase:
 
 
 def _shipped(spec: PilCaseSpec) -> tuple[bytes, np.ndarray]:
-    """A shipped model's blob (``cubecorr export --requantize`` with the case's widths) and
-    the first decisions of the episodes it flies."""
+    """A shipped model's blob (or, with ``requantize``, ``cubecorr export --requantize`` with
+    the case's widths) and the first decisions of the episodes it flies."""
     from ground.export import calibration_sets, export_quant, stack_sequences
     from ground.flight_blob import weights_from_onnx, write_fixed_blob
     from ground.learned import SHIPPED_MODELS
     from ground.quantize import quantize
 
     d = SHIPPED_MODELS / spec.cell
-    if spec.input_weight_bits is None and spec.weight_bits == 8:
+    if not spec.requantize:
         blob = (d / "flight.blob").read_bytes()
     else:
         seqs, _, _ = calibration_sets(d)

@@ -103,38 +103,39 @@ DATA = Path(__file__).parent / "data"
 
 
 @functools.cache
-def int16_blob(cell: str) -> bytes:
-    """The shipped model re-quantised with int16 weights (``cubecorr export --requantize
-    --weight-bits 16``: the same calibration and margins as the shipped int8 blob)."""
+def requantized_blob(cell: str, weight_bits: int, input_weight_bits: int | None) -> bytes:
+    """The shipped model re-quantised (``cubecorr export --requantize --weight-bits B
+    [--input-weight-bits 16]``: the same calibration and margins as the shipped blob)."""
     d = SHIPPED_MODELS / cell
     seqs, _, _ = calibration_sets(d)
     weights = weights_from_onnx((d / "model.onnx").read_bytes())
-    return write_fixed_blob(quantize(weights, stack_sequences(seqs), export_quant(16)))
+    return write_fixed_blob(quantize(weights, stack_sequences(seqs),
+                                     export_quant(weight_bits, input_weight_bits)))
+
+
+#: closed_loop_errors' blobs: the one that ships (the LSTM's with int16 input weights since
+#: session 8, the GRU's int8), and the model re-quantised all int8, all int16, or int8 with
+#: int16 input weights ("8+16").
+_BLOBS = {"shipped": lambda d, cell: (d / "flight.blob").read_bytes(),
+          8: lambda d, cell: requantized_blob(cell, 8, None),
+          16: lambda d, cell: requantized_blob(cell, 16, None),
+          "8+16": lambda d, cell: requantized_blob(cell, 8, 16)}
+
+
+def test_shipped_blobs_are_the_export_of_record():
+    """The LSTM ships with int16 input weights (its int8 blob reads 1.006 % on its own
+    episodes), the GRU all int8: each flight.blob is exactly that re-quantisation."""
+    for cell, blob in (("lstm", "8+16"), ("gru", 8)):
+        assert _BLOBS["shipped"](SHIPPED_MODELS / cell, cell) == _BLOBS[blob](None, cell), cell
 
 
 @functools.cache
-def int16_input_blob(cell: str) -> bytes:
-    """The shipped model re-quantised with layer 0's W alone int16 (``cubecorr export
-    --requantize --input-weight-bits 16``: the same calibration and margins)."""
-    d = SHIPPED_MODELS / cell
-    seqs, _, _ = calibration_sets(d)
-    weights = weights_from_onnx((d / "model.onnx").read_bytes())
-    return write_fixed_blob(quantize(weights, stack_sequences(seqs), export_quant(8, 16)))
-
-
-#: closed_loop_errors' blobs: the shipped int8 one, its int16 re-quantisation, and its
-#: re-quantisation with int16 input weights ("8+16").
-_BLOBS = {8: lambda d, cell: (d / "flight.blob").read_bytes(),
-          16: lambda d, cell: int16_blob(cell),
-          "8+16": lambda d, cell: int16_input_blob(cell)}
-
-
-@functools.cache
-def closed_loop_errors(cell: str, flown_by: str,
-                       weight_bits: int | str = 8) -> tuple[np.ndarray, np.ndarray, int, int]:
+def closed_loop_errors(
+        cell: str, flown_by: str,
+        weight_bits: int | str = "shipped") -> tuple[np.ndarray, np.ndarray, int, int]:
     """Max and mean |y_fixed - y_float| / range per output over the recorded sequence of
     episodes flown by ``flown_by`` ("feedback", or the cell's own corrector), the number of
-    clamped inputs and of steps; the shipped int8 blob, or a re-quantisation (_BLOBS)."""
+    clamped inputs and of steps; the shipped blob, or a re-quantisation (_BLOBS)."""
     rec = np.load(DATA / f"nn_closed_loop_{flown_by}.npz")
     xs = rec["features"].astype(np.float64)
     d = SHIPPED_MODELS / cell
@@ -145,7 +146,8 @@ def closed_loop_errors(cell: str, flown_by: str,
     span = np.ptp(y_fl, axis=0)
     err = np.abs(y_fx - y_fl)
     rel_max, rel_mean = err.max(axis=0) / span, err.mean(axis=0) / span
-    print(f"{cell} int{weight_bits} on {len(xs)} steps ({len(rec['episode_start'])} episodes "
+    label = weight_bits if weight_bits == "shipped" else f"int{weight_bits}"
+    print(f"{cell} {label} on {len(xs)} steps ({len(rec['episode_start'])} episodes "
           f"flown by {flown_by}): "
           f"range {np.round(span, 3)}  max/range % {np.round(100 * rel_max, 3)}  "
           f"mean/range % {np.round(100 * rel_mean, 3)}  "
@@ -153,18 +155,15 @@ def closed_loop_errors(cell: str, flown_by: str,
     return rel_max, rel_mean, fixed.counters["inputs_clamped"], len(xs)
 
 
-# Issue 8's target is missed by the LSTM on the episodes it flies itself: max 1.006 % of the
-# dv_t range (0.68, 1.01, 0.59, 0.51 %), no clamped input (the export's margin 8; at margin 4
-# three dv_cmd_r inputs clamped and dv_r read 1.31 %). Margins 6 and 16 give 0.97 and 0.98 %:
-# the figure sits on the int8 rounding of layer 0's W, not on the calibration (docs/inference.md,
-# "the floor is one matrix"; with that matrix int16 it is 0.50 %, the test at the end of this
-# file). The GRU meets it (0.65 %). Strict xfail: the day it passes the marker has to go.
-LEARNED_MISS = pytest.mark.xfail(strict=True, raises=AssertionError,
-                                 reason="issue 8 open: LSTM fixed vs float 1.006 % of the dv_t "
-                                 "range on the episodes it flies itself")
-#: What the shipped LSTM blob gives there today (max over the outputs 0.01006), held so that it
-#: cannot get worse behind the marker.
-LEARNED_WORST = {"lstm": 0.0105}
+# Issue 8's target on the episodes the LSTM flies itself was missed by its int8 blob: max
+# 1.006 % of the dv_t range (0.68, 1.01, 0.59, 0.51 %), no clamped input; margins 6 and 16 gave
+# 0.97 and 0.98 %, because the figure sits on the int8 rounding of layer 0's W, not on the
+# calibration (docs/inference.md, "the floor is one matrix"). Since session 8 the LSTM ships
+# with that matrix int16 (0.52 %; on the Cortex-M7 its step costs no more than int8's). The GRU
+# meets it in int8 (0.65 %).
+#: What the shipped blobs give there today (max over the outputs: LSTM 0.518 %, GRU 0.653 %),
+#: held so that the margin cannot erode unseen.
+LEARNED_WORST = {"lstm": 0.0055, "gru": 0.0068}
 
 
 @pytest.mark.parametrize("cell", ["lstm", "gru"])
@@ -178,7 +177,7 @@ def test_closed_loop_feedback_episodes_within_one_percent(cell):
     assert np.all(rel_max <= 0.01), f"max error / range per output: {rel_max}"
 
 
-@pytest.mark.parametrize("cell", [pytest.param("lstm", marks=LEARNED_MISS), "gru"])
+@pytest.mark.parametrize("cell", ["lstm", "gru"])
 def test_closed_loop_learned_episodes_within_one_percent(cell):
     rel_max, _, clamped, steps = closed_loop_errors(cell, cell)
     assert steps >= STEPS
@@ -186,15 +185,16 @@ def test_closed_loop_learned_episodes_within_one_percent(cell):
     assert np.all(rel_max <= 0.01), f"max error / range per output: {rel_max}"
 
 
-def test_closed_loop_learned_episodes_do_not_regress():
-    rel_max, _, clamped, steps = closed_loop_errors("lstm", "lstm")
+@pytest.mark.parametrize("cell", ["lstm", "gru"])
+def test_closed_loop_learned_episodes_do_not_regress(cell):
+    rel_max, _, clamped, steps = closed_loop_errors(cell, cell)
     assert steps >= STEPS and clamped == 0
-    assert rel_max.max() <= LEARNED_WORST["lstm"]
+    assert rel_max.max() <= LEARNED_WORST[cell]
 
 
-#: int16 weights (the option; measured session 6, max over the outputs): LSTM 0.29 % on the
-#: feedback-flown episodes and 0.27 % on its own, GRU 0.10 / 0.11 %; the int8 blobs 0.92 /
-#: 1.006 % and 0.66 / 0.65 %. Held here so that the option's margin cannot erode unseen.
+#: int16 weights (the option; measured session 8, max over the outputs): LSTM 0.28 % on the
+#: feedback-flown episodes and 0.27 % on its own, GRU 0.10 / 0.10 %; int8 0.92 / 1.006 % and
+#: 0.66 / 0.65 %. Held here so that the option's margin cannot erode unseen.
 INT16_WORST = 0.0035
 
 
@@ -212,9 +212,9 @@ def test_closed_loop_int16_weights_within_one_percent(cell, flown_by):
     assert np.all(rel16 < rel8)
 
 
-#: int8 with layer 0's W int16 (QuantConfig(input_weight_bits=16); measured session 7, max over
-#: the outputs): LSTM 0.30 % on the feedback-flown episodes and 0.50 % on its own, GRU 0.23 /
-#: 0.34 %; the int8 blobs 0.92 / 1.006 % and 0.66 / 0.65 %.
+#: int8 with layer 0's W int16 (QuantConfig(input_weight_bits=16), the shipped LSTM's blob;
+#: measured session 8, max over the outputs): LSTM 0.30 % on the feedback-flown episodes and
+#: 0.52 % on its own, GRU 0.23 / 0.34 %; int8 0.92 / 1.006 % and 0.66 / 0.65 %.
 INT16_INPUT_WORST = 0.0060
 
 

@@ -130,6 +130,30 @@ def test_bitexact_paper_size_lstm_full_range_inputs():
     assert np.unique(a[:, 0]).size > 150  # the outputs move
 
 
+def test_bitexact_saturating_int16_input_terms_every_kernel():
+    """Layer 0's W scaled by 3000: its terms reach |tx + b| > 2^29 (float pre-activations in the
+    hundreds), where the AVX2 kernel's fused path clamps them in int32 (pre_w16_avx2) and the
+    Q3.12 saturation must hide the clamp; every kernel against the reference."""
+    w, calib, _, _ = _net("lstm")
+    big = dataclasses.replace(w, w=(w.w[0] * 3000.0, *w.w[1:]))
+    with np.errstate(over="ignore"):  # the float calibration's sigmoid of pre-activations ~500
+        m = quantize(big, calib, QuantConfig(input_weight_bits=16))
+    xs = np.random.default_rng(5).normal(0.0, 0.8, (600, N_FEATURES))
+    r = ref.FixedRnnRef(m)
+    y_ref = r.run(xs)
+    lay = r._layers[0]
+    tx = np.stack([ref._term(lay.w, r.quantize(x), lay.mx, lay.sx) + lay.bx + lay.bh
+                   for x in xs[:50]])
+    assert np.abs(tx).max() > 2**29  # the clamp acts
+    assert min(int(la.shift_h.min()) for la in m.layers) >= 33  # R fused: pre_w16_avx2 runs
+    for kernel in KERNELS:
+        net = FixedNetwork(write_fixed_blob(m))
+        net._core.kernel = kernel
+        assert np.array_equal(net.run(xs), y_ref), kernel
+        s = net.state()
+        assert np.array_equal(s.h_raw, r.h) and np.array_equal(s.c_raw, r.c), kernel
+
+
 def test_quant_config_input_weight_bits():
     assert QuantConfig().input_weight_bits is None and QuantConfig().w0_bits == 8
     assert QuantConfig(input_weight_bits=16).w0_bits == 16

@@ -3,9 +3,10 @@ match their export record, and the quantised network stays within bounds of the 
 
 Quantised vs float: the flight blob (fixed point, C++) against the float32 network read from the
 same ONNX (C++ FloatRnn), on the 5 held-out episodes (part of the quantiser's calibration set,
-calibration_all.npz). Measured with the re-quantised blobs (max error over each output's range on
-those episodes, against ONNX Runtime in export.json): LSTM 0.76 %, GRU 0.67 %; the bound is the
-inference core's 1 % target (docs/inference.md).
+calibration_all.npz). Max error over each output's range on those episodes, against ONNX Runtime
+(export.json): the LSTM's blob with int16 input weights (session 8) 0.37 % (its int8 blob read
+0.51 %), the GRU's int8 0.99 %; the bound is the inference core's 1 % target
+(docs/inference.md).
 """
 
 from __future__ import annotations

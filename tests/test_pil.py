@@ -45,8 +45,10 @@ def test_target_outputs_equal_host_fixed_point(two_runs):
 def test_wide_case_exercises_the_64_bit_epilogue():
     # The WIDE case exists for the Cortex-M kernel's slow path: a layer-0 multiplier shift
     # below the fused int32 path's bound, 23 + log2(24 padded columns) rounded up = 28
-    # (lstm_fixed.cpp, fast32_). The shipped LSTM takes the fused path with short shifts
-    # (28..32, rescale_lo32), SMALL the fused path with every shift >= 33.
+    # (lstm_fixed.cpp, fast32_). The shipped LSTM re-quantised all int8 takes the fused path
+    # with short shifts (28..32, rescale_lo32), SMALL the fused path with every shift >= 33,
+    # and the shipped blob's int16 layer-0 W the fused SMLALD pass (its bound: 31 + log2(32
+    # padded columns) = 36).
     from ground.nn_synthetic import N_FEATURES, N_OUTPUTS, feature_sequences, random_weights
     from ground.quantize import quantize
 
@@ -59,9 +61,11 @@ def test_wide_case_exercises_the_64_bit_epilogue():
     assert min_shift(pil.WIDE) < 28 and min_shift(pil.SMALL) >= 33
     from ground.flight_blob import read_fixed_blob
 
-    shipped = read_fixed_blob(pil.golden(pil.SHIPPED_LSTM).blob)
-    sx0 = shipped.layers[0].shift_x
+    int8 = read_fixed_blob(pil.golden(pil.SHIPPED_LSTM_INT8).blob)
+    sx0 = int8.layers[0].shift_x
     assert sx0.min() >= 28 and sx0.max() < 33
+    shipped = read_fixed_blob(pil.golden(pil.SHIPPED_LSTM).blob)
+    assert shipped.int16_input_weights and shipped.layers[0].shift_x.min() >= 36
 
 
 def test_instruction_counts_positive_and_identical_across_runs(two_runs):

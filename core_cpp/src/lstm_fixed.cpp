@@ -697,20 +697,60 @@ struct FusedRows {  // pre_fused_avx2's per-row constants (FixedRnn::load)
   const std::int32_t *ax, *ah, *mx, *rx, *sx, *mh, *rh, *shh, *b;
 };
 
+// Arithmetic right shift of int64 lanes (AVX2 has only the logical one): for v < 0,
+// floor(v / 2^k) = ~floor(~v / 2^k), and ~v >= 0.
+CUBECORR_NN_AVX2_TARGET inline __m256i srav64(const __m256i v, const __m256i k) {
+  const __m256i neg = _mm256_cmpgt_epi64(_mm256_setzero_si256(), v);
+  return _mm256_xor_si256(_mm256_srlv_epi64(_mm256_xor_si256(v, neg), k), neg);
+}
+
+CUBECORR_NN_AVX2_TARGET inline __m256i load4x32_64(const std::int32_t* p) {  // sign-extended
+  return _mm256_cvtepi32_epi64(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
+}
+CUBECORR_NN_AVX2_TARGET inline __m256i load4x64(const std::int64_t* p) {
+  return _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p));
+}
+
+// pre_w16_avx2's W rows, 4 a call: c = clamp(rescale_wide(256 hi + lo, m, sh) + b, +-2^29).
+// For sh >= 9, with A = hi m and B = lo m (exact int64 products, |A| < 2^60) and
+// B = 256 floor(B / 256) + B', 0 <= B' < 256:
+//   floor((256 A + B + 2^(sh-1)) / 2^sh) = floor((A + floor(B / 256) + 2^(sh-9)) / 2^(sh-8)),
+// because B' / 256 < 1 cannot carry past the integer part; no product needs more than 61 bits.
+CUBECORR_NN_AVX2_TARGET inline __m128i w16_term4(const std::int32_t* hi, const std::int32_t* lo,
+                                                const std::int32_t* m, const std::int64_t* rnd,
+                                                const std::int64_t* sh, const std::int64_t* b) {
+  const __m256i mv = load4x32_64(m);
+  const __m256i a = _mm256_mul_epi32(load4x32_64(hi), mv);
+  const __m256i bq = srav64(_mm256_mul_epi32(load4x32_64(lo), mv), _mm256_set1_epi64x(8));
+  const __m256i v = _mm256_add_epi64(_mm256_add_epi64(a, bq), _mm256_srli_epi64(load4x64(rnd), 8));
+  const __m256i t = _mm256_add_epi64(
+      srav64(v, _mm256_sub_epi64(load4x64(sh), _mm256_set1_epi64x(8))), load4x64(b));
+  const __m256i hi_c = _mm256_set1_epi64x(std::int64_t{1} << 29);
+  const __m256i lo_c = _mm256_set1_epi64x(-(std::int64_t{1} << 29));
+  const __m256i c = _mm256_blendv_epi8(
+      _mm256_blendv_epi8(t, hi_c, _mm256_cmpgt_epi64(t, hi_c)), lo_c, _mm256_cmpgt_epi64(lo_c, t));
+  // The low words of the four lanes (each in int32 now), in order.
+  return _mm256_castsi256_si128(
+      _mm256_permutevar8x32_epi32(c, _mm256_setr_epi32(0, 2, 4, 6, 1, 3, 5, 7)));
+}
+
+// kW false: the W term is already in b (pre_w16_avx2), only R's sums are rescaled here.
+template <bool kW>
 CUBECORR_NN_AVX2_TARGET inline __m256i pre_eight_avx2(const FusedRows& f, const int r) {
+  __m256i t = rescale_hi8(f.ah + r, f.mh + r, f.rh + r, f.shh + r);
+  if (kW) t = _mm256_add_epi32(t, rescale_hi8(f.ax + r, f.mx + r, f.rx + r, f.sx + r));
   const __m256i v = _mm256_add_epi32(
-      _mm256_add_epi32(rescale_hi8(f.ax + r, f.mx + r, f.rx + r, f.sx + r),
-                       rescale_hi8(f.ah + r, f.mh + r, f.rh + r, f.shh + r)),
-      _mm256_add_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(f.b + r)),
-                       _mm256_set1_epi32(1 << (kSumToPre - 1))));
+      t, _mm256_add_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(f.b + r)),
+                          _mm256_set1_epi32(1 << (kSumToPre - 1))));
   return _mm256_srai_epi32(v, kSumToPre);
 }
 
+template <bool kW = true>
 CUBECORR_NN_AVX2_TARGET void pre_fused_avx2(const FusedRows& f, const int rows, std::int16_t* pre) {
   for (int r = 0; r < rows; r += kRowBlock) {
     // VPACKSSDW saturates to int16 per 128-bit lane; the qword permute restores row order.
     const __m256i p = _mm256_permute4x64_epi64(
-        _mm256_packs_epi32(pre_eight_avx2(f, r), pre_eight_avx2(f, r + 8)), 0xD8);
+        _mm256_packs_epi32(pre_eight_avx2<kW>(f, r), pre_eight_avx2<kW>(f, r + 8)), 0xD8);
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(pre + r), p);
   }
 }
@@ -1458,6 +1498,10 @@ Status FixedRnn::load(const std::uint8_t* blob, const std::size_t n) {
       bias_clamp_[l][r] =
           static_cast<std::int32_t>(bs > kClamp ? kClamp : (bs < -kClamp ? -kClamp : bs));
     }
+    // An LSTM layer whose W alone is int16 (int16 input weights): R's fused rescale with the
+    // W term formed apart (pre_w16_avx2) when every R shift is >= 33.
+    w16fused_[l] = !gru && L.w.planes2 && !L.ra.planes2;
+    for (int r = 0; r < rows_; ++r) w16fused_[l] = w16fused_[l] && shift_h_[l][r] >= 33;
     // The AVX2 GRU n rows' int32 bounds (gru_n_avx2) need |bias| <= 2^29 there as well.
     gru32_[l] = gru && simd32_[l];
     for (int k = 0; gru && k < hid; ++k) {
@@ -1660,6 +1704,28 @@ void FixedRnn::pre_simd(const int l, const std::int16_t* x, const int rows) {
   pre_q12_avx512(tx_, th_, bias_sum_[l], rows, pre16_);
 }
 
+void FixedRnn::pre_w16_avx2(const int l, const std::int16_t* x) {
+  const Layer& L = layers_[l];
+  // An int16 W (int16 input weights): its exact terms tx = rescale_wide(S, m, sh) from the two
+  // planes' sums, each row's c = clamp(tx + b, +-2^29) in int32 (w16_term4), then R's fused
+  // rescale. Exact: every R shift >= 33 bounds |th| by 2^27 + 1, so c + th + 2^7 fits int32,
+  // and where the clamp acts (|tx + b| > 2^29) both c + th and tx + b + th lie beyond
+  // 2^29 - 2^27 - 1 > 2^23 on the same side, where the Q3.12 saturation gives the same value.
+  // Rows past rows_ (up to the block) are padding whose pre-activations no cell reads.
+  dot_rows_avx2(arena_ + L.w.off, L.w.blocks, L.w.pairs / 2, x, accw_);
+  dot_rows_avx2(arena_ + L.w.off_lo, L.w.blocks, L.w.pairs / 2, x, acc2_);
+  const int rows = pad_to(rows_, kRowBlock);
+  for (int r = 0; r < rows; r += 4) {
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(wb_ + r),
+                     w16_term4(accw_ + r, acc2_ + r, mult_x_[l] + r, rnd_x_[l] + r,
+                               sh64_x_[l] + r, bias_sum_[l] + r));
+  }
+  dot_rows_avx2(arena_ + L.ra.off, L.ra.blocks, L.ra.pairs / 2, h_[l], acc_);
+  pre_fused_avx2<false>({nullptr, acc_, nullptr, nullptr, nullptr, mult_h_[l], rnd32_h_[l],
+                         sh32_h_[l], wb_},
+                        rows, pre16_);
+}
+
 void FixedRnn::pre_avx2(const int l, const std::int16_t* x, const int rows) {
   const Layer& L = layers_[l];
   // W x into accw_ (all gate rows, kept: the GRU's n rows use it), R_a h into acc_.
@@ -1776,6 +1842,8 @@ void FixedRnn::layer_lstm(const int l, const std::int16_t* x) {
   if (kernel_ == NnKernel::kAvx2) {
     if (simd32_[l] && !planes2_[l]) {
       pre_avx2(l, x, rows_);
+    } else if (w16fused_[l]) {
+      pre_w16_avx2(l, x);
     } else {  // a shift < 33 or two planes: the int64 terms, then the same Q3.12 rounding
       matvec(L.w, x, l, false, 0, tx_);
       matvec(L.ra, h_[l], l, true, 0, th_);

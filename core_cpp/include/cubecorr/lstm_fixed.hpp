@@ -220,6 +220,8 @@ class FixedRnn {
   void pre_simd(int l, const std::int16_t* x, int rows);
   // The same with the AVX2 kernel, for a layer whose shifts are all >= 33 (int8 blobs).
   void pre_avx2(int l, const std::int16_t* x, int rows);
+  // The same for an LSTM layer with an int16 W and an int8 R whose shifts are all >= 33.
+  void pre_w16_avx2(int l, const std::int16_t* x);
 
   bool loaded_{false};
   bool int16_{false};  // dtype 2: every matrix two planes, the head int16 (top of this file)
@@ -274,6 +276,8 @@ class FixedRnn {
   // summed biases clamped to +-2^29 (exact there, see lstm_fixed.cpp).
   bool simd32_[kMaxLayers]{};
   bool gru32_[kMaxLayers]{};  // AVX2 GRU n rows in int32 (simd32_ and n-row |bias| <= 2^29)
+  bool w16fused_[kMaxLayers]{};  // pre_w16_avx2 applies (int16 W, int8 R, R shifts >= 33)
+  alignas(64) std::int32_t wb_[kRowArray]{};  // its clamp(tx + b, +-2^29)
   alignas(64) std::int32_t rnd32_x_[kMaxLayers][kRowArray]{};
   alignas(64) std::int32_t sh32_x_[kMaxLayers][kRowArray]{};
   alignas(64) std::int32_t rnd32_h_[kMaxLayers][kRowArray]{};
