@@ -100,7 +100,7 @@ SMALL = PilCaseSpec("small_lstm_2x32", "lstm", 2, 32, 20, 7)
 PAPER = PilCaseSpec("paper_lstm_3x128", "lstm", 3, 128, 8, 3)
 WIDE = PilCaseSpec("wide_input_lstm_2x32", "lstm", 2, 32, 12, 11, input_gain=100.0)
 SMALL_GRU = PilCaseSpec("small_gru_2x32", "gru", 2, 32, 12, 5)
-#: int16 weights: the target runs them on the unfused two-plane path (lstm_fixed.hpp); a
+#: int16 weights: the target runs them on the SMLALD kernel, unfused (lstm_fixed.hpp); a
 #: 3 x 128 int16 network does not fit the Cortex-M7 build's one-plane arena.
 SMALL_INT16 = PilCaseSpec("small_lstm_int16_2x32", "lstm", 2, 32, 12, 9, weight_bits=16)
 SMALL_GRU_INT16 = PilCaseSpec("small_gru_int16_2x32", "gru", 2, 32, 8, 6, weight_bits=16)
@@ -110,12 +110,20 @@ SMALL_GRU_INT16 = PilCaseSpec("small_gru_int16_2x32", "gru", 2, 32, 8, 6, weight
 #: the target, and what the option changes.
 SMALL_INT16_INPUT = PilCaseSpec("small_lstm_int16_input_2x32", "lstm", 2, 32, 12, 10,
                                 input_weight_bits=16)
+#: The int16 W's other target paths: layer-0 shifts too short for the fused bound (features
+#: x 4000: the unfused SMLALD pass, rescale_wide with shifts below 32 too), and a GRU (the
+#: generic matvec on the int16 matrix).
+WIDE_INT16_INPUT = PilCaseSpec("wide_input_lstm_int16_input_2x32", "lstm", 2, 32, 12, 12,
+                               input_gain=4000.0, input_weight_bits=16)
+SMALL_GRU_INT16_INPUT = PilCaseSpec("small_gru_int16_input_2x32", "gru", 2, 32, 8, 13,
+                                    input_weight_bits=16)
 SHIPPED_LSTM = PilCaseSpec("shipped_lstm_3x128", "lstm", 3, 128, 8, 0, shipped=True)
 SHIPPED_LSTM_INT8 = PilCaseSpec("shipped_lstm_int8_3x128", "lstm", 3, 128, 8, 0, shipped=True,
                                 requantize=True)
 PAPER_GRU = PilCaseSpec("paper_gru_3x128", "gru", 3, 128, 6, 4)
 #: The cases the test suite builds: every kernel path of the target, each a few seconds.
-TEST_CASES = [SMALL, WIDE, SMALL_GRU, SMALL_INT16, SMALL_GRU_INT16, SMALL_INT16_INPUT]
+TEST_CASES = [SMALL, WIDE, SMALL_GRU, SMALL_INT16, SMALL_GRU_INT16, SMALL_INT16_INPUT,
+              WIDE_INT16_INPUT, SMALL_GRU_INT16_INPUT]
 #: Everything: the test cases, the shipped LSTM and the paper-sized networks the budgets are
 #: about (PAPER last of the 3 x 128 LSTMs: of cases of one size, the last gives the function
 #: keys).

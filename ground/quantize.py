@@ -89,7 +89,10 @@ class QuantConfig:
 
 
 def _sigmoid(v: np.ndarray) -> np.ndarray:
-    return 1.0 / (1.0 + np.exp(-v))
+    # e^-v overflows to inf for v < -709, which gives the right limit 0; the form is kept
+    # (rather than a mirrored one) because the shipped blobs' calibration was computed with it.
+    with np.errstate(over="ignore"):
+        return 1.0 / (1.0 + np.exp(-v))
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ import struct
 
 import numpy as np
 import pytest
+from numpy._core._multiarray_umath import __cpu_features__
 
 from flight.errors import InputError
 from flight.inference import FixedNetwork
@@ -146,12 +147,17 @@ def test_bitexact_saturating_int16_input_terms_every_kernel():
                    for x in xs[:50]])
     assert np.abs(tx).max() > 2**29  # the clamp acts
     assert min(int(la.shift_h.min()) for la in m.layers) >= 33  # R fused: pre_w16_avx2 runs
+    ran = set()
     for kernel in KERNELS:
         net = FixedNetwork(write_fixed_blob(m))
         net._core.kernel = kernel
+        ran.add(net._core.kernel)  # what actually runs (a kernel the CPU lacks falls back)
         assert np.array_equal(net.run(xs), y_ref), kernel
         s = net.state()
         assert np.array_equal(s.h_raw, r.h) and np.array_equal(s.c_raw, r.c), kernel
+    assert "portable" in ran
+    if __cpu_features__.get("AVX2", False):
+        assert "avx2" in ran  # pre_w16_avx2's path
 
 
 def test_quant_config_input_weight_bits():

@@ -2,9 +2,10 @@
 and run on QEMU mps2-an500 gives bit-identical results to the host, with a deterministic
 instruction count (ground/pil.py, docs/pil.md).
 
-Only the small cases run here (``pil.TEST_CASES``: a 2 x 32 LSTM, one whose wide inputs take
-the SMLAD kernel's 64-bit epilogue, and a 2 x 32 GRU; a few seconds); ``cubecorr pil`` adds the
-paper-sized 3 x 128 networks. The Makefile's APT_PACKAGES installs the toolchain, so CI runs
+Only the small cases run here (``pil.TEST_CASES``: 2 x 32 LSTMs and GRUs in int8, int16 and
+int8 with int16 input weights, fused and unfused, among them wide inputs that take the SMLAD
+kernel's 64-bit epilogue and the unfused SMLALD pass; a few seconds each); ``cubecorr pil`` adds
+the paper-sized 3 x 128 networks and the shipped LSTM. The Makefile's APT_PACKAGES installs the toolchain, so CI runs
 these tests; elsewhere they skip with a message naming the missing Debian package.
 """
 
@@ -47,8 +48,8 @@ def test_wide_case_exercises_the_64_bit_epilogue():
     # below the fused int32 path's bound, 23 + log2(24 padded columns) rounded up = 28
     # (lstm_fixed.cpp, fast32_). The shipped LSTM re-quantised all int8 takes the fused path
     # with short shifts (28..32, rescale_lo32), SMALL the fused path with every shift >= 33,
-    # and the shipped blob's int16 layer-0 W the fused SMLALD pass (its bound: 31 + log2(32
-    # padded columns) = 36).
+    # the shipped blob's int16 layer-0 W the fused SMLALD pass (its per-row bound below), and
+    # WIDE_INT16_INPUT the unfused one.
     from ground.nn_synthetic import N_FEATURES, N_OUTPUTS, feature_sequences, random_weights
     from ground.quantize import quantize
 
@@ -65,7 +66,21 @@ def test_wide_case_exercises_the_64_bit_epilogue():
     sx0 = int8.layers[0].shift_x
     assert sx0.min() >= 28 and sx0.max() < 33
     shipped = read_fixed_blob(pil.golden(pil.SHIPPED_LSTM).blob)
-    assert shipped.int16_input_weights and shipped.layers[0].shift_x.min() >= 36
+    assert shipped.int16_input_weights and fused_int16_w_rows(shipped).all()
+    # The int16 W's unfused SMLALD pass, with shifts below 32 (rescale_wide's short branch).
+    wide16 = read_fixed_blob(pil.golden(pil.WIDE_INT16_INPUT).blob)
+    assert wide16.int16_input_weights and not fused_int16_w_rows(wide16).any()
+    assert wide16.layers[0].shift_x.max() < 32
+
+
+def fused_int16_w_rows(m) -> np.ndarray:
+    """Rows of an int16 layer-0 W that meet the Cortex-M7 fused path's bound (FixedRnn::load:
+    sum_c |W[r,c]| m < 2^(sh+15) and sh >= 33), computed here from the blob."""
+    la = m.layers[0]
+    abs_sum = np.abs(la.w.astype(np.int64)).sum(axis=1)
+    sh = la.shift_x.astype(np.int64)
+    bound = np.left_shift(np.int64(1), np.minimum(sh + 15, 62))
+    return (sh >= 33) & ((sh + 15 >= 63) | (abs_sum * la.mult_x.astype(np.int64) < bound))
 
 
 def test_instruction_counts_positive_and_identical_across_runs(two_runs):

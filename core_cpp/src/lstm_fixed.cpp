@@ -1300,7 +1300,8 @@ void FixedRnn::set_kernel(const NnKernel k) {
   kernel_ = NnKernel::kArmDsp;  // the arena holds the DSP layout: no other kernel can read it
 #else
   // The VNNI path's fused pre-activations assume one plane per matrix: blobs with int16
-  // matrices asking for it get the AVX2 matvec (plane by plane) where the CPU has it.
+  // matrices asking for it get the AVX2 kernels (two planes per int16 matrix) where the CPU
+  // has them.
   if (k == NnKernel::kAvx512Vnni && cpu_has_avx512_vnni() && !any_planes2_) {
     kernel_ = k;
   } else if ((k == NnKernel::kAvx2 || k == NnKernel::kAvx512Vnni) && cpu_has_avx2()) {
@@ -1362,6 +1363,7 @@ bool FixedRnn::read_matrix(BlobReader* rd, const Mat& m, const int cols) {
   bool good = true;
   for (int r = 0; r < m.rows; ++r) {
     std::int32_t sum = 0;
+    std::int32_t abs_sum = 0;  // int16: sum |w| <= 32639 x kMaxInput < 2^20 (load()'s fused bound)
     for (int c = 0; c < cols; ++c) {
       if (!m.planes2) {
         const std::int8_t v = rd->i8();
@@ -1371,6 +1373,7 @@ bool FixedRnn::read_matrix(BlobReader* rd, const Mat& m, const int cols) {
       }
       const std::int32_t w = rd->i16();
       good = good && w <= kInt16WeightMax && w >= -kInt16WeightMax;
+      abs_sum += w < 0 ? -w : w;
 #ifdef CUBECORR_NN_ARM_DSP
       const std::size_t at = m.off + arena_index16(r, c, m.pairs);
       const auto u = static_cast<std::uint16_t>(w);  // little-endian, as SMLALD reads it
@@ -1387,7 +1390,11 @@ bool FixedRnn::read_matrix(BlobReader* rd, const Mat& m, const int cols) {
     if (!m.planes2) wsum_[m.id][r] = -128 * sum;  // |.| <= 128 * 128 * kMaxHiddenPad (matvec_avx512)
 #else
     (void)sum;
+    // Load-time scratch: an int8 blob's int16 layer-0 W leaves its row sums of |w| in pre_ for
+    // load()'s fused-path bound (pre_ is rewritten before any step reads it).
+    if (m.planes2 && !int16_) pre_[r] = abs_sum;
 #endif
+    (void)abs_sum;
   }
   return good;
 }
@@ -1513,17 +1520,26 @@ Status FixedRnn::load(const std::uint8_t* blob, const std::size_t n) {
     // The fused int32 path (layer_lstm): R shifts >= 33 (|th| < 2^27 for <= 128 columns), and
     // every W term within 2^30 + 1, which the saturation argument there allows. int8 W:
     // |acc| <= 128 x 32768 x cols = 2^22 cols and m < 2^31, so shifts down to 23 + log2(padded
-    // columns) (below 33 rescale_lo32 forms them). int16 W: |S| < 2^30 cols, so shifts from
-    // 31 + log2(padded columns) (>= 34: rescale_wide_hi32).
+    // columns) (below 33 rescale_lo32 forms them). int16 W (int16 input weights), per row:
+    // |S| <= 32768 sum_c |W[r,c]|, so |t| <= 2^30 when 32768 sum|W| m < 2^(sh+30), i.e.
+    // sum|W| m < 2^(sh+15) (sum|W| from read_matrix, in pre_), with sh >= 33 for
+    // rescale_wide_hi32. The row's own weights rather than the worst case 32639 per column: the
+    // worst-case bound, sh >= 31 + log2(padded columns), sits at the shipped LSTM's shortest
+    // shift (36), and a row one shift shorter would have taken the unfused path, ~16,000
+    // instructions a step more (over the budget).
     const int cols = 2 * L.w.pairs;
-    const int base = L.w.planes2 ? 31 : 23;
-    int min_fast_x = base;
-    while ((1 << (min_fast_x - base)) < cols) ++min_fast_x;
+    int min_fast_x = 23;
+    while ((1 << (min_fast_x - 23)) < cols) ++min_fast_x;
+    const bool w16 = L.w.planes2;
     fast32_[l] = !L.ra.planes2;
     short_x_[l] = false;
     for (int r = 0; r < rows_; ++r) {
       const int sxr = shift_x_[l][r];
-      fast32_[l] = fast32_[l] && sxr >= min_fast_x && shift_h_[l][r] >= 33;
+      const bool w_ok =
+          w16 ? sxr >= 33 && (sxr + 15 >= 63 || static_cast<std::int64_t>(pre_[r]) * mult_x_[l][r] <
+                                                    (std::int64_t{1} << (sxr + 15)))
+              : sxr >= min_fast_x;
+      fast32_[l] = fast32_[l] && w_ok && shift_h_[l][r] >= 33;
       short_x_[l] = short_x_[l] || sxr < 33;
       const std::int64_t b = bias_sum_[l][r];
       bias_sat_[l][r] = static_cast<std::int32_t>(

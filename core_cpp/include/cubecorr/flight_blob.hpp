@@ -36,15 +36,15 @@ enum class CellType : std::uint8_t { kLstm = 1, kGru = 2 };
 // two-byte weights (docs/flight-blob.md). Loaders before session 6 reject it (kNnBlobBadKind).
 enum class WeightType : std::uint8_t { kInt8 = 1, kInt16 = 2, kFloat32 = 3 };
 
-// int16 weights are run as two int8 planes, w = 256 hi + lo (lstm_fixed.hpp), so |w| is held
-// to 127 * 256 + 127, where hi stays in int8; the hi plane's multiplier shift is 8 shorter,
-// so an int16 blob's shifts must be >= kMinShift + 8 (fixed_point.hpp).
+// Hosts run int16 weights as two int8 planes, w = 256 hi + lo (lstm_fixed.hpp), so |w| is held
+// to 127 * 256 + 127, where hi stays in int8; an int16 matrix's shifts must be >= kMinShift + 8,
+// which bounds its terms by 2^44 as kMinShift bounds an int8 one's by 2^46 (fixed_point.hpp).
 inline constexpr std::int32_t kInt16WeightMax = 32639;
 inline constexpr int kPlaneShift = 8;
 
 inline constexpr std::uint8_t kFlagHeadRelu = 0x01;           // ReLU after the linear head
 inline constexpr std::uint8_t kFlagLinearBeforeReset = 0x02;  // GRU: ONNX linear_before_reset=1
-// int8 blobs: layer 0's W stored as int16 (two planes, like a dtype-2 matrix), every other
+// int8 blobs: layer 0's W stored as int16 (under the dtype-2 rules), every other
 // matrix int8. That one matrix (gate rows x input) holds almost all of the int8 rounding error
 // of the trained networks (docs/inference.md, "the floor is one matrix"), for 4 % of the weights.
 inline constexpr std::uint8_t kFlagInt16InputWeights = 0x04;

@@ -198,7 +198,7 @@ class FixedRnn {
   void advance(const std::int16_t* xq, std::int64_t* yq);  // one step on validated input
   void layer_lstm(int l, const std::int16_t* x);
   // Cortex-M fused LSTM path: layer l's W pass into pre_ (kShort: some shift below 33; kTwo:
-  // a two-plane W).
+  // an int16 W, the SMLALD kernel).
   template <bool kShort, bool kTwo>
   void w_pass_dsp(int l, const std::int16_t* x);
   void r_pass_dsp(int l);  // its R pass
