@@ -5,8 +5,9 @@ instruction count (ground/pil.py, docs/pil.md).
 Only the small cases run here (``pil.TEST_CASES``: 2 x 32 LSTMs and GRUs in int8, int16 and
 int8 with int16 input weights, fused and unfused, among them wide inputs that take the SMLAD
 kernel's 64-bit epilogue and the unfused SMLALD pass; a few seconds each); ``cubecorr pil`` adds
-the paper-sized 3 x 128 networks and the shipped LSTM. The Makefile's APT_PACKAGES installs the toolchain, so CI runs
-these tests; elsewhere they skip with a message naming the missing Debian package.
+the paper-sized 3 x 128 networks and the shipped LSTM. The Makefile's APT_PACKAGES installs the
+toolchain, so CI runs these tests; elsewhere they skip with a message naming the missing Debian
+package.
 """
 
 from __future__ import annotations
