@@ -1373,8 +1373,8 @@ bool FixedRnn::read_matrix(BlobReader* rd, const Mat& m, const int cols) {
       }
       const std::int32_t w = rd->i16();
       good = good && w <= kInt16WeightMax && w >= -kInt16WeightMax;
-      abs_sum += w < 0 ? -w : w;
 #ifdef CUBECORR_NN_ARM_DSP
+      abs_sum += w < 0 ? -w : w;
       const std::size_t at = m.off + arena_index16(r, c, m.pairs);
       const auto u = static_cast<std::uint16_t>(w);  // little-endian, as SMLALD reads it
       arena_[at] = static_cast<std::int8_t>(u & 0xFF);
