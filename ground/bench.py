@@ -491,6 +491,7 @@ def lstm_peer_samplers(nets: Networks, s: BenchSettings) -> list[Sampler]:
     import torch
 
     from flight.inference import FloatNetwork
+    from ground.ort_bound import BoundOnnxStepper
 
     torch.set_num_threads(1)
     w = nets.lstm_weights
@@ -514,17 +515,20 @@ def lstm_peer_samplers(nets: Networks, s: BenchSettings) -> list[Sampler]:
     so.inter_op_num_threads = 1
     so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     sess = ort.InferenceSession(f.getvalue(), so, providers=["CPUExecutionProvider"])
-    ort_state = [np.zeros((w.layers, 1, w.hidden_size), np.float32)] * 2
+    # IO binding: sess.run's per-call NumPy <-> OrtValue marshalling is the binding's cost, not
+    # the engine's (ground/ort_bound.py); what is left is one Python call, which the native
+    # figures of the flight functions do not carry (docs/bench.md).
+    ort_step = BoundOnnxStepper(sess)
+    diff = ort_step.max_diff_from_run(x32[:20])
+    if diff != 0.0:
+        raise RuntimeError(f"ORT with IO binding disagrees with sess.run: {diff:.2e}")
     ort_k = _counter()
 
     def ort_call() -> float:
-        feed = {"x": x32[ort_k() % len(x32)].reshape(1, 1, -1), "h0": ort_state[0],
-                "c0": ort_state[1]}
+        xk = x32[ort_k() % len(x32)]
         t0 = time.perf_counter_ns()
-        _, h, c = sess.run(None, feed)
-        t1 = time.perf_counter_ns()
-        ort_state[:] = [h, c]
-        return (t1 - t0) * 1e-9
+        ort_step.step(xk)
+        return (time.perf_counter_ns() - t0) * 1e-9
 
     xt = torch.from_numpy(x32)
     torch_state = [torch.zeros_like(h0), torch.zeros_like(h0)]

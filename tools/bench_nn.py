@@ -11,8 +11,15 @@ every peer of a round alike):
   median below, a block the scheduler interrupts on the shared machine is an outlier and not
   part of every figure);
 - ``C++ float``: FloatRnn (float32, Eigen), the same way;
+- ``C++ fixed, Python call``: one ``FixedRnn.step(x)`` per Python call, timed around the
+  call with ``perf_counter_ns`` (the binding's NumPy in and out included);
 - ``ONNX Runtime``: the exported one-step ONNX (explicit state in/out), 1 intra-op thread,
   sequential execution, one ``run`` per step with the state fed back; median per call;
+- ``ONNX Runtime, IO binding``: the same session through ``ground.ort_bound`` (buffers bound
+  once, state double-buffered), ORT's leanest call from Python; ``sess.run`` spends ~13-17 us
+  a call converting NumPy to ``OrtValue`` and back, which is the binding's cost, not the
+  engine's. The 10x target is judged on this against ``C++ fixed, Python call``: one
+  Python-to-native call on each side (docs/inference.md, "Session 9: a fair call");
 - ``PyTorch eager``: the same nn.LSTM + Linear, 1 thread, inference mode, one call per step.
 
 Then the floor of a fixed-point step on this CPU:
@@ -58,10 +65,12 @@ from flight import _core
 from flight.inference import FixedNetwork, FloatNetwork
 from ground.flight_blob import weights_from_onnx, write_fixed_blob, write_float_blob
 from ground.nn_synthetic import N_FEATURES, N_OUTPUTS, feature_sequences
+from ground.ort_bound import BoundOnnxStepper
 from ground.quantize import QuantConfig, quantize
 
 HIDDEN, LAYERS = 128, 3  # paper Table 1
-ENGINES = ("cpp_fixed", "cpp_float", "onnxruntime", "torch_eager")
+ENGINES = ("cpp_fixed", "cpp_fixed_pycall", "cpp_float", "onnxruntime", "onnxruntime_iobinding",
+           "torch_eager")
 #: int16 x int8 MACs per multiply instruction of each kernel: a 512-bit VPDPBUSD (64 byte
 #: products = 32 MACs), a 256-bit VPMADDWD (16), scalar.
 MACS_PER_INSTR = {"avx512_vnni": 32, "avx2": 16, "portable": 1}
@@ -145,6 +154,30 @@ def main() -> None:
             ort_state["c0"] = out[2]
         return dt * 1e-9
 
+    # ORT's leanest call from Python: IO binding on buffers it shares with NumPy (no
+    # conversion per call), the state double-buffered between two bindings, so a step is one
+    # copy of the features into the bound input and one run_with_iobinding.
+    iob = BoundOnnxStepper(sess)
+    check = iob.max_diff_from_run(x32[:50])
+    if check != 0.0:
+        raise RuntimeError(f"ORT with IO binding disagrees with sess.run: {check:.2e}")
+
+    def ort_bound_call() -> float:
+        k = step_k[0] = step_k[0] + 1
+        t0 = time.perf_counter_ns()
+        iob.step(x32[k % len(x32)])
+        return (time.perf_counter_ns() - t0) * 1e-9
+
+    core = fixed._core
+    rows64 = [np.ascontiguousarray(r) for r in xs]
+
+    def fixed_pycall() -> float:
+        k = step_k[0] = step_k[0] + 1
+        xk = rows64[k % len(rows64)]
+        t0 = time.perf_counter_ns()
+        core.step(xk)
+        return (time.perf_counter_ns() - t0) * 1e-9
+
     def torch_call() -> float:
         k = step_k[0] = step_k[0] + 1
         xk = xt[k % len(xt)].reshape(1, 1, -1)
@@ -166,6 +199,8 @@ def main() -> None:
         eng.time_steps(2000, xs)
     for _ in range(300):
         ort_call()
+        ort_bound_call()
+        fixed_pycall()
     for _ in range(100):
         torch_call()
     macs = macs_per_step(args.cell)
@@ -186,7 +221,9 @@ def main() -> None:
         per["cpp_fixed"].append(fixed.time_steps(args.block, xs) / args.block)
         per["cpp_float"].append(flt.time_steps(max(args.block // 8, 1), xs)
                                 / max(args.block // 8, 1))
+        per["cpp_fixed_pycall"].append(statistics.median(fixed_pycall() for _ in range(8)))
         per["onnxruntime"].append(statistics.median(ort_call() for _ in range(8)))
+        per["onnxruntime_iobinding"].append(statistics.median(ort_bound_call() for _ in range(8)))
         per["torch_eager"].append(torch_call())
     res = {k: statistics.median(v) for k, v in per.items()}
 
@@ -213,6 +250,9 @@ def main() -> None:
         "median_step_us": {k: v * 1e6 for k, v in res.items()},
         "rounds": rounds,
         "ratios": {
+            "onnxruntime_iobinding / cpp_fixed_pycall": paired("onnxruntime_iobinding",
+                                                               "cpp_fixed_pycall"),
+            "onnxruntime / cpp_fixed_pycall": paired("onnxruntime", "cpp_fixed_pycall"),
             "onnxruntime / cpp_fixed": paired("onnxruntime", "cpp_fixed"),
             "onnxruntime / cpp_float": paired("onnxruntime", "cpp_float"),
             "torch_eager / cpp_fixed": paired("torch_eager", "cpp_fixed"),
@@ -224,7 +264,8 @@ def main() -> None:
                      "floor": floor * 1e6},
         "fixed_over_floor": over_floor,
         "share_of_peak_mac_rate": achieved_macs_per_cycle / (lanes * MAC_INSTR_PER_CYCLE),
-        "targets": {"fixed >= 10x faster than ORT": paired("onnxruntime", "cpp_fixed") >= 10,
+        "targets": {"fixed >= 10x faster than ORT": paired("onnxruntime_iobinding",
+                                                           "cpp_fixed_pycall") >= 10,
                     "fixed within 3x of floor": over_floor <= 3},
     }
     if args.json:
@@ -233,9 +274,9 @@ def main() -> None:
     print(f"{args.cell.upper()} {LAYERS}x{HIDDEN}, {N_FEATURES} features -> {N_OUTPUTS}, batch 1, "
           f"{macs} MACs/step, fixed kernel {kernel}")
     for k, v in report["median_step_us"].items():
-        print(f"  {k:12s} {v:9.2f} us/step (median)")
+        print(f"  {k:21s} {v:9.2f} us/step (median)")
     for k, v in report["ratios"].items():
-        print(f"  {k:26s} {v:7.1f}x  (median of {rounds} interleaved rounds' ratios)")
+        print(f"  {k:40s} {v:7.1f}x  (median of {rounds} interleaved rounds' ratios)")
     fl = report["floor_us"]
     print(f"  clock ~{report['clock_ghz_estimate']:.2f} GHz, read bandwidth "
           f"{report['read_bandwidth_gbs']:.0f} GB/s for {weight_bytes / 1024:.0f} KiB")
