@@ -62,6 +62,10 @@ class DatasetConfig:
     #: residual: what each arc's label aims at (ground/residual_labels.py LabelConfig.target):
     #: "waypoint" (the shipped models' labels) or "nominal" (feedback's error-free outcome).
     label_target: str = "waypoint"
+    #: residual: the base feedback's FeedbackConfig::retarget_e (the closing manoeuvres'
+    #: e-vector rows, on by default since session 9). The campaigns made before the setting
+    #: existed have no key in their members and flew without the rows (episode_run).
+    feedback_retarget_e: bool = True
 
     def validate(self) -> None:
         if not (isinstance(self.episodes, int) and 1 <= self.episodes <= 100_000):
@@ -108,6 +112,7 @@ def episode_params(cfg: DatasetConfig, k: int, scenario_doc: dict) -> dict:
             "gnss_pos_sigma_m": draw(cfg.gnss_pos_sigma_m),
             "gnss_vel_sigma_mps": draw(cfg.gnss_vel_sigma_mps),
             "labels": cfg.labels, "draws": cfg.draws, "policy_model_dir": cfg.policy_model_dir,
+            "feedback_retarget_e": cfg.feedback_retarget_e,
             # Only when not the default, so that the datasets made before it keep their hash.
             **({"label_target": cfg.label_target} if cfg.label_target != "waypoint" else {})}
 
@@ -143,7 +148,8 @@ def episode_run(params: dict) -> dict:
         from ground.learned import is_residual_model, make_learned_corrector
         from ground.residual_labels import LabelConfig, ResidualLabeller
 
-        settings = SimulationSettings()
+        # Members of the campaigns made before the key existed flew without the e rows.
+        settings = SimulationSettings(retarget_e=bool(params.get("feedback_retarget_e", False)))
         fb_cfg = feedback_config(settings)
         policy_dir = params.get("policy_model_dir", "")
         policy = None
@@ -315,11 +321,18 @@ def config_dict(cfg: DatasetConfig) -> dict:
     return d
 
 
+def feedback_base_of(manifest: dict) -> dict[str, bool]:
+    """The feedback a residual dataset's labels were taken against (ground/learned.py
+    "feedback_base"): datasets made before the key existed flew without the e rows."""
+    return {"retarget_e": bool(manifest.get("config", {}).get("feedback_retarget_e", False))}
+
+
 def label_kind(manifest: dict) -> str:
     """The dataset's label definition ("oracle" for datasets made before the residual form)."""
     return str(manifest.get("config", {}).get("labels", "oracle"))
 
 
 __all__ = ["DATA_FILE", "FEATURES", "LABELS", "MANIFEST_FILE", "NORM_FILE", "Dataset",
-           "DatasetConfig", "episode_params", "episode_run", "label_kind", "load_dataset",
+           "DatasetConfig", "episode_params", "episode_run", "feedback_base_of", "label_kind",
+           "load_dataset",
            "normalization", "write_dataset"]

@@ -225,7 +225,10 @@ def export_model(model_dir: str | Path, weight_bits: int = 8,
                            f"(> {ONNX_TOL:g} m/s or ks)")
     (d / ONNX_FILE).write_bytes(onnx_bytes)
     (d / FLOAT_BLOB_FILE).write_bytes(write_float_blob(weights_from_onnx(onnx_bytes)))
-    info = {"arch": cfg.arch, "policy": model_policy_of_training(d),
+    policy = model_policy_of_training(d)
+    info = {"arch": cfg.arch, "policy": policy,
+            **({"feedback_base": feedback_base_of_training(d)}
+               if policy == "residual-feedback" else {}),
             "onnx_file": ONNX_FILE, "blob_file": BLOB_FILE,
             "output_units": ["m/s", "m/s", "m/s", "ks"],
             "onnx_vs_torch_max_abs": worst, "onnx_tolerance": ONNX_TOL,
@@ -262,6 +265,8 @@ def requantize_model(model_dir: str | Path, weight_bits: int = 8,
         raise InputError(f"model_dir {str(d)!r}: {ONNX_FILE} is not the file {EXPORT_FILE} "
                          "recorded (run a full cubecorr export)")
     calib = calibration_sets(d)
+    if info.get("policy") == "residual-feedback" and "feedback_base" not in info:
+        info["feedback_base"] = feedback_base_of_training(d)  # exports from before the key
     info.update(_quantise_to_blob(d, onnx_bytes, ort_session(onnx_bytes), calib, quant_cfg))
     (d / EXPORT_FILE).write_text(json.dumps(info, indent=1))
     return info
@@ -316,16 +321,29 @@ def _quantise_to_blob(d: Path, onnx_bytes: bytes, sess,
             "quantisation": quant}
 
 
+def _training_manifest(model_dir: Path) -> dict:
+    try:
+        manifest = json.loads((model_dir / "train.json").read_text()).get("dataset_manifest", {})
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError, AttributeError):
+        manifest = {}
+    return manifest if isinstance(manifest, dict) else {}
+
+
 def model_policy_of_training(model_dir: Path) -> str:
     """export.json "policy" (ground/learned.py): "residual-feedback" for a network trained on
     residual labels (ground/residual_labels.py), "direct" otherwise."""
     from ground.dataset import label_kind
 
-    try:
-        manifest = json.loads((model_dir / "train.json").read_text()).get("dataset_manifest", {})
-    except (OSError, json.JSONDecodeError, UnicodeDecodeError):
-        manifest = {}
-    return "residual-feedback" if label_kind(manifest) == "residual" else "direct"
+    return ("residual-feedback" if label_kind(_training_manifest(model_dir)) == "residual"
+            else "direct")
+
+
+def feedback_base_of_training(model_dir: Path) -> dict[str, bool]:
+    """export.json "feedback_base" (ground/learned.py): the feedback the training dataset's
+    residual labels were taken against."""
+    from ground.dataset import feedback_base_of
+
+    return feedback_base_of(_training_manifest(model_dir))
 
 
 def stack_sequences(seqs: list[np.ndarray]) -> np.ndarray:

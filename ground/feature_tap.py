@@ -33,14 +33,17 @@ class FeatureTap(_core.Corrector):
         return self._feedback.decide(inp)
 
 
-def feedback_flown_episode(params: dict) -> np.ndarray:
+def feedback_flown_episode(params: dict, base: dict[str, bool] | None = None) -> np.ndarray:
     """One episode of ``ground.dataset.episode_params`` flown by ``feedback`` (the default
-    simulation settings) -> its (T, n_features) before-arc feature rows."""
+    simulation settings, with ``base``'s FeedbackConfig settings written in: a residual model's
+    base, ground/learned.py) -> its (T, n_features) before-arc feature rows."""
     from ground.dataset import episode_scenario
+    from ground.learned import apply_feedback_base
     from ground.simulation import SimulationSettings, feedback_config, simulate
 
     settings = SimulationSettings()
-    tap = FeatureTap(_core.FeedbackCorrector(feedback_config(settings)))
+    cfg = apply_feedback_base(feedback_config(settings), base or {})
+    tap = FeatureTap(_core.FeedbackCorrector(cfg))
     simulate(episode_scenario(params), "feedback", seed=int(params["seed"]),
              alpha_deg=params["alpha_deg"], settings=settings,
              corrector_factory=lambda _truth, _sc: tap)

@@ -22,6 +22,13 @@ EXPORT_NAME = "export.json"
 #: export.json "policy": the network's output is the whole correction ("direct", also a model
 #: without the key) or is added to feedback's ("residual-feedback"; nn_corrector.hpp).
 POLICIES: tuple[str, ...] = ("direct", "residual-feedback")
+#: export.json "feedback_base": the FeedbackConfig settings of the feedback a residual model was
+#: trained on (its labels are residuals on that corrector, ground/residual_labels.py), which it
+#: must fly on. Only the settings whose default has changed since residual models exist.
+FEEDBACK_BASE_FIELDS: tuple[str, ...] = ("retarget_e",)
+#: The base of a residual model whose export.json has no "feedback_base": every model exported
+#: before session 9 was trained on feedback without the closing manoeuvres' e-vector rows.
+LEGACY_FEEDBACK_BASE: dict[str, bool] = {"retarget_e": False}
 
 
 def model_path(cell: str, model_dir: str | Path = "", name: str = BLOB_NAME) -> Path:
@@ -37,18 +44,51 @@ def model_path(cell: str, model_dir: str | Path = "", name: str = BLOB_NAME) -> 
 def model_policy(cell: str, model_dir: str | Path = "") -> str:
     """The policy the ``cell`` model was trained for (export.json "policy"; "direct" when the
     file or the key is absent: models exported before the residual form)."""
-    try:
-        path = model_path(cell, model_dir, EXPORT_NAME)
-    except InputError:
-        return "direct"
-    try:
-        policy = json.loads(path.read_text()).get("policy", "direct")
-    except (json.JSONDecodeError, UnicodeDecodeError, AttributeError) as err:
-        raise InputError(f"model_dir: {str(path)!r} is not a valid export.json ({err})") from err
+    path, info = _export_info(cell, model_dir)
+    policy = info.get("policy", "direct")
     if policy not in POLICIES:
         raise InputError(f"model_dir: {str(path)!r} policy must be one of {', '.join(POLICIES)} "
                          f"(got {policy!r})")
     return policy
+
+
+def _export_info(cell: str, model_dir: str | Path) -> tuple[Path | None, dict]:
+    try:
+        path = model_path(cell, model_dir, EXPORT_NAME)
+    except InputError:
+        return None, {}
+    try:
+        info = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise InputError(f"model_dir: {str(path)!r} is not a valid export.json ({err})") from err
+    if not isinstance(info, dict):
+        raise InputError(f"model_dir: {str(path)!r} is not a valid export.json (not an object)")
+    return path, info
+
+
+def model_feedback_base(name: str, model_dir: str | Path = "") -> dict[str, bool]:
+    """The feedback settings a residual model flies on (export.json "feedback_base", or
+    LEGACY_FEEDBACK_BASE when the key is absent)."""
+    cell = "lstm" if name == "lstm-float" else name
+    path, info = _export_info(cell, model_dir)
+    base = info.get("feedback_base", LEGACY_FEEDBACK_BASE)
+    if not (isinstance(base, dict) and set(base) <= set(FEEDBACK_BASE_FIELDS)
+            and all(isinstance(v, bool) for v in base.values())):
+        raise InputError(f"model_dir: {str(path)!r} feedback_base must map some of "
+                         f"{', '.join(FEEDBACK_BASE_FIELDS)} to true/false (got {base!r})")
+    return {**LEGACY_FEEDBACK_BASE, **base}
+
+
+def apply_feedback_base(cfg: _core.FeedbackConfig, base: dict[str, bool]) -> _core.FeedbackConfig:
+    """A copy of cfg with the base's settings written into it (cfg itself is left as it is)."""
+    out = _core.FeedbackConfig()
+    cls = type(cfg)
+    for name in dir(cls):  # every def_readwrite field of the binding
+        if isinstance(getattr(cls, name), property):
+            setattr(out, name, getattr(cfg, name))
+    for key, value in base.items():
+        setattr(out, key, value)
+    return out
 
 
 def is_residual_model(name: str, model_dir: str | Path = "") -> bool:
@@ -58,11 +98,17 @@ def is_residual_model(name: str, model_dir: str | Path = "") -> bool:
 
 def make_learned_corrector(name: str, model_dir: str | Path = "",
                            feedback: _core.FeedbackConfig | None = None) -> _core.Corrector:
-    """``feedback``: the settings of the feedback corrector a residual model is added to."""
+    """``feedback``: the settings of the feedback corrector a residual model is added to; the
+    model's own base (model_feedback_base) is written into it, so that the network flies on
+    the corrector its labels were taken against."""
+    residual = is_residual_model(name, model_dir)
+    if residual:
+        feedback = apply_feedback_base(feedback or _core.FeedbackConfig(),
+                                       model_feedback_base(name, model_dir))
     if name in ("lstm", "gru"):
         blob = model_path(name, model_dir).read_bytes()
         cfg = _core.NnCorrectorConfig()
-        cfg.residual = is_residual_model(name, model_dir)
+        cfg.residual = residual
         cfg.feedback = feedback or _core.FeedbackConfig()
         corrector = _core.NnCorrector(blob, cfg)
         if corrector.name != name:
@@ -71,8 +117,6 @@ def make_learned_corrector(name: str, model_dir: str | Path = "",
     if name == "lstm-float":
         from ground.onnx_corrector import OnnxCorrector
 
-        fb = None
-        if is_residual_model(name, model_dir):
-            fb = _core.FeedbackCorrector(feedback or _core.FeedbackConfig())
+        fb = _core.FeedbackCorrector(feedback) if residual else None
         return OnnxCorrector(model_path("lstm", model_dir, ONNX_NAME), feedback=fb)
     raise InputError(f"learned corrector must be lstm, gru or lstm-float (got {name!r})")

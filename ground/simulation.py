@@ -99,8 +99,9 @@ class SimulationSettings:
     #: feedback: spread each re-targeting correction over the rest of its manoeuvre's arcs
     #: (corrector.hpp FeedbackConfig::spread_corrections; docs/closed-loop.md "dv budget").
     spread_corrections: bool = True
-    #: feedback: also re-target the plan-end e-vector (FeedbackConfig::retarget_e)
-    retarget_e: bool = False
+    #: feedback: the closing manoeuvres also re-target the plan-end e-vector
+    #: (FeedbackConfig::retarget_e)
+    retarget_e: bool = True
     #: The run ends with status "reentry" when the truth's altitude above the equatorial
     #: radius falls below this [m] (100 km: the Karman line, where a CubeSat re-enters).
     altitude_floor_m: float = 100e3

@@ -10,6 +10,7 @@ import pytest
 from flight import _core
 from ground.dataset import DatasetConfig, episode_params, episode_scenario
 from ground.feature_tap import FeatureTap, feedback_flown_episode
+from ground.learned import model_feedback_base
 from ground.simulation import SimulationSettings, feedback_config, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,8 +40,9 @@ def test_the_tap_does_not_change_the_flight(episode):
 
 def test_the_recorded_feedback_sequence_starts_with_this_episode(episode):
     """tests/data/nn_closed_loop_feedback.npz (tools/record_nn_sequences.py --feedback) holds
-    seed 3's episodes in order; its first episode is this flight's rows."""
-    rows = feedback_flown_episode(episode)
+    seed 3's episodes in order, flown by feedback on the shipped residual models' base
+    (ground/learned.py model_feedback_base); its first episode is this flight's rows."""
+    rows = feedback_flown_episode(episode, model_feedback_base("lstm"))
     rec = np.load(ROOT / "tests" / "data" / "nn_closed_loop_feedback.npz")
     assert int(rec["seed"]) == 3
     n = int(rec["episode_start"][1])

@@ -17,7 +17,13 @@ import pytest
 from flight import _core
 from flight.errors import InputError
 from ground.flight_blob import read_fixed_blob, write_fixed_blob
-from ground.learned import SHIPPED_MODELS, make_learned_corrector, model_policy
+from ground.learned import (
+    SHIPPED_MODELS,
+    apply_feedback_base,
+    make_learned_corrector,
+    model_feedback_base,
+    model_policy,
+)
 from ground.onnx_corrector import OnnxCorrector
 from ground.oracle import _Arc
 from ground.residual_labels import LabelConfig, ResidualLabeller
@@ -33,11 +39,12 @@ def short():
     return scenario_from_dict(tomllib.loads(SHORT_J2J6_MISSION))
 
 
-def _model_dir(root, blob: bytes, policy: str):
+def _model_dir(root, blob: bytes, policy: str, base: dict | None = None):
     d = root / "lstm"
     d.mkdir(parents=True)
     (d / "flight.blob").write_bytes(blob)
-    (d / "export.json").write_text(json.dumps({"arch": "lstm", "policy": policy}))
+    info = {"arch": "lstm", "policy": policy, **({"feedback_base": base} if base else {})}
+    (d / "export.json").write_text(json.dumps(info))
     return root
 
 
@@ -46,7 +53,8 @@ def test_zero_network_residual_is_feedback_bit_for_bit(short, tmp_path):
     model = read_fixed_blob((SHIPPED_MODELS / "lstm" / "flight.blob").read_bytes())
     model = replace(model, head_w=np.zeros_like(model.head_w),
                     head_b=np.zeros_like(model.head_b))
-    root = _model_dir(tmp_path / "zero", write_fixed_blob(model), "residual-feedback")
+    root = _model_dir(tmp_path / "zero", write_fixed_blob(model), "residual-feedback",
+                      {"retarget_e": True})
     st = SimulationSettings(model_dir=str(root))
     res = simulate(short, "lstm", seed=3, alpha_deg=ALPHA_DEG, settings=st)
     fb = simulate(short, "feedback", seed=3, alpha_deg=ALPHA_DEG)
@@ -55,6 +63,15 @@ def test_zero_network_residual_is_feedback_bit_for_bit(short, tmp_path):
     assert res.final_r_eci_m == fb.final_r_eci_m
     assert res.miss_distance_m == fb.miss_distance_m and res.dv_used_mps == fb.dv_used_mps
     assert res.fsw_counters == fb.fsw_counters
+    # A model without "feedback_base" (exported before session 9) flies on the feedback it
+    # was trained on, without the closing manoeuvres' e rows: that feedback, bit for bit.
+    legacy = _model_dir(tmp_path / "legacy", write_fixed_blob(model), "residual-feedback")
+    res_l = simulate(short, "lstm", seed=3, alpha_deg=ALPHA_DEG,
+                     settings=SimulationSettings(model_dir=str(legacy)))
+    fb_l = simulate(short, "feedback", seed=3, alpha_deg=ALPHA_DEG,
+                    settings=SimulationSettings(retarget_e=False))
+    assert res_l.final_r_eci_m == fb_l.final_r_eci_m and res_l.fsw_counters == fb_l.fsw_counters
+    assert res_l.final_r_eci_m != res.final_r_eci_m  # the two bases fly differently here
     # The same zero network in the direct form is open loop, not feedback.
     direct = _model_dir(tmp_path / "direct", write_fixed_blob(model), "direct")
     ol = simulate(short, "lstm", seed=3, alpha_deg=ALPHA_DEG,
@@ -66,7 +83,9 @@ def test_residual_adds_the_network_to_feedback(short, tmp_path):
     """At every decision of a feedback-flown loop: residual == feedback + direct network, with
     the shipped LSTM's blob; lstm-float's residual form likewise with ONNX."""
     blob = (SHIPPED_MODELS / "lstm" / "flight.blob").read_bytes()
-    fb_cfg = feedback_config(SimulationSettings())
+    # The feedback the shipped model flies on (its export.json "feedback_base").
+    fb_cfg = apply_feedback_base(feedback_config(SimulationSettings()),
+                                 model_feedback_base("lstm"))
     rc = _core.NnCorrectorConfig()
     rc.residual, rc.feedback = True, fb_cfg
     residual, direct = _core.NnCorrector(blob, rc), _core.NnCorrector(blob)
@@ -248,3 +267,25 @@ def test_label_target_is_validated():
     # The default stays out of the campaign hash (datasets made before it keep their id).
     assert "label_target" not in config_dict(DatasetConfig())
     assert config_dict(DatasetConfig(label_target="nominal"))["label_target"] == "nominal"
+
+
+def test_feedback_base_is_read_from_export_json(tmp_path):
+    """A residual model flies on the feedback its labels were taken against (export.json
+    "feedback_base"); models exported before the key flew without the e rows."""
+    blob = (SHIPPED_MODELS / "lstm" / "flight.blob").read_bytes()
+    legacy = _model_dir(tmp_path / "l", blob, "residual-feedback")
+    assert model_feedback_base("lstm", legacy) == {"retarget_e": False}
+    on = _model_dir(tmp_path / "n", blob, "residual-feedback", {"retarget_e": True})
+    assert model_feedback_base("lstm", on) == {"retarget_e": True}
+    assert make_learned_corrector("lstm", on).config.feedback.retarget_e
+    assert not make_learned_corrector("lstm", legacy).config.feedback.retarget_e
+    # The shipped models were trained before session 9's default (ground/data/models/README.md).
+    assert model_feedback_base("lstm") == model_feedback_base("gru") == {"retarget_e": False}
+    # The caller's config is not changed.
+    cfg = feedback_config(SimulationSettings())
+    assert apply_feedback_base(cfg, {"retarget_e": False}).retarget_e is False
+    assert cfg.retarget_e is True
+    for bad in ({"retarget_e": 1}, {"deadband_m": 5.0}, [True]):
+        with pytest.raises(InputError, match="feedback_base"):
+            model_feedback_base("lstm", _model_dir(tmp_path / f"b{len(str(bad))}", blob,
+                                                   "residual-feedback", bad))

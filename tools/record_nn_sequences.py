@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +49,7 @@ from tqdm import tqdm
 from flight import _core
 from ground.dataset import DatasetConfig, episode_params
 from ground.feature_tap import feedback_flown_episode
-from ground.learned import ONNX_NAME, model_path
+from ground.learned import ONNX_NAME, model_feedback_base, model_path
 from ground.onnx_corrector import OnnxCorrector
 
 DATA_DIR = Path(__file__).resolve().parents[1] / "tests" / "data"
@@ -71,13 +72,17 @@ def record_episode(params: dict, onnx_path: Path) -> np.ndarray:
     """One closed-loop episode (the conditions of ground/dataset.py episode_run, the float
     model of the cell in the loop) -> its (T, n_features) feature rows."""
     from ground.dataset import episode_scenario
-    from ground.learned import is_residual_model
+    from ground.learned import apply_feedback_base, is_residual_model
     from ground.simulation import SimulationSettings, feedback_config, simulate
 
     sc = episode_scenario(params)
     # A residual model flies on feedback (nn_corrector.hpp), as the lstm-float corrector does.
     residual = is_residual_model(onnx_path.parent.name, onnx_path.parent)
-    fb = _core.FeedbackCorrector(feedback_config(SimulationSettings())) if residual else None
+    fb = None
+    if residual:  # on the model's own base (ground/learned.py model_feedback_base)
+        base = model_feedback_base(onnx_path.parent.name, onnx_path.parent)
+        fb = _core.FeedbackCorrector(apply_feedback_base(feedback_config(SimulationSettings()),
+                                                         base))
     rec = RecordingCorrector(onnx_path, fb)
 
     def factory(cfg: _core.FswConfig, _corrector: _core.Corrector) -> _core.FlightSoftware:
@@ -155,7 +160,12 @@ def main() -> None:
     args = ap.parse_args()
     if args.feedback:
         seed = 3 if args.seed is None else args.seed
-        rows = record_rows(feedback_flown_episode, args.steps, seed, "feedback")
+        # The closed loop the shipped residual models were trained in: feedback on their base.
+        base = model_feedback_base("lstm")
+        if model_feedback_base("gru") != base:
+            raise SystemExit("the shipped lstm and gru fly on different feedback bases")
+        rows = record_rows(partial(feedback_flown_episode, base=base), args.steps, seed,
+                           "feedback")
         save(args.out or DATA_DIR / "nn_closed_loop_feedback.npz", rows, seed, "feedback")
         return
     seed = 1 if args.seed is None else args.seed

@@ -124,8 +124,10 @@ Status end_e_rows(const DecisionInput& in, const BurnArc& next, Eigen::Matrix<do
   return Status::kOk;
 }
 
-// First manoeuvre (0-based: M3) whose arcs re-target the plan-end RAAN error as well.
-constexpr int kRetargetRaanFirstManeuver = 2;
+// First closing manoeuvre (0-based: M3; no re-plan follows M3 and M4): its arcs and M4's
+// re-target the plan-end RAAN error and e-vector as well (FeedbackConfig::retarget_raan,
+// ::retarget_e).
+constexpr int kClosingFirstManeuver = 2;
 
 }  // namespace
 
@@ -378,7 +380,7 @@ Status FeedbackCorrector::decide(const DecisionInput& in, Adjustment* out) noexc
   // Only on the closing manoeuvres (M3, M4: no re-plan follows them); earlier, the re-plans
   // take the RAAN error out, and a correction of the predicted 30-day drift fought them
   // (measured: alpha = 0, seeds 1, 2: +1.5 m/s of corrections).
-  if (cfg_.retarget_raan && in.have_target && arc.maneuver >= kRetargetRaanFirstManeuver) {
+  if (cfg_.retarget_raan && in.have_target && arc.maneuver >= kClosingFirstManeuver) {
     EndErrors e{};
     s = differential_end_errors(in.estimate, in.planned, *in.plan, in.t_plan_s, in.target,
                                 in.time_to_window_end_s, &e);
@@ -391,7 +393,7 @@ Status FeedbackCorrector::decide(const DecisionInput& in, Adjustment* out) noexc
     g.row(2) = scale * b.row(4);  // a sin i dRAAN per dv [m per m/s]
     err(2) = scale * e.draan;
   }
-  if (cfg_.retarget_e && in.have_target) {
+  if (cfg_.retarget_e && in.have_target && arc.maneuver >= kClosingFirstManeuver) {
     s = end_e_rows(in, arc, &g, &err);
     if (!ok(s)) return s;
   }
@@ -421,7 +423,7 @@ Status FeedbackCorrector::decide(const DecisionInput& in, Adjustment* out) noexc
       gk.row(0) = b.row(0);
       gk.row(1) = osc.a * b.row(3);
       if (raan_row) gk.row(2) = osc.a * std::sin(osc.i) * b.row(4);
-      if (cfg_.retarget_e && in.have_target) {
+      if (cfg_.retarget_e && in.have_target && arc.maneuver >= kClosingFirstManeuver) {
         s = end_e_gain(in, later, &gk);
         if (!ok(s)) return s;
       }

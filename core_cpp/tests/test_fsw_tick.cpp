@@ -232,6 +232,52 @@ TEST_CASE("feedback: spread_corrections shares an a error among the manoeuvre's 
   CHECK((c_last - c_last_one).norm() < 1e-12);
 }
 
+TEST_CASE("feedback: only the closing manoeuvres re-target the plan-end e-vector") {
+  auto f = std::make_unique<FlightSoftware>();
+  OpenLoopCorrector open;
+  REQUIRE(f->init(default_config(), &open) == Status::kOk);
+  const PlanRequest req = default_request();
+  REQUIRE(f->start(req, initial_state(req), initial_cov(), 0) == Status::kOk);
+  const Plan& plan = f->plan();
+  REQUIRE(plan.maneuvers[1].n_arcs > 0);
+  REQUIRE(plan.maneuvers[3].n_arcs > 0);
+  DecisionInput in;
+  in.before_arc = true;
+  in.plan = &plan;
+  in.have_target = true;
+  constexpr double kDex = 2e-5;  // ~140 m of a de
+  auto decide_at = [&](const int k, const bool retarget_e, const double dex) {
+    FeedbackConfig c;
+    c.retarget_e = retarget_e;
+    FeedbackCorrector fb;
+    REQUIRE(fb.init(c) == Status::kOk);
+    in.arc_index = k;
+    in.t_plan_s = plan.arcs[static_cast<std::size_t>(k)].t_start_s;
+    in.time_to_window_end_s = plan.window_s - in.t_plan_s;
+    REQUIRE(propagate_plan(plan, in.t_plan_s, &in.planned) == Status::kOk);
+    const auto t_ns = f->plan_offset_ns() + static_cast<std::int64_t>(std::llround(in.t_plan_s * 1e9));
+    REQUIRE(f->target_second_order_at(t_ns, &in.target) == Status::kOk);
+    in.estimate = in.planned;
+    in.estimate.ex += dex;
+    Adjustment adj;
+    REQUIRE(fb.decide(in, &adj) == Status::kOk);
+    return adj.dv_correction_rtn_mps;
+  };
+  // M2 (0-based 1), followed by re-plans: the e rows stay out, bit for bit.
+  const int k_m2 = plan.maneuvers[1].first_arc;
+  CHECK((decide_at(k_m2, true, kDex) - decide_at(k_m2, false, kDex)).norm() == 0.0);
+  // M4's first arc: the e error is answered, and the in-plane part of the answer moves e
+  // against it (D'Amico 2010 eq. 2.38 at the arc's centre).
+  const int k_m4 = plan.maneuvers[3].first_arc;
+  const Vec3 dc = decide_at(k_m4, true, kDex) - decide_at(k_m4, true, 0.0);
+  CHECK(dc.norm() > 0.0);
+  CHECK((decide_at(k_m4, false, kDex) - decide_at(k_m4, false, 0.0)).norm() <
+        1e-3 * dc.norm());  // without the rows, ex is not an error of the re-targeting
+  const double u = plan.arcs[static_cast<std::size_t>(k_m4)].u_anchor_rad;
+  const double dex_jump = std::sin(u) * dc(0) + 2.0 * std::cos(u) * dc(1);  // x (1/v)
+  CHECK(dex_jump < 0.0);
+}
+
 TEST_CASE("feedback: phase keeping cancels a plan-end phase error through the drift of a") {
   auto f = std::make_unique<FlightSoftware>();
   OpenLoopCorrector open;

@@ -122,17 +122,18 @@ struct FeedbackConfig {
   // normal component at u = +-pi/2 moves RAAN almost for free (a correction c perpendicular
   // to the arc costs ~|c|^2 / (2 |dv_arc|)); docs/closed-loop.md "dv budget".
   bool retarget_raan{true};
-  // With the differential reference, also re-target the e-vector error predicted at the plan's
-  // end against the target slot (its frozen-point model), the remaining planned arcs' jumps
-  // included. The M1 arcs' radial and tangential execution errors (20 deg: ~9 km of a de,
-  // measured, seed 2) otherwise reach the trim reserve, where v |de| / 2 (~5 m/s) closes them.
-  // Off by default: the one-arc least squares pays for it in full-size tangential corrections
-  // instead of imbalancing the plan's tangential pairs (seeds 1-3, alpha = 20 deg: trims
-  // -1.5 m/s, corrections +5.9 m/s; alpha = 0: +0.4 m/s net); docs/closed-loop.md "dv budget".
-  // With spread_corrections its e rows go on every remaining arc of the manoeuvre (the pairs
-  // imbalanced): still dearer (10 runs: 1.131 -> 1.175 x plan at 10 deg, trims -0.7 m/s,
-  // corrections +1.8 m/s; docs/closed-loop.md "Session 4").
-  bool retarget_e{false};
+  // With the differential reference, the arcs of the closing manoeuvres (M3, M4) also
+  // re-target the e-vector error predicted at the plan's end against the target slot (its
+  // frozen-point model), the remaining planned arcs' jumps included, in the same least squares
+  // as a, i and RAAN (spread over the manoeuvre's later arcs with spread_corrections). The
+  // arcs' radial and tangential execution errors otherwise reach the trim reserve, where
+  // v |de| / 2 closes them; on the mostly normal arcs of M4 the correction is perpendicular
+  // and costs ~|c|^2 / (2 |dv_arc|). On every manoeuvre it was dearer (the plan-end e-vector
+  // predicted over up to 28 days, the re-plans after M1, M2 undoing it: 10 runs, 1.131 ->
+  // 1.175 x plan at 10 deg; docs/closed-loop.md "Session 4"); on the closing ones, 12 paired
+  // missions: 1.154 -> 1.126 x plan at 10 deg, trims 2.64 -> 1.17 m/s (docs/closed-loop.md
+  // "Session 9").
+  bool retarget_e{true};
   // Phase keeping (docs/closed-loop.md "dv budget"): at a coast decision that does not
   // re-plan, a tangential burn that cancels the along-track error predicted at the plan's end,
   // through the drift of a until the next planned arc re-targets a. The end-of-window along-track
