@@ -27,7 +27,10 @@ POLICIES: tuple[str, ...] = ("direct", "residual-feedback")
 #: must fly on. Only the settings whose default has changed since residual models exist.
 FEEDBACK_BASE_FIELDS: tuple[str, ...] = ("retarget_e",)
 #: The base of a residual model whose export.json has no "feedback_base": every model exported
-#: before session 9 was trained on feedback without the closing manoeuvres' e-vector rows.
+#: before session 9 was trained and calibrated on feedback without the closing manoeuvres'
+#: e-vector rows. (The shipped session-4 models were labelled before feedback spread its
+#: corrections, and have flown on the spreading feedback since their session-5 calibration on
+#: it; spreading is not a base field: docs/learning.md, "The base a model flies on".)
 LEGACY_FEEDBACK_BASE: dict[str, bool] = {"retarget_e": False}
 
 
