@@ -112,7 +112,8 @@ def episode_params(cfg: DatasetConfig, k: int, scenario_doc: dict) -> dict:
             "gnss_pos_sigma_m": draw(cfg.gnss_pos_sigma_m),
             "gnss_vel_sigma_mps": draw(cfg.gnss_vel_sigma_mps),
             "labels": cfg.labels, "draws": cfg.draws, "policy_model_dir": cfg.policy_model_dir,
-            "feedback_retarget_e": cfg.feedback_retarget_e,
+            # Only when on, so that a legacy-base dataset keeps its campaign id.
+            **({"feedback_retarget_e": True} if cfg.feedback_retarget_e else {}),
             # Only when not the default, so that the datasets made before it keep their hash.
             **({"label_target": cfg.label_target} if cfg.label_target != "waypoint" else {})}
 
@@ -314,10 +315,13 @@ def load_dataset(path: str | Path) -> Dataset:
 
 def config_dict(cfg: DatasetConfig) -> dict:
     """The configuration as the campaign hash and the manifest record it; label_target only
-    when it is not the default (the datasets made before it keep their campaign id)."""
+    when it is not the default and feedback_retarget_e only when on (the datasets made before
+    either keep their campaign id)."""
     d = asdict(cfg)
     if d["label_target"] == "waypoint":
         del d["label_target"]
+    if not d["feedback_retarget_e"]:  # the base of every dataset made before the setting
+        del d["feedback_retarget_e"]
     return d
 
 

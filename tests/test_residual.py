@@ -281,11 +281,34 @@ def test_feedback_base_is_read_from_export_json(tmp_path):
     assert not make_learned_corrector("lstm", legacy).config.feedback.retarget_e
     # The shipped models were trained before session 9's default (ground/data/models/README.md).
     assert model_feedback_base("lstm") == model_feedback_base("gru") == {"retarget_e": False}
-    # The caller's config is not changed.
-    cfg = feedback_config(SimulationSettings())
-    assert apply_feedback_base(cfg, {"retarget_e": False}).retarget_e is False
-    assert cfg.retarget_e is True
+    # The copy keeps every other setting, and the caller's config is not changed.
+    cfg = feedback_config(SimulationSettings(replan_threshold_m=1234.0))
+    cfg.deadband_m, cfg.trim_max_dv_mps, cfg.spread_corrections = 7.0, 1.5, False
+    out = apply_feedback_base(cfg, {"retarget_e": False})
+    assert out.retarget_e is False and cfg.retarget_e is True
+    assert (out.deadband_m, out.trim_max_dv_mps, out.spread_corrections,
+            out.replan_threshold_m) == (7.0, 1.5, False, 1234.0)
     for bad in ({"retarget_e": 1}, {"deadband_m": 5.0}, [True]):
         with pytest.raises(InputError, match="feedback_base"):
             model_feedback_base("lstm", _model_dir(tmp_path / f"b{len(str(bad))}", blob,
                                                    "residual-feedback", bad))
+
+
+def test_export_records_the_training_feedback_base(tmp_path):
+    """export.json "feedback_base" comes from the training dataset's manifest: a dataset that
+    records the e rows gives {"retarget_e": true}, one made before the key {"retarget_e": false}
+    (ground/export.py feedback_base_of_training)."""
+    from ground.dataset import DatasetConfig, config_dict, episode_params
+    from ground.export import feedback_base_of_training
+
+    for cfg, expected in ((DatasetConfig(), True), (DatasetConfig(feedback_retarget_e=False),
+                                                    False)):
+        d = tmp_path / str(expected)
+        d.mkdir()
+        (d / "train.json").write_text(json.dumps(
+            {"dataset_manifest": {"config": config_dict(cfg)}}))
+        assert feedback_base_of_training(d) == {"retarget_e": expected}
+        # The legacy base leaves the campaign members (and so the campaign id) as they were.
+        assert ("feedback_retarget_e" in episode_params(cfg, 0, {})) is expected
+    (tmp_path / "none").mkdir()  # no train.json: the legacy base
+    assert feedback_base_of_training(tmp_path / "none") == {"retarget_e": False}

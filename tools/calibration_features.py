@@ -28,14 +28,16 @@ from tqdm import tqdm
 
 from ground.dataset import DatasetConfig, episode_params
 from ground.feature_tap import feedback_flown_episode
-from ground.learned import model_path
+from ground.learned import model_feedback_base, model_path
 from ground.train import CALIB_ALL_FILE, load_calibration
 
 
-def feedback_flown_features(seed: int, episodes: int) -> list[np.ndarray]:
-    """The before-arc feature rows of ``episodes`` feedback-flown dataset episodes."""
+def feedback_flown_features(seed: int, episodes: int,
+                            base: dict[str, bool]) -> list[np.ndarray]:
+    """The before-arc feature rows of ``episodes`` dataset episodes flown by feedback on
+    ``base`` (the shipped residual models' own base, ground/learned.py)."""
     cfg = DatasetConfig(seed=seed, episodes=episodes)
-    rows = (feedback_flown_episode(episode_params(cfg, k, {}))
+    rows = (feedback_flown_episode(episode_params(cfg, k, {}), base)
             for k in tqdm(range(episodes), desc="feedback-flown episodes", unit="ep"))
     return [x for x in rows if len(x)]
 
@@ -46,8 +48,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--episodes", type=int, default=24)
     args = ap.parse_args(argv)
-    seqs = feedback_flown_features(args.seed, args.episodes)
-    for cell in args.cell.split(","):
+    cells = args.cell.split(",")
+    bases = {cell: model_feedback_base(cell) for cell in cells}
+    base = bases[cells[0]]
+    if any(b != base for b in bases.values()):
+        raise SystemExit(f"the models fly on different feedback bases: {bases}")
+    seqs = feedback_flown_features(args.seed, args.episodes, base)
+    for cell in cells:
         d = model_path(cell, "").parent
         allseq = seqs + load_calibration(d)
         np.savez_compressed(d / CALIB_ALL_FILE, **{f"x{i}": x for i, x in enumerate(allseq)})

@@ -266,6 +266,10 @@ TEST_CASE("feedback: only the closing manoeuvres re-target the plan-end e-vector
   // M2 (0-based 1), followed by re-plans: the e rows stay out, bit for bit.
   const int k_m2 = plan.maneuvers[1].first_arc;
   CHECK((decide_at(k_m2, true, kDex) - decide_at(k_m2, false, kDex)).norm() == 0.0);
+  // M3, the first closing manoeuvre, answers it (the rows start there, not at M4).
+  const int k_m3 = plan.maneuvers[2].first_arc;
+  REQUIRE(plan.maneuvers[2].n_arcs > 0);
+  CHECK((decide_at(k_m3, true, kDex) - decide_at(k_m3, true, 0.0)).norm() > 0.0);
   // M4's first arc: the e error is answered, and the in-plane part of the answer moves e
   // against it (D'Amico 2010 eq. 2.38 at the arc's centre).
   const int k_m4 = plan.maneuvers[3].first_arc;

@@ -43,6 +43,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    choices=("waypoint", "nominal"),
                    help="residual: what each label aims at: the plan's next waypoint (default, "
                         "the shipped models') or feedback's own error-free outcome (nominal)")
+    p.add_argument("--legacy-feedback", action="store_true",
+                   help="residual: fly and label on the pre-session-9 feedback (no e-vector "
+                        "re-targeting on the closing manoeuvres), the shipped models' base")
     p.add_argument("--db", default=None,
                    help="SQLite campaign store (default OUT_DIR/campaign.sqlite)")
     p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
@@ -53,7 +56,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> dict:
     cfg = DatasetConfig(episodes=args.episodes, seed=args.seed, labels=args.labels,
                         draws=args.draws, policy_model_dir=args.policy_model_dir,
-                        label_target=args.label_target)
+                        label_target=args.label_target,
+                        feedback_retarget_e=not args.legacy_feedback)
     cfg.validate()
     load_scenario(args.scenario)  # a bad scenario fails before any episode runs
     doc = _scenario_doc(args.scenario)
