@@ -48,6 +48,19 @@ EkfVec initial_state(const PlanRequest& req) {
   return x;
 }
 
+// A before-arc decision at arc k of plan, the estimate on the plan's own path.
+DecisionInput before_arc_k(const Plan& plan, const int k) {
+  DecisionInput in;
+  in.before_arc = true;
+  in.plan = &plan;
+  in.arc_index = k;
+  in.t_plan_s = plan.arcs[static_cast<std::size_t>(k)].t_start_s;
+  in.time_to_window_end_s = plan.window_s - in.t_plan_s;
+  REQUIRE(propagate_plan(plan, in.t_plan_s, &in.planned) == Status::kOk);
+  in.estimate = in.planned;
+  return in;
+}
+
 }  // namespace
 
 TEST_CASE("fsw: configuration and call errors are statuses, never crashes") {
@@ -193,19 +206,12 @@ TEST_CASE("feedback: spread_corrections shares an a error among the manoeuvre's 
   for (int k = first; k < first + n; ++k) {
     sum_dv += plan.arcs[static_cast<std::size_t>(k)].dv_rtn_mps.norm();
   }
-  DecisionInput in;
-  in.before_arc = true;
-  in.plan = &plan;
   auto decide_at = [&](const int k, const bool spread) {
     FeedbackConfig c;
     c.spread_corrections = spread;
     FeedbackCorrector fb;
     REQUIRE(fb.init(c) == Status::kOk);
-    in.arc_index = k;
-    in.t_plan_s = plan.arcs[static_cast<std::size_t>(k)].t_start_s;
-    in.time_to_window_end_s = plan.window_s - in.t_plan_s;
-    REQUIRE(propagate_plan(plan, in.t_plan_s, &in.planned) == Status::kOk);
-    in.estimate = in.planned;
+    DecisionInput in = before_arc_k(plan, k);
     in.estimate.a += 50.0;  // 50 m high
     Adjustment adj;
     REQUIRE(fb.decide(in, &adj) == Status::kOk);
@@ -241,23 +247,17 @@ TEST_CASE("feedback: only the closing manoeuvres re-target the plan-end e-vector
   const Plan& plan = f->plan();
   REQUIRE(plan.maneuvers[1].n_arcs > 0);
   REQUIRE(plan.maneuvers[3].n_arcs > 0);
-  DecisionInput in;
-  in.before_arc = true;
-  in.plan = &plan;
-  in.have_target = true;
   constexpr double kDex = 2e-5;  // ~140 m of a de
   auto decide_at = [&](const int k, const bool retarget_e, const double dex) {
     FeedbackConfig c;
     c.retarget_e = retarget_e;
     FeedbackCorrector fb;
     REQUIRE(fb.init(c) == Status::kOk);
-    in.arc_index = k;
-    in.t_plan_s = plan.arcs[static_cast<std::size_t>(k)].t_start_s;
-    in.time_to_window_end_s = plan.window_s - in.t_plan_s;
-    REQUIRE(propagate_plan(plan, in.t_plan_s, &in.planned) == Status::kOk);
-    const auto t_ns = f->plan_offset_ns() + static_cast<std::int64_t>(std::llround(in.t_plan_s * 1e9));
+    DecisionInput in = before_arc_k(plan, k);
+    in.have_target = true;
+    const std::int64_t t_ns =
+        f->plan_offset_ns() + static_cast<std::int64_t>(std::llround(in.t_plan_s * 1e9));
     REQUIRE(f->target_second_order_at(t_ns, &in.target) == Status::kOk);
-    in.estimate = in.planned;
     in.estimate.ex += dex;
     Adjustment adj;
     REQUIRE(fb.decide(in, &adj) == Status::kOk);
