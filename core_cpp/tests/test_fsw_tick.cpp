@@ -48,6 +48,16 @@ EkfVec initial_state(const PlanRequest& req) {
   return x;
 }
 
+// The flight software on the default scenario's plan, started at t = 0 with corrector c
+// (which must outlive it).
+std::unique_ptr<FlightSoftware> started_default(Corrector* c) {
+  auto f = std::make_unique<FlightSoftware>();
+  REQUIRE(f->init(default_config(), c) == Status::kOk);
+  const PlanRequest req = default_request();
+  REQUIRE(f->start(req, initial_state(req), initial_cov(), 0) == Status::kOk);
+  return f;
+}
+
 // A before-arc decision at arc k of plan, the estimate on the plan's own path.
 DecisionInput before_arc_k(const Plan& plan, const int k) {
   DecisionInput in;
@@ -136,11 +146,8 @@ TEST_CASE("fsw: open-loop flies every planned arc at its start with the planned 
 }
 
 TEST_CASE("feedback: an a error is cancelled by a tangential correction of -da / (2a/v)") {
-  auto f = std::make_unique<FlightSoftware>();
   OpenLoopCorrector open;
-  REQUIRE(f->init(default_config(), &open) == Status::kOk);
-  const PlanRequest req = default_request();
-  REQUIRE(f->start(req, initial_state(req), initial_cov(), 0) == Status::kOk);
+  const auto f = started_default(&open);
   const Plan& plan = f->plan();
   REQUIRE(plan.arcs[0].axis == ArcAxis::kTransverse);
   FeedbackCorrector fb;
@@ -190,11 +197,8 @@ TEST_CASE("feedback: an a error is cancelled by a tangential correction of -da /
 }
 
 TEST_CASE("feedback: spread_corrections shares an a error among the manoeuvre's later arcs") {
-  auto f = std::make_unique<FlightSoftware>();
   OpenLoopCorrector open;
-  REQUIRE(f->init(default_config(), &open) == Status::kOk);
-  const PlanRequest req = default_request();
-  REQUIRE(f->start(req, initial_state(req), initial_cov(), 0) == Status::kOk);
+  const auto f = started_default(&open);
   const Plan& plan = f->plan();
   // The first arc of M2 (normal, at the nodes or +-psi) and the M2 arcs after it.
   int k0 = 0;
@@ -239,11 +243,8 @@ TEST_CASE("feedback: spread_corrections shares an a error among the manoeuvre's 
 }
 
 TEST_CASE("feedback: only the closing manoeuvres re-target the plan-end e-vector") {
-  auto f = std::make_unique<FlightSoftware>();
   OpenLoopCorrector open;
-  REQUIRE(f->init(default_config(), &open) == Status::kOk);
-  const PlanRequest req = default_request();
-  REQUIRE(f->start(req, initial_state(req), initial_cov(), 0) == Status::kOk);
+  const auto f = started_default(&open);
   const Plan& plan = f->plan();
   REQUIRE(plan.maneuvers[1].n_arcs > 0);
   REQUIRE(plan.maneuvers[3].n_arcs > 0);
@@ -283,11 +284,8 @@ TEST_CASE("feedback: only the closing manoeuvres re-target the plan-end e-vector
 }
 
 TEST_CASE("feedback: phase keeping cancels a plan-end phase error through the drift of a") {
-  auto f = std::make_unique<FlightSoftware>();
   OpenLoopCorrector open;
-  REQUIRE(f->init(default_config(), &open) == Status::kOk);
-  const PlanRequest req = default_request();
-  REQUIRE(f->start(req, initial_state(req), initial_cov(), 0) == Status::kOk);
+  const auto f = started_default(&open);
   const Plan& plan = f->plan();
   int k3 = 0;  // first arc of the closing manoeuvres, after the long coast
   while (plan.arcs[static_cast<std::size_t>(k3)].maneuver < 2) ++k3;
@@ -395,11 +393,8 @@ TEST_CASE("fsw: no heap after init, through fixes, decisions, commands and re-pl
 }
 
 TEST_CASE("fsw: the target reference is the plan's drift-consistent Kozai target") {
-  auto f = std::make_unique<FlightSoftware>();
   OpenLoopCorrector open;
-  REQUIRE(f->init(default_config(), &open) == Status::kOk);
-  const PlanRequest req = default_request();
-  REQUIRE(f->start(req, initial_state(req), initial_cov(), 0) == Status::kOk);
+  const auto f = started_default(&open);
   MeanElements t_end;
   REQUIRE(f->target_drift_at(f->window_end_ns(), &t_end) == Status::kOk);
   MeanElements p_end;
