@@ -199,18 +199,49 @@ def random_sequences(norm: dict, n: int, steps: int, seed: int) -> list[np.ndarr
     return [fm + fs * rng.uniform(-2.0, 2.0, (steps, len(FEATURES))) for _ in range(n)]
 
 
+def output_rows(names: tuple[str, ...] | list[str]) -> list[int]:
+    """Head rows of the label ``names`` (``InputError`` for a name that is not a label, or for
+    all of them: a network with no output is not a corrector)."""
+    bad = [n for n in names if n not in LABELS]
+    if bad:
+        raise InputError(f"drop_outputs: {', '.join(bad)} is not an output (one of "
+                         f"{', '.join(LABELS)})")
+    rows = sorted({LABELS.index(n) for n in names})
+    if len(rows) == len(LABELS):
+        raise InputError("drop_outputs: at least one output must stay")
+    return rows
+
+
+def drop_head_rows(plain, rows: list[int]) -> None:
+    """Hold the outputs ``rows`` of a folded module at exactly zero: their head weights and
+    bias are zeroed, so ONNX, the float blob and the quantised blob all give 0.0 there (the
+    int head of a zero row is zero whatever its scale)."""
+    import torch
+
+    with torch.no_grad():
+        plain.head.weight[rows] = 0.0
+        plain.head.bias[rows] = 0.0
+
+
 def export_model(model_dir: str | Path, weight_bits: int = 8,
-                 input_weight_bits: int | None = None) -> dict:
+                 input_weight_bits: int | None = None,
+                 drop_outputs: tuple[str, ...] = ()) -> dict:
     """Write model.onnx, flight.blob, flight_float.blob and export.json into model_dir;
     ``weight_bits`` (8 or 16) and ``input_weight_bits`` (None or 16) are those of
-    :class:`QuantConfig`."""
+    :class:`QuantConfig`. ``drop_outputs``: label names (``shift_s``, ...) the exported network
+    holds at zero, e.g. the residual's timing shift, whose learned form costs dv
+    (docs/learning.md, "Session 10"); recorded in export.json ``"dropped_outputs"``."""
     from ground.flight_blob import weights_from_onnx, write_float_blob
 
     d = Path(model_dir)
     quant_cfg = export_quant(weight_bits, input_weight_bits)  # fail early, before any work
+    rows = output_rows(drop_outputs) if drop_outputs else []
     model, cfg, norm = load_checkpoint(d)
     calib = calibration_sets(d)  # fail early, before the ONNX work
     plain = folded_module(model)
+    if rows:
+        drop_head_rows(plain, rows)
+    kept = [j for j in range(len(LABELS)) if j not in rows]
     onnx_bytes = to_onnx(plain, cfg.layers, cfg.hidden)
     sess = ort_session(onnx_bytes)
     # 1. ONNX vs the exported PyTorch module (gated), and the folding's own float32 rounding
@@ -219,7 +250,10 @@ def export_model(model_dir: str | Path, weight_bits: int = 8,
     for xs in random_sequences(norm, 4, 50, cfg.seed):
         y_ort = OnnxStepper(sess).run(xs)
         worst = max(worst, float(np.max(np.abs(y_ort - plain_stream(plain, xs)))))
-        fold = max(fold, float(np.max(np.abs(y_ort - OUTPUT_SCALE * torch_stream(model, xs)))))
+        trained = OUTPUT_SCALE * torch_stream(model, xs)
+        fold = max(fold, float(np.max(np.abs(y_ort - trained)[..., kept])))
+        if rows and np.any(y_ort[..., rows] != 0.0):
+            raise RuntimeError("export: a dropped output is not exactly zero in ONNX Runtime")
     if not worst <= ONNX_TOL:
         raise RuntimeError(f"export: ONNX Runtime differs from PyTorch by {worst:.2e} "
                            f"(> {ONNX_TOL:g} m/s or ks)")
@@ -233,7 +267,8 @@ def export_model(model_dir: str | Path, weight_bits: int = 8,
             "output_units": ["m/s", "m/s", "m/s", "ks"],
             "onnx_vs_torch_max_abs": worst, "onnx_tolerance": ONNX_TOL,
             "onnx_vs_trained_unfolded_max_abs": fold,
-            "onnx_sha256": hashlib.sha256(onnx_bytes).hexdigest()}
+            "onnx_sha256": hashlib.sha256(onnx_bytes).hexdigest(),
+            **({"dropped_outputs": [LABELS[j] for j in rows]} if rows else {})}
     # 2. Quantise what was exported.
     info.update(_quantise_to_blob(d, onnx_bytes, sess, calib, quant_cfg))
     (d / EXPORT_FILE).write_text(json.dumps(info, indent=1))

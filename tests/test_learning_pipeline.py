@@ -215,3 +215,39 @@ def test_dagger_policy_dir_without_a_model_is_refused(pipeline, tmp_path):
     assert main(["dataset", str(tmp_path / "d"), "--scenario", str(pipeline["scenario"]),
                  "--episodes", "1", "--workers", "1", "--policy-model-dir",
                  str(tmp_path / "nothing"), "--json"]) == 2
+
+
+def test_export_can_drop_an_output(pipeline, tmp_path):
+    """--drop-outputs shift_s: the exported network gives exactly 0.0 there (ONNX, the float
+    blob and the quantised blob), and the other outputs are the full export's, bit for bit in
+    ONNX (the zeroed head row touches no other output)."""
+    from ground.export import OnnxStepper
+
+    d = tmp_path / "lstm"
+    shutil.copytree(pipeline["models"] / "lstm", d)
+    full = ort_session(d / "model.onnx")
+    assert main(["export", str(d), "--drop-outputs", "shift_s", "--json"]) == 0
+    rec = json.loads((d / "export.json").read_text())
+    assert rec["dropped_outputs"] == ["shift_s"]
+    dropped = ort_session(d / "model.onnx")
+    xs = np.concatenate(load_dataset(pipeline["ds"]).x)[:40].astype(np.float32)
+    y_full, y_drop = OnnxStepper(full).run(xs), OnnxStepper(dropped).run(xs)
+    assert np.all(y_drop[:, 3] == 0.0) and np.any(y_full[:, 3] != 0.0)
+    np.testing.assert_array_equal(y_drop[:, :3], y_full[:, :3])
+    for blob in ("flight.blob", "flight_float.blob"):
+        net = load_network((d / blob).read_bytes())
+        assert np.all(net.run(xs.astype(np.float64))[:, 3] == 0.0), blob
+    assert rec["quantisation"]["max_abs_error"]["shift_s"] == 0.0
+
+
+def test_export_refuses_bad_dropped_outputs(pipeline, tmp_path):
+    from ground.export import export_model
+
+    d = tmp_path / "lstm"
+    shutil.copytree(pipeline["models"] / "lstm", d)
+    with pytest.raises(InputError, match="dv_z is not an output"):
+        export_model(d, drop_outputs=("dv_z",))
+    with pytest.raises(InputError, match="at least one output must stay"):
+        export_model(d, drop_outputs=("dv_r_mps", "dv_t_mps", "dv_n_mps", "shift_s"))
+    assert main(["export", str(d), "--drop-outputs", "nope"]) == 2
+    assert main(["export", str(d), "--requantize", "--drop-outputs", "shift_s"]) == 2

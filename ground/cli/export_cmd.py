@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 
+from flight.errors import InputError
 from ground.export import export_model, requantize_model
 
 
@@ -22,14 +23,26 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="layer 0's W alone as int16 (16) in an int8 blob: the matrix that "
                    "holds most of the int8 error, 4 %% of the weights (default: as "
                    "--weight-bits)")
+    p.add_argument("--drop-outputs", default="",
+                   help="comma-separated outputs the exported network holds at exactly zero "
+                        "(dv_r_mps, dv_t_mps, dv_n_mps, shift_s), e.g. shift_s: the residual "
+                        "without its learned timing (docs/learning.md, session 10); full "
+                        "export only")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
 def run(args: argparse.Namespace) -> dict:
-    fn = requantize_model if args.requantize else export_model
-    return {"model_dir": str(args.model_dir),
-            **fn(args.model_dir, weight_bits=args.weight_bits,
-                 input_weight_bits=args.input_weight_bits)}
+    drop = tuple(n for n in args.drop_outputs.split(",") if n)
+    if args.requantize:
+        if drop:
+            raise InputError("--drop-outputs needs a full export (the network changes); "
+                             "--requantize keeps model.onnx as it is")
+        out = requantize_model(args.model_dir, weight_bits=args.weight_bits,
+                               input_weight_bits=args.input_weight_bits)
+    else:
+        out = export_model(args.model_dir, weight_bits=args.weight_bits,
+                           input_weight_bits=args.input_weight_bits, drop_outputs=drop)
+    return {"model_dir": str(args.model_dir), **out}
 
 
 def render(out: dict) -> str:
