@@ -230,7 +230,8 @@ def export_model(model_dir: str | Path, weight_bits: int = 8,
     ``weight_bits`` (8 or 16) and ``input_weight_bits`` (None or 16) are those of
     :class:`QuantConfig`. ``drop_outputs``: label names (``shift_s``, ...) the exported network
     holds at zero, e.g. the residual's timing shift, whose learned form costs dv
-    (docs/learning.md, "Session 10"); recorded in export.json ``"dropped_outputs"``."""
+    (docs/learning.md, "Session 10"); recorded in export.json ``"dropped_outputs"``, and
+    ``onnx_vs_trained_unfolded_max_abs`` then covers the kept outputs only."""
     from ground.flight_blob import weights_from_onnx, write_float_blob
 
     d = Path(model_dir)
@@ -271,6 +272,9 @@ def export_model(model_dir: str | Path, weight_bits: int = 8,
             **({"dropped_outputs": [LABELS[j] for j in rows]} if rows else {})}
     # 2. Quantise what was exported.
     info.update(_quantise_to_blob(d, onnx_bytes, sess, calib, quant_cfg))
+    err = info["quantisation"]["max_abs_error"]
+    if any(err[LABELS[j]] != 0.0 for j in rows):  # ONNX gives 0 there, so the blob must too
+        raise RuntimeError("export: a dropped output is not exactly zero in the flight blob")
     (d / EXPORT_FILE).write_text(json.dumps(info, indent=1))
     return info
 

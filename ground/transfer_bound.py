@@ -19,8 +19,14 @@ needs when every thrust arc's direction carries an independent N(0, alpha) error
   about axes perpendicular to the command, N(0, alpha) each), ``E[R_k v | past] = rho v``,
   ``rho = exp(-alpha^2)``. Reaching ``dx`` in the mean then needs ``sum B_k E[v_k] = dx / rho``
   (the expectation taken after the projection, which is linear), so by convexity of the cost
-  ``E sum |v_k| >= P*(dx / rho)`` for any causal controller. For impulsive transfers that is
-  ``P*(dx) / rho``; with the thrust bound it is at least that.
+  ``E sum |v_k| >= P*(dx / rho)`` for any causal controller (the thrust bound holds for the
+  commands and so for their mean, ``|E v_k| <= E |v_k| <= c_k``). For impulsive transfers
+  that is ``P*(dx) / rho``; with the thrust bound it is at least that. The argument takes the
+  columns ``B_k`` as fixed (first order: along a noisy path they move with its phase error),
+  and the other revolution branches each have their own ``P*``; the bound is the least.
+- What ``flyable_transfer`` reports is the cost of a transfer that exists: an upper bound on
+  ``P*`` of its branch, so on the pointing bound too. ``cheapest_transfer`` brackets ``P*`` of
+  one fixed linearisation.
 
 Numerics: the primal restricted to a finite set of directions per bin (an LP, scipy's HiGHS)
 is an upper bound on ``P*``; its equality multipliers ``lam`` give, through the exact dual
@@ -62,12 +68,14 @@ class TransferProblem:
 @dataclass(frozen=True)
 class TransferCost:
     """``P*`` bracketed: ``lower_mps <= P* <= upper_mps``; ``dv_rtn_mps`` the primal's impulse
-    per bin (K x 3) and ``lam`` the dual multipliers of the lower bound."""
+    per bin (K x 3) and ``lam`` the dual multipliers of the lower bound; ``converged`` whether
+    the bracket closed."""
 
     lower_mps: float
     upper_mps: float
     dv_rtn_mps: np.ndarray
     lam: np.ndarray
+    converged: bool  #: the bracket closed to ``rtol`` within ``max_rounds``
 
 
 def _wrap(x: np.ndarray) -> np.ndarray:
@@ -170,18 +178,24 @@ _AXES = np.vstack([np.eye(3), -np.eye(3)])
 
 
 def dual_value(p: TransferProblem, lam: np.ndarray, dx: np.ndarray) -> float:
-    """The exact dual function ``s lam . dx - sum c_k max(0, s |B_k^T lam| - 1)``, best over a
-    scale ``s`` (for an impulsive problem ``s = 1 / max_k |B_k^T lam|``): a lower bound on
-    ``P*(dx)`` for any ``lam`` (weak duality)."""
+    """The exact dual function ``s lam . dx - sum c_k max(0, s |B_k^T lam| - 1)`` at its best
+    scale ``s >= 0`` (impulsive: ``s = 1 / max_k |B_k^T lam|``): a lower bound on ``P*(dx)``
+    for any ``lam`` (weak duality). In ``s`` it is concave and piecewise linear with kinks at
+    ``1 / g_k``; its slope ``lam . dx - sum_{s g_k > 1} c_k g_k`` first turns <= 0 at the
+    maximum, found by walking the kinks in order."""
     g = np.linalg.norm(np.einsum("kij,i->kj", p.B, lam), axis=1)
+    lin = float(lam @ dx)
+    if not (lin > 0.0 and g.max() > 0.0):
+        return 0.0  # s = 0: the trivial bound
     if np.all(np.isinf(p.cap_mps)):
-        return float(lam @ dx / g.max())
-    scales = np.sort(np.concatenate([1.0 / g[g > 0], [1.0 / g.max()]]))
-    best = -np.inf
-    for s in scales[: 4096]:
-        excess = np.maximum(0.0, s * g - 1.0)
-        best = max(best, float(s * lam @ dx - np.sum(p.cap_mps * excess)))
-    return best
+        return lin / float(g.max())
+    order = np.argsort(-g)
+    order = order[g[order] > 0.0]
+    slope = lin - np.cumsum(p.cap_mps[order] * g[order])
+    j = int(np.argmax(slope <= 0.0)) if np.any(slope <= 0.0) else order.size - 1
+    s_best = 1.0 / float(g[order[j]])
+    excess = s_best * g - 1.0
+    return float(s_best * lin - np.sum(np.where(excess > 0.0, p.cap_mps * excess, 0.0)))
 
 
 def _solve(p: TransferProblem, dx: np.ndarray, bins: np.ndarray, dirs: np.ndarray):
@@ -198,8 +212,11 @@ def _solve(p: TransferProblem, dx: np.ndarray, bins: np.ndarray, dirs: np.ndarra
                                   shape=(n, bins.size)), b_ub=p.cap_mps)
     res = linprog(np.ones(bins.size), A_eq=cols / row[:, None], b_eq=dx / row,
                   bounds=(0, None), method="highs", **kw)
+    if res.status == 2:
+        raise InputError("bin_s / accel_max_mps2: the thruster's capacity in the window "
+                         f"cannot make the transfer ({res.message})")
     if res.status != 0:
-        raise InputError(f"no transfer within the thrust bound: {res.message}")
+        raise RuntimeError(f"transfer LP did not solve: {res.message}")
     return res, np.asarray(res.eqlin.marginals) / row
 
 
@@ -230,7 +247,8 @@ def cheapest_transfer(p: TransferProblem, dx_scale: float = 1.0, rtol: float = 1
         dirs = np.vstack([dirs, g[new] / gn[new, None]])
     dv = np.zeros((n, 3))
     np.add.at(dv, bins, res.x[:, None] * dirs)
-    return TransferCost(lower_mps=lower, upper_mps=float(res.fun), dv_rtn_mps=dv, lam=lam)
+    return TransferCost(lower_mps=lower, upper_mps=float(res.fun), dv_rtn_mps=dv, lam=lam,
+                        converged=bool(res.fun - lower <= rtol * res.fun))
 
 
 def pointing_factor(alpha_rad: float) -> float:
@@ -243,8 +261,9 @@ def pointing_factor(alpha_rad: float) -> float:
 @dataclass(frozen=True)
 class FlownTransfer:
     """A transfer re-linearised about its own path until flown (``fly``) it reaches the slot:
-    ``cost_mps`` its ``sum |dv|``, ``dv_rtn_mps`` (K x 3) the impulses commanded (the mean
-    achieved ones are ``dv_rtn_mps / factor``), ``costs_mps`` every round's cost and
+    ``cost_mps`` its LP objective (>= ``sum |dv|`` of the impulses), ``dv_rtn_mps`` (K x 3)
+    the impulses commanded (the mean achieved ones are ``dv_rtn_mps / factor``), ``costs_mps``
+    every round's cost and
     ``final_error`` the flown end state minus the slot's ``[a (m), ex, ey, i, raan, u]``."""
 
     cost_mps: float
@@ -271,7 +290,10 @@ def flyable_transfer(initial: _core.MeanElements, target: _core.MeanElements, wi
     ones have changed the phase by radians). ``factor``: the pointing factor (the commands are
     ``factor`` times the mean achieved impulses, module docstring). Returns the round whose
     flown end state is closest to the slot in position (``a`` for ``a``, ``a0`` times the
-    angles); the LP's degeneracy makes the rounds wander by a few tenths of a per cent."""
+    e-vector and the angles); the LP's degeneracy makes the rounds wander by a few tenths of a
+    per cent. The cost is that of a transfer that exists (an upper bound on ``P*``), not a
+    certified lower bound: the columns are re-linearised about a path that a local iteration
+    chose."""
     if not (isinstance(rounds, int) and 1 <= rounds <= 50):
         raise InputError(f"rounds must be an integer in [1, 50] (got {rounds})")
     ref = None
@@ -281,9 +303,12 @@ def flyable_transfer(initial: _core.MeanElements, target: _core.MeanElements, wi
         p = build_problem(initial, target, window_s, bin_s, accel_max_mps2, ref,
                           revolutions if r == 0 else 0)
         c = cheapest_transfer(p, factor)
+        if not c.converged:
+            raise RuntimeError(f"transfer LP bracket did not close in round {r}: "
+                               f"[{c.lower_mps:.4f}, {c.upper_mps:.4f}] m/s")
         ref = c.dv_rtn_mps / factor
         err = slot_error(initial, target, window_s, p.t_s, ref)
-        miss = float(np.hypot(err[0], initial.a * np.linalg.norm(err[3:])))
+        miss = float(np.hypot(err[0], initial.a * np.linalg.norm(err[1:])))
         costs.append(c.upper_mps)
         if best is None or miss < best[0]:
             best = (miss, c.upper_mps, c.dv_rtn_mps, p.t_s, err)

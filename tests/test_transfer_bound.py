@@ -32,15 +32,15 @@ def test_node_plane_change_costs_v_di():
     # Analytic reference: a plane change of di at the node costs v di (Vallado, 4th ed.,
     # eq. 6-23 for a circular orbit, impulsive). The window starts at the ascending node, so
     # the first bin holds the cheapest impulse; the J2 coupling of di into the RAAN and u
-    # drift over 2 orbits adds a few 1e-5 (measured 0.74787 against 0.74780 m/s).
+    # drift over 2 orbits adds about 1e-4 (measured 0.74787 against 0.74780 m/s).
     di = 1e-4
     x0, target, window, a, _ = _plane_change_pair(di)
     p = tb.build_problem(x0, target, window, 30.0, None)
     c = tb.cheapest_transfer(p)
     v_di = np.sqrt(MU_EARTH / a) * di
     assert c.lower_mps <= c.upper_mps
-    assert c.upper_mps == pytest.approx(v_di, rel=1e-3)
-    assert c.lower_mps >= v_di * (1 - 1e-3)
+    assert c.upper_mps == pytest.approx(v_di, rel=3e-4)
+    assert c.lower_mps >= v_di * (1 - 3e-4)
     n = c.dv_rtn_mps[:, 2]
     # Most of it is normal and at a node (cos u ~ +-1 at the bins of t = 0 and half a period).
     assert np.abs(n).sum() / np.linalg.norm(c.dv_rtn_mps, axis=1).sum() > 0.95
@@ -57,6 +57,8 @@ def test_bracket_closes_and_scales():
     # The thrust bound can only add cost, and more so for the larger transfer.
     q = dataclasses.replace(p, cap_mps=np.full(p.t_s.size, _ACCEL * 2400.0))
     d1, d2 = tb.cheapest_transfer(q), tb.cheapest_transfer(q, 1.13)
+    for d in (c1, c2, d1, d2):
+        assert d.converged and d.lower_mps <= d.upper_mps <= d.lower_mps * (1 + 1e-4)
     assert d1.lower_mps >= c1.lower_mps * (1 - 1e-4)
     assert d2.lower_mps >= 1.13 * d1.lower_mps * (1 - 2e-4)
     # The primal's impulses meet the bins' capacity and reach dx.
@@ -82,21 +84,29 @@ def test_columns_match_the_flown_jump():
                                    atol=1e-3 * np.abs(p.B[k] @ np.array(v)).max())
 
 
+def _assert_reaches_the_slot(f: tb.FlownTransfer, a0: float) -> None:
+    # Flown in the same model: within 50 m of a and 2 km of the slot in e, i, RAAN and u
+    # (measured at 1200 s bins after 4 rounds: -11 m and 1.1 km; the LP's degeneracy leaves
+    # the rounds wandering at that level, 300 s bins converge to 0.3 mm and 6e-8 rad).
+    e = f.final_error
+    assert abs(e[0]) < 50.0
+    assert a0 * np.abs(e[1:]).max() < 2e3
+
+
 def test_flyable_transfer_reaches_the_slot_below_the_plan():
     # The finding of docs/planner.md ("The cheapest first-order transfer"): on the plan's
     # revolution branch oblique arcs reach the slot for ~26 m/s against the plan's 34.9.
     sc = load_scenario()
     f = tb.flyable_transfer(sc.initial.elements, sc.target.elements, sc.window_s, 1200.0,
                             _ACCEL, revolutions=1, rounds=4)
-    e = f.final_error
-    assert abs(e[0]) < 50.0
-    assert sc.initial.elements.a * np.abs(e[3:]).max() < 10e3
+    _assert_reaches_the_slot(f, sc.initial.elements.a)
     assert 24.0 < f.cost_mps < 28.0
     # Flown with the pointing factor, the commands are that factor times the mean achieved
     # impulses, and the cost grows at least in proportion.
     g = tb.flyable_transfer(sc.initial.elements, sc.target.elements, sc.window_s, 1200.0,
                             _ACCEL, revolutions=1, factor=tb.pointing_factor(np.deg2rad(20)),
                             rounds=4)
+    _assert_reaches_the_slot(g, sc.initial.elements.a)  # the mean achieved impulses fly there
     assert g.cost_mps >= f.cost_mps * np.exp(np.deg2rad(20) ** 2) * 0.99
 
 

@@ -7,8 +7,9 @@ For every alpha: the cheapest transfer whose mean achieved impulses reach the sl
 arc's direction carries N(0, alpha) per axis (``ground/transfer_bound.py``: an LP over impulse
 bins with the thruster's capacity, re-linearised about its own path until it flies to the
 slot), on each of the three revolution branches nearest the free coast's phase gap, next to
-the planner's plan. ``bound / plan`` is the lower bound on any causal controller's mean dv over
-the plan (docs/closed-loop.md, "The 10 % target and the pointing bound"). Needs ~0.5-2 min per
+the planner's plan. Any causal controller needs at least the cheapest such transfer in the
+mean; the one found is a transfer that exists, so ``bound / plan`` is an upper bound on that
+lower bound, relative to the plan (docs/closed-loop.md, "Session 10"). Needs ~0.5-2 min per
 (alpha, branch) at 300 s bins on one core.
 """
 
