@@ -236,12 +236,11 @@ def export_model(model_dir: str | Path, weight_bits: int = 8,
 
     d = Path(model_dir)
     quant_cfg = export_quant(weight_bits, input_weight_bits)  # fail early, before any work
-    rows = output_rows(drop_outputs) if drop_outputs else []
+    rows = output_rows(drop_outputs)
     model, cfg, norm = load_checkpoint(d)
     calib = calibration_sets(d)  # fail early, before the ONNX work
     plain = folded_module(model)
-    if rows:
-        drop_head_rows(plain, rows)
+    drop_head_rows(plain, rows)
     kept = [j for j in range(len(LABELS)) if j not in rows]
     onnx_bytes = to_onnx(plain, cfg.layers, cfg.hidden)
     sess = ort_session(onnx_bytes)

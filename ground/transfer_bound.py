@@ -44,12 +44,13 @@ import numpy as np
 from scipy.optimize import linprog
 
 from flight import _core
+from flight.elements import wrap_pi
 from flight.errors import InputError
 
-#: Central-difference steps of Phi, per element [a/a0, ex, ey, i, raan, u] (dimensionless or
+#: Central-difference step of Phi in every element [a/a0, ex, ey, i, raan, u] (dimensionless or
 #: rad). The secular drift is smooth (polynomial in 1/a, e, cos i), so 1e-7 keeps the truncation
 #: error of the second differences below 1e-12 of the entries and the rounding near 1e-9.
-_PHI_STEP = np.array([1e-7, 1e-7, 1e-7, 1e-7, 1e-7, 1e-7])
+_PHI_STEP = 1e-7
 
 
 @dataclass(frozen=True)
@@ -79,7 +80,8 @@ class TransferCost:
 
 
 def _wrap(x: np.ndarray) -> np.ndarray:
-    return (x + np.pi) % (2.0 * np.pi) - np.pi
+    """Angles wrapped into (-pi, pi] by the flight core's ``wrap_pi``, element by element."""
+    return np.array([wrap_pi(float(v)) for v in x])
 
 
 def _elements(m: _core.MeanElements, a0: float) -> np.ndarray:
@@ -99,18 +101,23 @@ def _stm(x: np.ndarray, dt_s: float, a0: float) -> np.ndarray:
     phi = np.empty((6, 6))
     for j in range(6):
         h = np.zeros(6)
-        h[j] = _PHI_STEP[j]
+        h[j] = _PHI_STEP
         d = _propagate(x + h, dt_s, a0) - _propagate(x - h, dt_s, a0)
         d[4:] = _wrap(d[4:])
-        phi[:, j] = d / (2.0 * _PHI_STEP[j])
+        phi[:, j] = d / (2.0 * _PHI_STEP)
     return phi
 
 
-def _jump(x: np.ndarray, dv_rtn: np.ndarray, a0: float) -> np.ndarray:
-    """The first-order element jump of an impulse (the GVE per unit dv)."""
+def _control(x: np.ndarray, a0: float) -> np.ndarray:
+    """d x / d dv (6x3) of an impulse at ``x``: the GVE per unit dv, with the a row in a0."""
     g = np.asarray(_core.gve_control_matrix(_core.QnsElements.from_array(
         _mean(x, a0).to_array())))
-    return x + np.diag([1.0 / a0, 1, 1, 1, 1, 1]) @ g @ dv_rtn
+    return np.diag([1.0 / a0, 1, 1, 1, 1, 1]) @ g
+
+
+def _jump(x: np.ndarray, dv_rtn: np.ndarray, a0: float) -> np.ndarray:
+    """The first-order element jump of an impulse."""
+    return x + _control(x, a0) @ dv_rtn
 
 
 def fly(initial: _core.MeanElements, t_s: np.ndarray, dv_rtn_mps: np.ndarray,
@@ -155,14 +162,11 @@ def build_problem(initial: _core.MeanElements, target: _core.MeanElements, windo
         raise InputError(f"reference_dv_rtn_mps must be a finite {n} x 3 array (one impulse "
                          f"per bin; got shape {ref.shape})")
     cols = np.empty((n, 6, 3))
-    scale = np.diag([1.0 / a0, 1, 1, 1, 1, 1])
     x, t_prev = _elements(initial, a0), 0.0
     for k, tk in enumerate(t):
         x = _propagate(x, float(tk) - t_prev, a0)
         t_prev = float(tk)
-        g = np.asarray(_core.gve_control_matrix(_core.QnsElements.from_array(
-            _mean(x, a0).to_array())))
-        cols[k] = _stm(x, window_s - float(tk), a0) @ scale @ g
+        cols[k] = _stm(x, window_s - float(tk), a0) @ _control(x, a0)
         if np.any(ref[k]):
             x = _jump(x, ref[k], a0)
     x_end = _propagate(x, window_s - t_prev, a0)
