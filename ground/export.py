@@ -271,11 +271,17 @@ def export_model(model_dir: str | Path, weight_bits: int = 8,
             **({"dropped_outputs": [LABELS[j] for j in rows]} if rows else {})}
     # 2. Quantise what was exported.
     info.update(_quantise_to_blob(d, onnx_bytes, sess, calib, quant_cfg))
-    err = info["quantisation"]["max_abs_error"]
-    if any(err[LABELS[j]] != 0.0 for j in rows):  # ONNX gives 0 there, so the blob must too
-        raise RuntimeError("export: a dropped output is not exactly zero in the flight blob")
+    check_dropped_outputs(info)
     (d / EXPORT_FILE).write_text(json.dumps(info, indent=1))
     return info
+
+
+def check_dropped_outputs(info: dict) -> None:
+    """ONNX holds the dropped outputs at 0 (zero head rows), so the blob quantised from it
+    must too: its recorded error against ONNX there is exactly 0."""
+    err = info["quantisation"]["max_abs_error"]
+    if any(err[name] != 0.0 for name in info.get("dropped_outputs", [])):
+        raise RuntimeError("export: a dropped output is not exactly zero in the flight blob")
 
 
 def export_quant(weight_bits: int = 8, input_weight_bits: int | None = None) -> QuantConfig:
@@ -306,6 +312,7 @@ def requantize_model(model_dir: str | Path, weight_bits: int = 8,
     if info.get("policy") == "residual-feedback" and "feedback_base" not in info:
         info["feedback_base"] = feedback_base_of_training(d)  # exports from before the key
     info.update(_quantise_to_blob(d, onnx_bytes, ort_session(onnx_bytes), calib, quant_cfg))
+    check_dropped_outputs(info)
     (d / EXPORT_FILE).write_text(json.dumps(info, indent=1))
     return info
 

@@ -82,6 +82,21 @@ def model_feedback_base(name: str, model_dir: str | Path = "") -> dict[str, bool
     return {**LEGACY_FEEDBACK_BASE, **base}
 
 
+def model_dropped_outputs(name: str, model_dir: str | Path = "") -> tuple[int, ...]:
+    """Indices of the outputs the exported network holds at exactly 0 (export.json
+    "dropped_outputs", ``cubecorr export --drop-outputs``; none when the key is absent).
+    Their range over any sequence is 0, so fixed-vs-float figures are taken on the others."""
+    from ground.dataset import LABELS
+
+    cell = "lstm" if name == "lstm-float" else name
+    path, info = _export_info(cell, model_dir)
+    dropped = info.get("dropped_outputs", [])
+    if not (isinstance(dropped, list) and set(dropped) <= set(LABELS)):
+        raise InputError(f"model_dir: {str(path)!r} dropped_outputs must be a list of "
+                         f"{', '.join(LABELS)} (got {dropped!r})")
+    return tuple(j for j, label in enumerate(LABELS) if label in dropped)
+
+
 def apply_feedback_base(cfg: _core.FeedbackConfig, base: dict[str, bool]) -> _core.FeedbackConfig:
     """A copy of cfg with the base's settings written into it (cfg itself is left as it is)."""
     out = _core.FeedbackConfig()

@@ -238,6 +238,50 @@ def test_export_can_drop_an_output(pipeline, tmp_path):
         net = load_network((d / blob).read_bytes())
         assert np.all(net.run(xs.astype(np.float64))[:, 3] == 0.0), blob
     assert rec["quantisation"]["max_abs_error"]["shift_s"] == 0.0
+    # --requantize (how the shipped blobs are re-made) keeps the record and the zero.
+    (d / "model.pt").unlink()
+    assert main(["export", str(d), "--requantize", "--input-weight-bits", "16", "--json"]) == 0
+    again = json.loads((d / "export.json").read_text())
+    assert again["dropped_outputs"] == ["shift_s"]
+    assert again["quantisation"]["input_weight_bits"] == 16
+    net = load_network((d / "flight.blob").read_bytes())
+    y_q = net.run(xs.astype(np.float64))
+    assert np.all(y_q[:, 3] == 0.0) and np.any(y_q[:, :3] != 0.0)
+
+
+def test_thin_calibration_keeps_every_nth_episode(pipeline, tmp_path):
+    """tools/thin_calibration.py: calibration_all.npz keeps episodes 0, N, 2N, ... unchanged
+    and renumbered, calibration.npz its first held-out episodes with their labels; the
+    requantised blob then calibrates on exactly those rows (its input offsets are their
+    mid-range), and bad arguments exit 2."""
+    import importlib.util
+
+    from ground.flight_blob import read_fixed_blob
+
+    spec = importlib.util.spec_from_file_location(
+        "thin_calibration", Path(__file__).parents[1] / "tools" / "thin_calibration.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    d = tmp_path / "lstm"
+    shutil.copytree(pipeline["models"] / "lstm", d)
+    before_all = dict(np.load(d / "calibration_all.npz"))  # read before the files change
+    before_held = dict(np.load(d / "calibration.npz"))
+    assert tool.main([str(d), "--every", "3", "--held", "1"]) == 0
+    after_all, after_held = np.load(d / "calibration_all.npz"), np.load(d / "calibration.npz")
+    assert sorted(after_all.files) == ["x0", "x1"]  # episodes 0 and 3 of 4
+    np.testing.assert_array_equal(after_all["x0"], before_all["x0"])
+    np.testing.assert_array_equal(after_all["x1"], before_all["x3"])
+    assert sorted(after_held.files) == ["x0", "y0"]
+    np.testing.assert_array_equal(after_held["y0"], before_held["y0"])
+    assert main(["export", str(d), "--requantize", "--json"]) == 0
+    rows = np.concatenate([before_all["x0"], before_all["x3"]])
+    model = read_fixed_blob((d / "flight.blob").read_bytes())
+    np.testing.assert_allclose(model.in_offset, (rows.min(0) + rows.max(0)) / 2, rtol=1e-6,
+                               atol=1e-30)
+    assert json.loads((d / "export.json").read_text())["quantisation"]["calibration_rows"] \
+        == len(rows)
+    assert tool.main([str(d), "--every", "0"]) == 2
+    assert tool.main([str(tmp_path / "nothing")]) == 2
 
 
 def test_export_refuses_bad_dropped_outputs(pipeline, tmp_path):
