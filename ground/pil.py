@@ -99,6 +99,9 @@ def step_key(spec: PilCaseSpec) -> str:
 SMALL = PilCaseSpec("small_lstm_2x32", "lstm", 2, 32, 20, 7)
 PAPER = PilCaseSpec("paper_lstm_3x128", "lstm", 3, 128, 8, 3)
 WIDE = PilCaseSpec("wide_input_lstm_2x32", "lstm", 2, 32, 12, 11, input_gain=100.0)
+#: Layer-0 shifts of 30-31: the fused path's short-shift form (rescale_lo32), which the shipped
+#: LSTM re-quantised all int8 exercised until session 11 (its network now has a shift of 27).
+MID = PilCaseSpec("mid_input_lstm_2x32", "lstm", 2, 32, 12, 11, input_gain=20.0)
 SMALL_GRU = PilCaseSpec("small_gru_2x32", "gru", 2, 32, 12, 5)
 #: int16 weights: the target runs them on the SMLALD kernel, unfused (lstm_fixed.hpp); a
 #: 3 x 128 int16 network does not fit the Cortex-M7 build's one-plane arena.
@@ -122,7 +125,7 @@ SHIPPED_LSTM_INT8 = PilCaseSpec("shipped_lstm_int8_3x128", "lstm", 3, 128, 8, 0,
                                 requantize=True)
 PAPER_GRU = PilCaseSpec("paper_gru_3x128", "gru", 3, 128, 6, 4)
 #: The cases the test suite builds: every kernel path of the target, each a few seconds.
-TEST_CASES = [SMALL, WIDE, SMALL_GRU, SMALL_INT16, SMALL_GRU_INT16, SMALL_INT16_INPUT,
+TEST_CASES = [SMALL, WIDE, MID, SMALL_GRU, SMALL_INT16, SMALL_GRU_INT16, SMALL_INT16_INPUT,
               WIDE_INT16_INPUT, SMALL_GRU_INT16_INPUT]
 #: Everything: the test cases, the shipped LSTM and the paper-sized networks the budgets are
 #: about (PAPER last of the 3 x 128 LSTMs: of cases of one size, the last gives the function

@@ -47,25 +47,26 @@ def test_target_outputs_equal_host_fixed_point(two_runs):
 def test_wide_case_exercises_the_64_bit_epilogue():
     # The WIDE case exists for the Cortex-M kernel's slow path: a layer-0 multiplier shift
     # below the fused int32 path's bound, 23 + log2(24 padded columns) rounded up = 28
-    # (lstm_fixed.cpp, fast32_). The shipped LSTM re-quantised all int8 takes the fused path
-    # with short shifts (28..32, rescale_lo32), SMALL the fused path with every shift >= 33,
-    # the shipped blob's int16 layer-0 W the fused SMLALD pass (its per-row bound below), and
-    # WIDE_INT16_INPUT the unfused one.
+    # (lstm_fixed.cpp, fast32_). MID takes the fused path with short shifts (28..32,
+    # rescale_lo32), SMALL the fused path with every shift >= 33, the shipped blob's int16
+    # layer-0 W the fused SMLALD pass (its per-row bound below), and WIDE_INT16_INPUT the
+    # unfused one.
     from ground.nn_synthetic import N_FEATURES, N_OUTPUTS, feature_sequences, random_weights
     from ground.quantize import quantize
 
-    def min_shift(spec: pil.PilCaseSpec) -> int:
+    def shifts(spec: pil.PilCaseSpec) -> tuple[int, int]:
+        """(min over all layers, min over layer 0's W)"""
         rng = np.random.default_rng(spec.seed)
         w = random_weights(rng, spec.cell, N_FEATURES, spec.hidden, N_OUTPUTS, spec.layers)
         m = quantize(w, feature_sequences(rng, 4, 300) * spec.input_gain)
-        return min(int(min(la.shift_x.min(), la.shift_h.min())) for la in m.layers)
+        return (min(int(min(la.shift_x.min(), la.shift_h.min())) for la in m.layers),
+                int(m.layers[0].shift_x.min()))
 
-    assert min_shift(pil.WIDE) < 28 and min_shift(pil.SMALL) >= 33
     from ground.flight_blob import read_fixed_blob
 
-    int8 = read_fixed_blob(pil.golden(pil.SHIPPED_LSTM_INT8).blob)
-    sx0 = int8.layers[0].shift_x
-    assert sx0.min() >= 28 and sx0.max() < 33
+    assert shifts(pil.WIDE)[0] < 28 and shifts(pil.SMALL)[0] >= 33
+    mid_all, mid_w0 = shifts(pil.MID)
+    assert 28 <= mid_w0 < 33 and mid_all == mid_w0  # only layer 0's W is short
     shipped = read_fixed_blob(pil.golden(pil.SHIPPED_LSTM).blob)
     assert shipped.int16_input_weights and fused_int16_w_rows(shipped).all()
     # The int16 W's unfused SMLALD pass, with shifts below 32 (rescale_wide's short branch).
