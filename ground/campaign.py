@@ -43,6 +43,20 @@ class CampaignSpec:
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+def mission_meta(alphas: list[float], controllers: list[str], runs_per_point: int,
+                 base_seed: int) -> dict:
+    """The descriptive part of a ``cubecorr montecarlo`` campaign's id (``make demo``'s sweep
+    is the same campaign). With a learned controller it carries the fingerprints of the models
+    flown (ground/learned.py ``model_fingerprints``): a run's result depends on the model file,
+    which is not among its parameters."""
+    from ground.learned import model_fingerprints
+
+    models = model_fingerprints(controllers)
+    return {"command": "montecarlo", "alphas_deg": alphas, "controllers": controllers,
+            "runs_per_point": runs_per_point, "base_seed": base_seed,
+            **({"models": models} if models else {})}
+
+
 @dataclass(frozen=True)
 class CampaignOutcome:
     campaign_id: str

@@ -26,7 +26,7 @@ from pathlib import Path
 
 from flight import constants
 from flight.errors import InputError
-from ground.campaign import CampaignSpec, run_campaign
+from ground.campaign import CampaignSpec, mission_meta, run_campaign
 from ground.campaign_store import CampaignStore
 from ground.planning import plan_scenario
 from ground.scenario import Scenario, load_scenario
@@ -208,9 +208,7 @@ def sweep_spec(alphas: list[float], controllers: list[str], runs: int,
     run_list = [{"scenario": {}, "controller": c, "alpha_deg": a, "seed": base_seed + k,
                  "alt_min_km": SWEEP_ALT_RANGE_KM[0], "alt_max_km": SWEEP_ALT_RANGE_KM[1]}
                 for c in controllers for a in alphas for k in range(runs)]
-    meta = {"command": "montecarlo", "alphas_deg": alphas, "controllers": controllers,
-            "runs_per_point": runs, "base_seed": base_seed}
-    return CampaignSpec("mission", run_list, meta)
+    return CampaignSpec("mission", run_list, mission_meta(alphas, controllers, runs, base_seed))
 
 
 def _grid_text(values: list[float]) -> str:

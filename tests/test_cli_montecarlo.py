@@ -63,3 +63,59 @@ def test_bad_scenario_exits_2(capsys, tmp_path):
     code, out, err = run_cli(capsys, "montecarlo", str(scen), "--db",
                              str(tmp_path / "c.sqlite"), "--json")
     assert code == 2 and out == "" and "unknown key" in err and err.count("\n") == 1
+
+
+def test_campaign_id_carries_the_learned_models(tmp_path):
+    """A learned controller's result depends on the model file, which is not a run parameter:
+    the campaign id carries each flown file's fingerprint (blob or ONNX, then export.json),
+    so a campaign with another model is another campaign. Classical-only campaigns keep
+    their ids (no "models" key)."""
+    import argparse
+    import hashlib
+    import shutil
+
+    from ground.cli.montecarlo_cmd import build_spec
+    from ground.learned import SHIPPED_MODELS, model_fingerprints
+
+    def spec(controllers: str):
+        return build_spec(argparse.Namespace(scenario=None, alpha="20", runs=1,
+                                             controllers=controllers, seed=1000))
+
+    classical = spec("open-loop,feedback")
+    assert "models" not in classical.meta
+    learned = spec("feedback,lstm,lstm-float")
+    d = SHIPPED_MODELS / "lstm"
+    export = (d / "export.json").read_bytes()
+    assert learned.meta["models"] == {
+        "lstm": hashlib.sha256((d / "flight.blob").read_bytes() + export).hexdigest()[:16],
+        "lstm-float": hashlib.sha256((d / "model.onnx").read_bytes() + export).hexdigest()[:16]}
+    # The same blob with another export.json (e.g. another feedback base) is another model.
+    other = tmp_path / "lstm"
+    shutil.copytree(d, other)
+    info = json.loads(export)
+    (other / "export.json").write_text(json.dumps({**info, "feedback_base": {"retarget_e": False}}))
+    assert model_fingerprints(["lstm"], other)["lstm"] != learned.meta["models"]["lstm"]
+    assert model_fingerprints(["feedback", "oracle"]) == {}
+
+
+def test_dataset_id_carries_the_policy_model(tmp_path):
+    """cubecorr dataset --policy-model-dir: the episodes fly that model, so its fingerprint is
+    in the dataset campaign's id (and a directory without a model is refused, exit 2)."""
+    import shutil
+
+    from ground.learned import SHIPPED_MODELS, model_fingerprints
+
+    scen = tmp_path / "short.toml"
+    scen.write_text(SHORT)
+    policy = tmp_path / "policy" / "lstm"
+    shutil.copytree(SHIPPED_MODELS / "lstm", policy)
+    db = tmp_path / "d.sqlite"
+    argv = ["dataset", str(tmp_path / "ds"), "--scenario", str(scen), "--episodes", "1",
+            "--policy-model-dir", str(policy.parent), "--db", str(db), "--workers", "1", "--json"]
+    import sqlite3
+
+    assert cli.main(argv) == 0
+    with sqlite3.connect(db) as con:
+        (config,), = con.execute("SELECT config_json FROM campaigns").fetchall()
+    meta = json.loads(config)["meta"]
+    assert meta["policy_model"] == model_fingerprints(["lstm"], policy.parent)["lstm"]

@@ -18,6 +18,7 @@ from ground.campaign import CampaignSpec, run_campaign
 from ground.campaign_store import CampaignStore
 from ground.cli.montecarlo_cmd import _scenario_doc
 from ground.dataset import DatasetConfig, config_dict, episode_params, write_dataset
+from ground.learned import model_fingerprints
 from ground.scenario import load_scenario
 
 
@@ -42,10 +43,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--label-target", default=DatasetConfig.label_target,
                    choices=("waypoint", "nominal"),
                    help="residual: what each label aims at: the plan's next waypoint (default, "
-                        "the shipped models') or feedback's own error-free outcome (nominal)")
+                        "the session-4 models') or feedback's own error-free outcome (nominal, "
+                        "the shipped models' since session 11)")
     p.add_argument("--legacy-feedback", action="store_true",
                    help="residual: fly and label on the pre-session-9 feedback (no e-vector "
-                        "re-targeting on the closing manoeuvres), the shipped models' base")
+                        "re-targeting on the closing manoeuvres), the session-4 models' base")
     p.add_argument("--db", default=None,
                    help="SQLite campaign store (default OUT_DIR/campaign.sqlite)")
     p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
@@ -62,7 +64,10 @@ def run(args: argparse.Namespace) -> dict:
     load_scenario(args.scenario)  # a bad scenario fails before any episode runs
     doc = _scenario_doc(args.scenario)
     runs = [episode_params(cfg, k, doc) for k in range(cfg.episodes)]
-    spec = CampaignSpec("oracle_episode", runs, {"command": "dataset", **config_dict(cfg)})
+    meta = {"command": "dataset", **config_dict(cfg)}
+    if cfg.policy_model_dir:  # the episodes fly that model: its content is part of the id
+        meta["policy_model"] = model_fingerprints(["lstm"], cfg.policy_model_dir)["lstm"]
+    spec = CampaignSpec("oracle_episode", runs, meta)
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     db = args.db or str(out / "campaign.sqlite")

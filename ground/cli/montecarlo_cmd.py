@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from flight.errors import InputError
-from ground.campaign import CampaignSpec, run_campaign
+from ground.campaign import CampaignSpec, mission_meta, run_campaign
 from ground.campaign_store import CampaignStore
 from ground.scenario import load_scenario
 from ground.simulation import CONTROLLERS
@@ -99,9 +99,7 @@ def build_spec(args: argparse.Namespace) -> CampaignSpec:
     runs = [{"scenario": doc, "controller": c, "alpha_deg": a, "seed": base + k,
              "alt_min_km": ALT_RANGE_KM[0], "alt_max_km": ALT_RANGE_KM[1]}
             for c in controllers for a in alphas for k in range(args.runs)]
-    meta = {"command": "montecarlo", "alphas_deg": alphas, "controllers": controllers,
-            "runs_per_point": args.runs, "base_seed": base}
-    return CampaignSpec("mission", runs, meta)
+    return CampaignSpec("mission", runs, mission_meta(alphas, controllers, args.runs, base))
 
 
 def summarise(rows: list) -> list[dict]:
