@@ -60,7 +60,8 @@ class DatasetConfig:
     draws: int = 4  #: residual: fresh execution-error draws per label (K)
     policy_model_dir: str = ""  #: residual: fly this residual model instead of feedback
     #: residual: what each arc's label aims at (ground/residual_labels.py LabelConfig.target):
-    #: "waypoint" (the shipped models' labels) or "nominal" (feedback's error-free outcome).
+    #: "waypoint" (the session-4 models' labels) or "nominal" (feedback's error-free outcome; the
+    #: shipped models' since session 11).
     label_target: str = "waypoint"
     #: residual: the base feedback's FeedbackConfig::retarget_e (the closing manoeuvres'
     #: e-vector rows, on by default since session 9). The campaigns made before the setting

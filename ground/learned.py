@@ -9,6 +9,7 @@ a directory with ``lstm/`` and ``gru/`` below it; "" means the shipped models.
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
@@ -80,6 +81,28 @@ def model_feedback_base(name: str, model_dir: str | Path = "") -> dict[str, bool
         raise InputError(f"model_dir: {str(path)!r} feedback_base must map some of "
                          f"{', '.join(FEEDBACK_BASE_FIELDS)} to true/false (got {base!r})")
     return {**LEGACY_FEEDBACK_BASE, **base}
+
+
+#: The controllers that fly a model file (their results depend on more than the run parameters).
+LEARNED_CONTROLLERS: tuple[str, ...] = ("lstm", "gru", "lstm-float")
+
+
+def model_fingerprints(controllers: list[str], model_dir: str | Path = "") -> dict[str, str]:
+    """For each learned controller in ``controllers``: the SHA-256 (16 hex digits) of the file
+    it flies (flight.blob, or model.onnx for lstm-float) followed by its export.json (policy,
+    feedback base, dropped outputs). A campaign puts these in its id, so that results flown
+    with one model are never resumed as, or mixed with, another's."""
+    out: dict[str, str] = {}
+    for name in controllers:
+        if name not in LEARNED_CONTROLLERS:
+            continue
+        cell = "lstm" if name == "lstm-float" else name
+        flown = model_path(cell, model_dir, ONNX_NAME if name == "lstm-float" else BLOB_NAME)
+        digest = hashlib.sha256(flown.read_bytes())
+        export = flown.parent / EXPORT_NAME
+        digest.update(export.read_bytes() if export.exists() else b"")
+        out[name] = digest.hexdigest()[:16]
+    return out
 
 
 def model_dropped_outputs(name: str, model_dir: str | Path = "") -> tuple[int, ...]:

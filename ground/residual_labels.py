@@ -65,12 +65,12 @@ class LabelConfig:
     fd_dv_mps: float = 1e-3
     fd_shift_s: float = 5.0
     cap_abs_mps: float = 0.5  #: largest |u_fb + r| = |dv_arc| + cap_abs_mps (the oracle's)
-    #: What the arc should reach on average. "waypoint": the plan's next waypoint (the shipped
-    #: models' labels). "nominal": where feedback's own correction takes the truth with no
-    #: execution error (the same shadow, errors off), so that the label asks only for what the
-    #: execution errors and the first-order model cost and not for feedback's spreading of
-    #: corrections over the manoeuvre, which the "waypoint" label undoes (docs/learning.md,
-    #: "One DAgger iteration").
+    #: What the arc should reach on average. "waypoint": the plan's next waypoint (the session-4
+    #: models' labels). "nominal" (the shipped models' since session 11): where feedback's own
+    #: correction takes the truth with no execution error (the same shadow, errors off), so
+    #: that the label asks only for what the execution errors and the first-order model cost
+    #: and not for feedback's spreading of corrections over the manoeuvre, which the
+    #: "waypoint" label undoes (docs/learning.md, "One DAgger iteration").
     target: str = "waypoint"
 
     def __post_init__(self) -> None:

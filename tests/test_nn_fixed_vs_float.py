@@ -35,7 +35,7 @@ from ground.export import (
     stack_sequences,
 )
 from ground.flight_blob import weights_from_onnx, write_fixed_blob, write_float_blob
-from ground.learned import SHIPPED_MODELS
+from ground.learned import SHIPPED_MODELS, model_dropped_outputs
 from ground.nn_synthetic import N_FEATURES, N_OUTPUTS, feature_sequences, random_weights
 from ground.quantize import quantize
 
@@ -113,9 +113,9 @@ def requantized_blob(cell: str, weight_bits: int, input_weight_bits: int | None)
                                      export_quant(weight_bits, input_weight_bits)))
 
 
-#: closed_loop_errors' blobs: the one that ships (the LSTM's with int16 input weights since
-#: session 8, the GRU's int8), and the model re-quantised all int8, all int16, or int8 with
-#: int16 input weights ("8+16").
+#: closed_loop_errors' blobs: the one that ships (int8 with int16 input weights, both cells
+#: since session 11), and the model re-quantised all int8, all int16, or int8 with int16 input
+#: weights ("8+16").
 _BLOBS = {"shipped": lambda d, cell: (d / "flight.blob").read_bytes(),
           8: lambda d, cell: requantized_blob(cell, 8, None),
           16: lambda d, cell: requantized_blob(cell, 16, None),
@@ -123,9 +123,9 @@ _BLOBS = {"shipped": lambda d, cell: (d / "flight.blob").read_bytes(),
 
 
 def test_shipped_blobs_are_the_export_of_record():
-    """The LSTM ships with int16 input weights (its int8 blob reads 1.006 % on its own
-    episodes), the GRU all int8: each flight.blob is exactly that re-quantisation."""
-    for cell, blob in (("lstm", "8+16"), ("gru", 8)):
+    """Both networks ship with int16 input weights (their all-int8 blobs read 2.95 % and
+    1.15 % on their own episodes): each flight.blob is exactly that re-quantisation."""
+    for cell, blob in (("lstm", "8+16"), ("gru", "8+16")):
         assert _BLOBS["shipped"](SHIPPED_MODELS / cell, cell) == _BLOBS[blob](None, cell), cell
 
 
@@ -133,7 +133,8 @@ def test_shipped_blobs_are_the_export_of_record():
 def closed_loop_errors(
         cell: str, flown_by: str,
         weight_bits: int | str = "shipped") -> tuple[np.ndarray, np.ndarray, int, int]:
-    """Max and mean |y_fixed - y_float| / range per output over the recorded sequence of
+    """Max and mean |y_fixed - y_float| / range per kept output (the dropped ones are asserted
+    exactly 0 in both) over the recorded sequence of
     episodes flown by ``flown_by`` ("feedback", or the cell's own corrector), the number of
     clamped inputs and of steps; the shipped blob, or a re-quantisation (_BLOBS)."""
     rec = np.load(DATA / f"nn_closed_loop_{flown_by}.npz")
@@ -143,8 +144,11 @@ def closed_loop_errors(
     fixed = FixedNetwork(blob)
     y_fx = fixed.run(xs)
     y_fl = OnnxStepper(ort_session(d / "model.onnx")).run(xs)
-    span = np.ptp(y_fl, axis=0)
-    err = np.abs(y_fx - y_fl)
+    dropped = list(model_dropped_outputs(cell))  # exactly 0 in both; no range to divide by
+    assert np.all(y_fx[:, dropped] == 0.0) and np.all(y_fl[:, dropped] == 0.0)
+    kept = np.setdiff1d(np.arange(y_fl.shape[1]), dropped)
+    span = np.ptp(y_fl[:, kept], axis=0)
+    err = np.abs(y_fx - y_fl)[:, kept]
     rel_max, rel_mean = err.max(axis=0) / span, err.mean(axis=0) / span
     label = weight_bits if weight_bits == "shipped" else f"int{weight_bits}"
     print(f"{cell} {label} on {len(xs)} steps ({len(rec['episode_start'])} episodes "
@@ -155,15 +159,15 @@ def closed_loop_errors(
     return rel_max, rel_mean, fixed.counters["inputs_clamped"], len(xs)
 
 
-# Issue 8's target on the episodes the LSTM flies itself was missed by its int8 blob: max
-# 1.006 % of the dv_t range (0.68, 1.01, 0.59, 0.51 %), no clamped input; margins 6 and 16 gave
-# 0.97 and 0.98 %, because the figure sits on the int8 rounding of layer 0's W, not on the
-# calibration (docs/inference.md, "the floor is one matrix"). Since session 8 the LSTM ships
-# with that matrix int16 (0.52 %; on the Cortex-M7 its step costs no more than int8's). The GRU
-# meets it in int8 (0.65 %).
-#: What the shipped blobs give there today (max over the outputs: LSTM 0.518 %, GRU 0.653 %),
-#: held so that the margin cannot erode unseen.
-LEARNED_WORST = {"lstm": 0.0055, "gru": 0.0068}
+# Issue 8's target on the episodes a network flies itself is missed by all-int8 blobs: the
+# session-4 LSTM read 1.006 % of the dv_t range, the session-11 models (the 1,000-episode
+# dataset, timing output dropped) 2.95 % (LSTM, dv_n) and 1.15 % (GRU, dv_n), no clamped input.
+# The figure sits on the int8 rounding of layer 0's W, not on the calibration (docs/inference.md,
+# "the floor is one matrix"), so both ship with that matrix int16 (on the Cortex-M7 the step
+# costs no more than int8's).
+#: What the shipped blobs give there today (session 11, max over the kept outputs: LSTM
+#: 0.475 %, GRU 0.268 %), held so that the margin cannot erode unseen.
+LEARNED_WORST = {"lstm": 0.0050, "gru": 0.0030}
 
 
 @pytest.mark.parametrize("cell", ["lstm", "gru"])
@@ -192,9 +196,9 @@ def test_closed_loop_learned_episodes_do_not_regress(cell):
     assert rel_max.max() <= LEARNED_WORST[cell]
 
 
-#: int16 weights (the option; measured session 8, max over the outputs): LSTM 0.28 % on the
-#: feedback-flown episodes and 0.27 % on its own, GRU 0.10 / 0.10 %; int8 0.92 / 1.006 % and
-#: 0.66 / 0.65 %. Held here so that the option's margin cannot erode unseen.
+#: int16 weights (the option; measured session 11, max over the kept outputs): LSTM 0.15 % on
+#: the feedback-flown episodes and 0.28 % on its own, GRU 0.13 / 0.15 %; int8 1.31 / 2.95 % and
+#: 0.85 / 1.15 %. Held here so that the option's margin cannot erode unseen.
 INT16_WORST = 0.0035
 
 
@@ -212,9 +216,9 @@ def test_closed_loop_int16_weights_within_one_percent(cell, flown_by):
     assert np.all(rel16 < rel8)
 
 
-#: int8 with layer 0's W int16 (QuantConfig(input_weight_bits=16), the shipped LSTM's blob;
-#: measured session 8, max over the outputs): LSTM 0.30 % on the feedback-flown episodes and
-#: 0.52 % on its own, GRU 0.23 / 0.34 %; int8 0.92 / 1.006 % and 0.66 / 0.65 %.
+#: int8 with layer 0's W int16 (QuantConfig(input_weight_bits=16), both shipped blobs since
+#: session 11; max over the kept outputs): LSTM 0.40 % on the feedback-flown episodes and
+#: 0.48 % on its own, GRU 0.30 / 0.27 %; int8 1.31 / 2.95 % and 0.85 / 1.15 %.
 INT16_INPUT_WORST = 0.0060
 
 

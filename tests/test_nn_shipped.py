@@ -20,7 +20,7 @@ import pytest
 from flight import _core
 from flight.inference import FixedNetwork, FloatNetwork, load_network
 from ground.flight_blob import weights_from_onnx, write_float_blob
-from ground.learned import SHIPPED_MODELS, make_learned_corrector
+from ground.learned import SHIPPED_MODELS, make_learned_corrector, model_dropped_outputs
 from ground.train import load_calibration
 
 
@@ -53,7 +53,10 @@ def test_quantised_within_one_percent_of_float(cell):
         y_q, y_f = fixed.run(xs), flt.run(xs)
         worst = np.maximum(worst, np.abs(y_q - y_f).max(0))
         span = np.maximum(span, np.ptp(y_f, 0))
-    rel = worst / span
-    print(cell, "max |fixed - float| / range:", np.round(100 * rel, 3), "%")
+    dropped = list(model_dropped_outputs(cell))
+    assert np.all(worst[dropped] == 0.0) and np.all(span[dropped] == 0.0)  # exactly 0 in both
+    kept = np.setdiff1d(np.arange(_core.NN_OUTPUTS), dropped)
+    rel = worst[kept] / span[kept]
+    print(cell, "max |fixed - float| / range:", np.round(100 * rel, 3), "% (outputs", kept, ")")
     assert np.all(rel <= 0.01)
     assert fixed.counters["inputs_clamped"] == 0

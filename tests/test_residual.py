@@ -21,6 +21,7 @@ from ground.learned import (
     SHIPPED_MODELS,
     apply_feedback_base,
     make_learned_corrector,
+    model_dropped_outputs,
     model_feedback_base,
     model_policy,
 )
@@ -279,8 +280,8 @@ def test_feedback_base_is_read_from_export_json(tmp_path):
     assert model_feedback_base("lstm", on) == {"retarget_e": True}
     assert make_learned_corrector("lstm", on).config.feedback.retarget_e
     assert not make_learned_corrector("lstm", legacy).config.feedback.retarget_e
-    # The shipped models were trained before session 9's default (ground/data/models/README.md).
-    assert model_feedback_base("lstm") == model_feedback_base("gru") == {"retarget_e": False}
+    # The shipped models (session 11) were trained on today's base (ground/data/models/README.md).
+    assert model_feedback_base("lstm") == model_feedback_base("gru") == {"retarget_e": True}
     # The copy keeps every other setting, and the caller's config is not changed.
     cfg = feedback_config(SimulationSettings(replan_threshold_m=1234.0))
     cfg.deadband_m, cfg.trim_max_dv_mps, cfg.spread_corrections = 7.0, 1.5, False
@@ -292,6 +293,24 @@ def test_feedback_base_is_read_from_export_json(tmp_path):
         with pytest.raises(InputError, match="feedback_base"):
             model_feedback_base("lstm", _model_dir(tmp_path / f"b{len(str(bad))}", blob,
                                                    "residual-feedback", bad))
+
+
+def test_dropped_outputs_are_read_from_export_json(tmp_path):
+    """export.json "dropped_outputs" (cubecorr export --drop-outputs) as output indices; none
+    without the key; anything but a list of label names is refused, naming the field."""
+    blob = (SHIPPED_MODELS / "lstm" / "flight.blob").read_bytes()
+    d = _model_dir(tmp_path / "none", blob, "residual-feedback")
+    assert model_dropped_outputs("lstm", d) == ()
+    info = json.loads((d / "lstm" / "export.json").read_text())
+    for value, expected in ((["shift_s"], (3,)), (["dv_n_mps", "dv_r_mps"], (0, 2))):
+        (d / "lstm" / "export.json").write_text(json.dumps({**info, "dropped_outputs": value}))
+        assert model_dropped_outputs("lstm-float", d) == expected
+    for bad in (["timing"], "shift_s", [3]):
+        (d / "lstm" / "export.json").write_text(json.dumps({**info, "dropped_outputs": bad}))
+        with pytest.raises(InputError, match="dropped_outputs"):
+            model_dropped_outputs("lstm", d)
+    # The shipped models hold the learned timing at 0 (docs/learning.md, "Session 11").
+    assert model_dropped_outputs("lstm") == model_dropped_outputs("gru") == (3,)
 
 
 def test_export_records_the_training_feedback_base(tmp_path):
