@@ -35,6 +35,11 @@ FEEDBACK_BASE_FIELDS: tuple[str, ...] = ("retarget_e",)
 LEGACY_FEEDBACK_BASE: dict[str, bool] = {"retarget_e": False}
 
 
+def cell_of(name: str) -> str:
+    """The network cell a learned controller flies (``lstm-float`` runs the LSTM's ONNX)."""
+    return "lstm" if name == "lstm-float" else name
+
+
 def model_path(cell: str, model_dir: str | Path = "", name: str = BLOB_NAME) -> Path:
     """The file ``name`` of the ``cell`` model under model_dir (see the module docstring)."""
     root = Path(model_dir) if str(model_dir) else SHIPPED_MODELS
@@ -73,7 +78,7 @@ def _export_info(cell: str, model_dir: str | Path) -> tuple[Path | None, dict]:
 def model_feedback_base(name: str, model_dir: str | Path = "") -> dict[str, bool]:
     """The feedback settings a residual model flies on (export.json "feedback_base", or
     LEGACY_FEEDBACK_BASE when the key is absent)."""
-    cell = "lstm" if name == "lstm-float" else name
+    cell = cell_of(name)
     path, info = _export_info(cell, model_dir)
     base = info.get("feedback_base", LEGACY_FEEDBACK_BASE)
     if not (isinstance(base, dict) and set(base) <= set(FEEDBACK_BASE_FIELDS)
@@ -96,11 +101,11 @@ def model_fingerprints(controllers: list[str], model_dir: str | Path = "") -> di
     for name in controllers:
         if name not in LEARNED_CONTROLLERS:
             continue
-        cell = "lstm" if name == "lstm-float" else name
+        cell = cell_of(name)
         flown = model_path(cell, model_dir, ONNX_NAME if name == "lstm-float" else BLOB_NAME)
         digest = hashlib.sha256(flown.read_bytes())
-        export = flown.parent / EXPORT_NAME
-        digest.update(export.read_bytes() if export.exists() else b"")
+        export, _ = _export_info(cell, model_dir)  # the export.json the corrector reads
+        digest.update(export.read_bytes() if export else b"")
         out[name] = digest.hexdigest()[:16]
     return out
 
@@ -111,7 +116,7 @@ def model_dropped_outputs(name: str, model_dir: str | Path = "") -> tuple[int, .
     Their range over any sequence is 0, so fixed-vs-float figures are taken on the others."""
     from ground.dataset import LABELS
 
-    cell = "lstm" if name == "lstm-float" else name
+    cell = cell_of(name)
     path, info = _export_info(cell, model_dir)
     dropped = info.get("dropped_outputs", [])
     if not (isinstance(dropped, list) and set(dropped) <= set(LABELS)):
@@ -133,7 +138,7 @@ def apply_feedback_base(cfg: _core.FeedbackConfig, base: dict[str, bool]) -> _co
 
 
 def is_residual_model(name: str, model_dir: str | Path = "") -> bool:
-    cell = "lstm" if name == "lstm-float" else name
+    cell = cell_of(name)
     return model_policy(cell, model_dir) == "residual-feedback"
 
 

@@ -124,13 +124,15 @@ SHIPPED_LSTM = PilCaseSpec("shipped_lstm_3x128", "lstm", 3, 128, 8, 0, shipped=T
 SHIPPED_LSTM_INT8 = PilCaseSpec("shipped_lstm_int8_3x128", "lstm", 3, 128, 8, 0, shipped=True,
                                 requantize=True)
 PAPER_GRU = PilCaseSpec("paper_gru_3x128", "gru", 3, 128, 6, 4)
+#: The shipped GRU (int16 input weights since session 11) on its own first decisions.
+SHIPPED_GRU = PilCaseSpec("shipped_gru_3x128", "gru", 3, 128, 8, 0, shipped=True)
 #: The cases the test suite builds: every kernel path of the target, each a few seconds.
 TEST_CASES = [SMALL, WIDE, MID, SMALL_GRU, SMALL_INT16, SMALL_GRU_INT16, SMALL_INT16_INPUT,
               WIDE_INT16_INPUT, SMALL_GRU_INT16_INPUT]
 #: Everything: the test cases, the shipped LSTM and the paper-sized networks the budgets are
 #: about (PAPER last of the 3 x 128 LSTMs: of cases of one size, the last gives the function
 #: keys).
-ALL_CASES = [*TEST_CASES, SHIPPED_LSTM, SHIPPED_LSTM_INT8, PAPER, PAPER_GRU]
+ALL_CASES = [*TEST_CASES, SHIPPED_LSTM, SHIPPED_LSTM_INT8, PAPER, SHIPPED_GRU, PAPER_GRU]
 
 
 @dataclass

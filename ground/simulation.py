@@ -37,7 +37,7 @@ from flight import _core, constants
 from flight.ekf import EkfSettings
 from flight.errors import InputError
 from ground.frames import rtn_matrix
-from ground.learned import is_residual_model, make_learned_corrector
+from ground.learned import LEARNED_CONTROLLERS, is_residual_model, make_learned_corrector
 from ground.oracle import OracleConfig, OracleCorrector
 from ground.planning import config_from_scenario
 from ground.scenario import Scenario
@@ -268,7 +268,7 @@ def make_corrector(name: str, settings: SimulationSettings, truth: TruthModel | 
             raise InputError("controller 'oracle' needs the run's truth model and scenario")
         return OracleCorrector(scenario, truth, settings.oracle or OracleConfig(),
                                decision_lead_s=settings.decision_lead_s)
-    if name in ("lstm", "gru", "lstm-float"):
+    if name in LEARNED_CONTROLLERS:
         return make_learned_corrector(name, settings.model_dir, feedback_config(settings))
     if name == "open-loop":
         return _core.OpenLoopCorrector()
@@ -297,7 +297,7 @@ def feedback_config(settings: SimulationSettings) -> _core.FeedbackConfig:
 def flies_as_feedback(controller: str, settings: SimulationSettings) -> bool:
     """True when the tick must be configured as for ``feedback`` (bias compensation, trim
     reserve): feedback itself and the residual learned correctors built on it."""
-    return controller == "feedback" or (controller in ("lstm", "gru", "lstm-float")
+    return controller == "feedback" or (controller in LEARNED_CONTROLLERS
                                         and is_residual_model(controller, settings.model_dir))
 
 

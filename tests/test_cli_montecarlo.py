@@ -119,3 +119,7 @@ def test_dataset_id_carries_the_policy_model(tmp_path):
         (config,), = con.execute("SELECT config_json FROM campaigns").fetchall()
     meta = json.loads(config)["meta"]
     assert meta["policy_model"] == model_fingerprints(["lstm"], policy.parent)["lstm"]
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    argv[argv.index(str(policy.parent))] = str(empty)
+    assert cli.main(argv) == 2

@@ -295,3 +295,7 @@ def test_export_refuses_bad_dropped_outputs(pipeline, tmp_path):
         export_model(d, drop_outputs=("dv_r_mps", "dv_t_mps", "dv_n_mps", "shift_s"))
     assert main(["export", str(d), "--drop-outputs", "nope"]) == 2
     assert main(["export", str(d), "--requantize", "--drop-outputs", "shift_s"]) == 2
+    info = json.loads((d / "export.json").read_text())  # a hand-edited record, refused by name
+    (d / "export.json").write_text(json.dumps({**info, "dropped_outputs": ["timing"]}))
+    with pytest.raises(InputError, match="dropped_outputs"):
+        requantize_model(d)

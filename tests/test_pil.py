@@ -55,18 +55,19 @@ def test_wide_case_exercises_the_64_bit_epilogue():
     from ground.quantize import quantize
 
     def shifts(spec: pil.PilCaseSpec) -> tuple[int, int]:
-        """(min over all layers, min over layer 0's W)"""
+        """(min over layer 0's W, min over every other matrix: layer 0's R, the deeper layers)"""
         rng = np.random.default_rng(spec.seed)
         w = random_weights(rng, spec.cell, N_FEATURES, spec.hidden, N_OUTPUTS, spec.layers)
         m = quantize(w, feature_sequences(rng, 4, 300) * spec.input_gain)
-        return (min(int(min(la.shift_x.min(), la.shift_h.min())) for la in m.layers),
-                int(m.layers[0].shift_x.min()))
+        rest = [m.layers[0].shift_h.min()] + [min(la.shift_x.min(), la.shift_h.min())
+                                              for la in m.layers[1:]]
+        return int(m.layers[0].shift_x.min()), int(min(rest))
 
     from ground.flight_blob import read_fixed_blob
 
-    assert shifts(pil.WIDE)[0] < 28 and shifts(pil.SMALL)[0] >= 33
-    mid_all, mid_w0 = shifts(pil.MID)
-    assert 28 <= mid_w0 < 33 and mid_all == mid_w0  # only layer 0's W is short
+    assert shifts(pil.WIDE)[0] < 28 and min(shifts(pil.SMALL)) >= 33
+    mid_w0, mid_rest = shifts(pil.MID)
+    assert 28 <= mid_w0 < 33 and mid_rest >= 33  # only layer 0's W is short
     shipped = read_fixed_blob(pil.golden(pil.SHIPPED_LSTM).blob)
     assert shipped.int16_input_weights and fused_int16_w_rows(shipped).all()
     # The int16 W's unfused SMLALD pass, with shifts below 32 (rescale_wide's short branch).

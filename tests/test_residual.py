@@ -80,10 +80,20 @@ def test_zero_network_residual_is_feedback_bit_for_bit(short, tmp_path):
     assert ol.fsw_counters["dv_corrections_mps"] == 0.0 and ol.fsw_counters["trims"] == 0
 
 
+def _with_timing(blob: bytes) -> bytes:
+    """The shipped LSTM holds its timing output at exactly 0 (dropped, export.json); this copy
+    gives it a constant ~9 s (head bias 300 x 3.05e-5 ks) so that the timing sum is exercised."""
+    model = read_fixed_blob(blob)
+    assert model.head_b[3] == 0 and not np.any(model.head_w[3])
+    model.head_b[3] = 300
+    return write_fixed_blob(model)
+
+
 def test_residual_adds_the_network_to_feedback(short, tmp_path):
     """At every decision of a feedback-flown loop: residual == feedback + direct network, with
-    the shipped LSTM's blob; lstm-float's residual form likewise with ONNX."""
-    blob = (SHIPPED_MODELS / "lstm" / "flight.blob").read_bytes()
+    the shipped LSTM's blob (a constant timing output added); lstm-float's residual form
+    likewise with ONNX."""
+    blob = _with_timing((SHIPPED_MODELS / "lstm" / "flight.blob").read_bytes())
     # The feedback the shipped model flies on (its export.json "feedback_base").
     fb_cfg = apply_feedback_base(feedback_config(SimulationSettings()),
                                  model_feedback_base("lstm"))
@@ -99,7 +109,7 @@ def test_residual_adds_the_network_to_feedback(short, tmp_path):
     assert make_learned_corrector("lstm-float", root, fb_cfg)._feedback is not None
     flt = make_learned_corrector("lstm-float", root, fb_cfg)
     flt_direct = OnnxCorrector(SHIPPED_MODELS / "lstm" / "model.onnx")
-    seen = {"arc": 0, "coast": 0, "nonzero": 0}
+    seen = {"arc": 0, "coast": 0, "nonzero": 0, "timing": 0}
 
     class Check(_core.Corrector):
         def __init__(self) -> None:
@@ -112,6 +122,7 @@ def test_residual_adds_the_network_to_feedback(short, tmp_path):
             seen["arc" if arc else "coast"] += 1
             dv_d = np.asarray(d.dv_correction_rtn_mps)
             seen["nonzero"] += bool(arc and np.any(dv_d != 0.0))
+            seen["timing"] += bool(arc and d.timing_shift_s != 0.0)
             np.testing.assert_array_equal(np.asarray(r.dv_correction_rtn_mps),
                                           np.asarray(f.dv_correction_rtn_mps) + dv_d)
             assert r.timing_shift_s == f.timing_shift_s + d.timing_shift_s
@@ -124,7 +135,7 @@ def test_residual_adds_the_network_to_feedback(short, tmp_path):
     out = simulate(short, "feedback", seed=4, alpha_deg=ALPHA_DEG,
                    corrector_factory=lambda truth, sc: Check())
     assert out.fsw_counters["corrector_failures"] == 0
-    assert seen["arc"] > 2 and seen["coast"] > 2 and seen["nonzero"] > 0
+    assert seen["arc"] > 2 and seen["coast"] > 2 and seen["nonzero"] > 0 and seen["timing"] > 0
 
 
 def test_policy_is_read_from_export_json(tmp_path):

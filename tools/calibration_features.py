@@ -1,11 +1,11 @@
 """Write a shipped model's quantiser calibration set (``calibration_all.npz``) from the
 feature sequences its policy meets today, without the labels (docs/inference.md, "Calibration").
 
-``cubecorr train`` writes ``calibration_all.npz`` from every episode of its dataset. It was
-written for the session-4 models (shipped until session 10), whose training dataset was not
-kept; the models shipped since session 11 have their own (thinned by tools/thin_calibration.py)
-and do not need this tool. That dataset was not kept, and regenerated today its
-rows would not be the training rows anyway, since ``feedback`` changed after training (session
+``cubecorr train`` writes ``calibration_all.npz`` from every episode of its dataset. This tool
+was written for the session-4 models (shipped until session 10); the models shipped since
+session 11 have their own set (thinned by tools/thin_calibration.py) and do not need it. The
+session-4 models' training dataset was not kept, and regenerated today its rows would not be
+the training rows anyway, since ``feedback`` changed after training (session
 4: spread corrections). The quantiser needs only the inputs, not the labels (K + 4 shadow
 flights per arc): this tool flies the training dataset's episode conditions
 (``episode_params`` of the same seed and count) with the policy that generated them --

@@ -52,15 +52,15 @@ def thin(model_dir: Path, every: int, held: int) -> tuple[int, int]:
         raise InputError(f"held: {held} must be >= 1")
     try:
         z_all, z_held = np.load(model_dir / CALIB_ALL_FILE), np.load(model_dir / CALIB_FILE)
-        n_all, n_held = count(z_all), count(z_held)
-        all_kept = thinned(z_all, list(range(0, n_all, every)))
-        held_kept = thinned(z_held, list(range(min(held, n_held))))
+        keep_all = list(range(0, count(z_all), every))
+        keep_held = list(range(min(held, count(z_held))))
+        all_kept, held_kept = thinned(z_all, keep_all), thinned(z_held, keep_held)
     except (OSError, ValueError, KeyError) as err:
         raise InputError(f"model_dir {str(model_dir)!r}: calibration files missing or corrupt "
                          f"({err})") from err
     np.savez_compressed(model_dir / CALIB_ALL_FILE, **all_kept)
     np.savez_compressed(model_dir / CALIB_FILE, **held_kept)
-    return sum(1 for k in all_kept if k[0] == "x"), sum(1 for k in held_kept if k[0] == "x")
+    return len(keep_all), len(keep_held)
 
 
 def main(argv: list[str] | None = None) -> int:
