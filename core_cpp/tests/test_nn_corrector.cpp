@@ -232,7 +232,9 @@ namespace {
 // The residual form against its definition: at every decision of a closed loop it asks the
 // residual NnCorrector, a FeedbackCorrector and a direct NnCorrector of the same blob (its own
 // recurrent state, stepped at the same decisions), and checks residual == feedback + direct.
-// Flies feedback's answer, so the loop is the feedback loop.
+// Flies feedback's answer, so the loop is the feedback loop. The shipped blobs hold their
+// timing output at exactly 0 since session 11 (export.json "dropped_outputs"), so here the
+// timing sum is 0 = 0 + 0; tests/test_residual.py checks it with a nonzero timing output.
 class ResidualCheck final : public Corrector {
  public:
   ResidualCheck(NnCorrector* residual, FeedbackCorrector* fb, NnCorrector* direct)
