@@ -30,6 +30,7 @@ import numpy as np
 from tqdm import tqdm
 
 from flight.errors import InputError
+from ground.cli.montecarlo_cmd import parse_alpha_grid
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "ground" / "data" / "default_scenario.toml"
@@ -84,8 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         variants = [parse_variant(v) for v in args.variants]
-        if not (np.isfinite(args.alpha) and 0.0 <= args.alpha <= 90.0):
-            raise InputError(f"--alpha must be finite and in [0, 90] deg (got {args.alpha})")
+        parse_alpha_grid(str(args.alpha))  # montecarlo's check: finite, in [0, 90] deg
         if args.runs < 2 or args.seed < 0 or args.workers < 1:
             raise InputError("--runs must be >= 2, --seed >= 0 and --workers >= 1 "
                              f"(got {args.runs}, {args.seed}, {args.workers})")
