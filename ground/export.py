@@ -279,12 +279,10 @@ def export_model(model_dir: str | Path, weight_bits: int = 8,
 def check_dropped_outputs(info: dict) -> None:
     """ONNX holds the dropped outputs at 0 (zero head rows), so the blob quantised from it
     must too: its recorded error against ONNX there is exactly 0."""
-    dropped = info.get("dropped_outputs", [])
-    if not (isinstance(dropped, list) and set(dropped) <= set(LABELS)):
-        raise InputError(f"export.json dropped_outputs must be a list of {', '.join(LABELS)} "
-                         f"(got {dropped!r})")
+    from ground.learned import dropped_rows
+
     err = info["quantisation"]["max_abs_error"]
-    if any(err[name] != 0.0 for name in dropped):
+    if any(err[LABELS[j]] != 0.0 for j in dropped_rows(info, "export.json")):
         raise RuntimeError("export: a dropped output is not exactly zero in the flight blob")
 
 

@@ -110,19 +110,24 @@ def model_fingerprints(controllers: list[str], model_dir: str | Path = "") -> di
     return out
 
 
-def model_dropped_outputs(name: str, model_dir: str | Path = "") -> tuple[int, ...]:
-    """Indices of the outputs the exported network holds at exactly 0 (export.json
-    "dropped_outputs", ``cubecorr export --drop-outputs``; none when the key is absent).
-    Their range over any sequence is 0, so fixed-vs-float figures are taken on the others."""
+def dropped_rows(info: dict, where: str) -> tuple[int, ...]:
+    """Output indices of an export.json's "dropped_outputs" (none when the key is absent);
+    ``InputError`` naming ``where`` unless it is a list of label names."""
     from ground.dataset import LABELS
 
-    cell = cell_of(name)
-    path, info = _export_info(cell, model_dir)
     dropped = info.get("dropped_outputs", [])
     if not (isinstance(dropped, list) and set(dropped) <= set(LABELS)):
-        raise InputError(f"model_dir: {str(path)!r} dropped_outputs must be a list of "
-                         f"{', '.join(LABELS)} (got {dropped!r})")
+        raise InputError(f"{where} dropped_outputs must be a list of {', '.join(LABELS)} "
+                         f"(got {dropped!r})")
     return tuple(j for j, label in enumerate(LABELS) if label in dropped)
+
+
+def model_dropped_outputs(name: str, model_dir: str | Path = "") -> tuple[int, ...]:
+    """Indices of the outputs the exported network holds at exactly 0 (export.json
+    "dropped_outputs", ``cubecorr export --drop-outputs``). Their range over any sequence is
+    0, so fixed-vs-float figures are taken on the others."""
+    path, info = _export_info(cell_of(name), model_dir)
+    return dropped_rows(info, f"model_dir: {str(path)!r}")
 
 
 def apply_feedback_base(cfg: _core.FeedbackConfig, base: dict[str, bool]) -> _core.FeedbackConfig:
