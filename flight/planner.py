@@ -37,7 +37,8 @@ _MODES = {"finite": _core.ThrustMode.finite, "impulsive": _core.ThrustMode.impul
 #: ``cheapest``: the paper's node sequence or the hybrid (M2/M4 off the nodes, taking a share
 #: of the RAAN gap), whichever the closed form finds cheaper; ``nodes``: the paper's only.
 _PLANE_CHANGES = {"cheapest": _core.PlaneChange.cheapest, "nodes": _core.PlaneChange.nodes}
-_AXES = {_core.ArcAxis.transverse: "transverse", _core.ArcAxis.normal: "normal"}
+_AXES = {_core.ArcAxis.transverse: "transverse", _core.ArcAxis.normal: "normal",
+         _core.ArcAxis.oblique: "oblique"}
 
 
 @dataclass(frozen=True)
@@ -55,6 +56,8 @@ class PlannerConfig:
     min_arc_gap_s: float = 30.0
     energy_degree: int = 6
     plane_change: str = "cheapest"
+    #: Fly M1 inside M2's arcs and M3 inside M4's (oblique arcs; finite mode only).
+    oblique_arcs: bool = False
 
     def __post_init__(self) -> None:
         if self.mode not in _MODES:
@@ -63,6 +66,8 @@ class PlannerConfig:
         if self.plane_change not in _PLANE_CHANGES:
             raise InputError(f"plane_change must be one of {', '.join(_PLANE_CHANGES)} "
                              f"(got {self.plane_change!r})")
+        if self.oblique_arcs and self.mode != "finite":
+            raise InputError(f"oblique_arcs needs thruster mode 'finite' (got {self.mode!r})")
 
     def to_core(self) -> _core.PlannerConfig:
         cfg = _core.PlannerConfig()
@@ -77,12 +82,14 @@ class PlannerConfig:
         cfg.min_arc_gap_s = self.min_arc_gap_s
         cfg.energy_degree = self.energy_degree
         cfg.plane_change = _PLANE_CHANGES[self.plane_change]
+        cfg.oblique_arcs = self.oblique_arcs
         return cfg
 
 
 @dataclass(frozen=True)
 class BurnArc:
-    """One thrust arc: constant ``accel_mps2`` along +-T or +-N over
+    """One thrust arc: constant ``accel_mps2`` along +-T, +-N or (``axis`` "oblique") a fixed
+    T-N direction, that of ``dv_rtn_mps``, over
     ``[t_start_s, t_start_s + duration_s]`` (finite), or ``dv_rtn_mps`` at ``t_start_s``
     (impulsive, ``duration_s == 0``). ``waypoint``: mean elements after the arc, at its end."""
 

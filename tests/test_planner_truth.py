@@ -95,6 +95,28 @@ def test_default_scenario_ends_within_1_km_of_the_target_slot(scenario, plane_ch
     assert np.linalg.norm(r0 - rs) > 1.0e6
 
 
+def test_the_oblique_plan_ends_within_1_km_of_the_target_slot(scenario):
+    """The oblique-arc plan (PlannerConfig.oblique_arcs: M1 inside M2, M3 inside M4) flown the
+    same way. Measured: 100.6 m (RTN 7, 66, -76 m) for 25.87 m/s, against the separate arcs'
+    144 m for 34.87 m/s: the transfer is the same (737 km), and the a change now comes in the
+    first and last hours instead of an hour before and after the plane changes."""
+    sc = scenario
+    cfg = planner.PlannerConfig(sc.spacecraft.mass_kg, sc.thruster.thrust_n, sc.thruster.isp_s,
+                                oblique_arcs=True)
+    plan = planner.plan(sc.initial.elements, sc.target.elements, sc.window_s, cfg)
+    assert {a.axis for a in plan.arcs} == {"oblique"}
+    r, _v = fly(plan, sc.initial.elements)
+    rs, _vs = slot_at_end(sc)
+    miss = float(np.linalg.norm(r - rs))
+    print(f"oblique finite: miss {miss:.1f} m, dv {plan.total_dv_mps:.3f} m/s")
+    assert miss < 1000.0
+    assert abs(miss - 100.6) < 20.0
+    assert plan.total_dv_mps < 0.75 * planner.plan(
+        sc.initial.elements, sc.target.elements, sc.window_s,
+        planner.PlannerConfig(sc.spacecraft.mass_kg, sc.thruster.thrust_n,
+                              sc.thruster.isp_s)).total_dv_mps
+
+
 def test_the_drift_consistent_a_predicts_the_differential_drift(scenario):
     """Two orbits with the same first-order mean elements but 60 deg apart in u drift apart in
     the J2-J6 truth (1.02e-2 rad = 0.59 deg in 30 days here); the energy-based mean a of the

@@ -10,6 +10,7 @@ the recurring arc of feedback's re-plans (docs/planner.md "Re-plans", docs/close
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -76,3 +77,30 @@ def test_a_bad_phase_hint_is_refused(first):
     req.hybrid_phase_hint_rad = math.radians(85.0)
     with pytest.raises(InputError, match="hybrid_phase_hint_rad"):
         _core.Planner(config_from_scenario(sc).to_core()).plan(req)
+
+
+@pytest.fixture(scope="module")
+def first_oblique():
+    sc = dataclasses.replace(load_scenario(None), arcs="oblique")
+    window = 29 * DAY
+    plan = _core.Planner(config_from_scenario(sc).to_core()).plan(
+        _core.PlanRequest(sc.initial.elements, sc.target.elements, window))
+    assert plan.transfer.hybrid and plan.maneuvers[0].n_arcs == 0
+    return sc, plan, window
+
+
+@pytest.mark.parametrize("t_days", [1.0, 8.0])
+def test_an_oblique_replan_gives_back_its_remainder(first_oblique, t_days):
+    """The same for oblique plans (PlannerConfig.oblique_arcs), whose M4 arcs carry M3's
+    tangential change: with the hint the re-plan is the remainder to 1e-7 m/s (measured), the
+    new M2 arcs carry nothing, and M4 keeps its phase and dv."""
+    new, remainder = _replan(first_oblique, t_days * DAY, hint=True)
+    old, _ = _replan(first_oblique, t_days * DAY, hint=False)
+    print(f"oblique, t = {t_days} d: remainder {remainder:.6f} m/s; re-plan with the hint "
+          f"{new.total_dv_mps:.6f}, without {old.total_dv_mps:.6f}")
+    assert old.total_dv_mps - remainder > 2e-3  # what the hint saves (3e-3 to 1.8e-2 m/s)
+    assert new.total_dv_mps == pytest.approx(remainder, abs=1e-5)
+    assert new.maneuvers[1].dv_mps < 1e-5
+    assert new.maneuvers[3].phase_rad == pytest.approx(first_oblique[1].maneuvers[3].phase_rad,
+                                                       abs=1e-12)
+    assert all(a.axis == _core.ArcAxis.oblique for a in new.arcs)

@@ -54,7 +54,8 @@ void bind_planner(py::module_& m) {
       .value("impulsive", ThrustMode::kImpulsive);
   py::enum_<ArcAxis>(m, "ArcAxis", "Thrust axis of an arc in the RTN frame")
       .value("transverse", ArcAxis::kTransverse)
-      .value("normal", ArcAxis::kNormal);
+      .value("normal", ArcAxis::kNormal)
+      .value("oblique", ArcAxis::kOblique);
   py::enum_<PlaneChange>(m, "PlaneChange",
                          "Where M2/M4 may go: cheapest of pure and hybrid, or the nodes only")
       .value("cheapest", PlaneChange::kCheapest)
@@ -72,7 +73,8 @@ void bind_planner(py::module_& m) {
       .def_readwrite("end_margin_s", &PlannerConfig::end_margin_s)
       .def_readwrite("min_arc_gap_s", &PlannerConfig::min_arc_gap_s)
       .def_readwrite("energy_degree", &PlannerConfig::energy_degree)
-      .def_readwrite("plane_change", &PlannerConfig::plane_change);
+      .def_readwrite("plane_change", &PlannerConfig::plane_change)
+      .def_readwrite("oblique_arcs", &PlannerConfig::oblique_arcs);
 
   py::class_<PlanRequest>(m, "PlanRequest", "Initial and target mean elements, window [s]")
       .def(py::init([](const MeanElements& initial, const MeanElements& target, double window_s) {

@@ -8,7 +8,9 @@
 //     linearised, convex dv model; planner.hpp); keep the cheapest feasible candidate.
 //  3. Anchor the thrust arcs in (unwrapped) mean argument of latitude: M1 pairs at u = pi/2 +
 //     m pi right after the start, M2 at the nodes (hybrid: +-psi) after M1, M4 at the last
-//     nodes (hybrid: -+psi) before tau, M3 pairs before M4.
+//     nodes (hybrid: -+psi) before tau, M3 pairs before M4. Oblique arcs
+//     (PlannerConfig::oblique_arcs): no M1 or M3 arcs; M2 from the start on and M4 carry them
+//     as tangential components, in pairs half an orbit apart.
 //  4. Newton on (a_t, i_t) for the RAAN and u residuals at tau in an inner model whose arc jumps
 //     are linear in dv with frozen per-arc coefficients, corrected by the defect of the full
 //     model (GL quadrature of the GVE over each arc); refresh the coefficients and repeat until
@@ -317,6 +319,8 @@ namespace {
 //  - Normal finite arc: every row is (r/h) x {sin u, cos u} x slowly varying factors, whose mean
 //    over the arc is the centre value times sinc(u_dot D / 2): one node at the centre.
 //  - Impulse: the centre value.
+//  - Oblique finite arc: its tangential component as a tangential arc's (the two nodes), its
+//    normal component as a normal arc's (the centre).
 // r: the Kozai rates of c (of its a, e, i, which the coast to the arc centre does not change;
 // the caller evaluated them once after the previous arc).
 Status eval_coeffs(const State& c, const J2Rates& r, const BurnArc& arc, const bool impulsive,
@@ -324,7 +328,8 @@ Status eval_coeffs(const State& c, const J2Rates& r, const BurnArc& arc, const b
   Status st = Status::kOk;
   NodeTerms nt[2];
   int n_nodes = 1;
-  if (!impulsive && arc.axis == ArcAxis::kTransverse && arc.quad_half_s > 0.0) {
+  const bool oblique = arc.axis == ArcAxis::kOblique;
+  if (!impulsive && arc.axis != ArcAxis::kNormal && arc.quad_half_s > 0.0) {
     for (int k = 0; k < 2; ++k) {
       State x = c;
       coast_with(&x, c.t + (k == 0 ? -1.0 : 1.0) * kGl2 * arc.quad_half_s, r);
@@ -344,6 +349,12 @@ Status eval_coeffs(const State& c, const J2Rates& r, const BurnArc& arc, const b
     col += (arc.axis == ArcAxis::kTransverse ? nt[k].col_t : nt[k].col_n) / n_nodes;
     other += nt[k].col_t / n_nodes;
   }
+  if (oblique && n_nodes == 2) {
+    NodeTerms centre;
+    st = node_terms(c, &centre);
+    if (!ok(st)) return st;
+    col = centre.col_n;
+  }
   co->rate = r.u_dot;
   co->vt = vt;
   co->vt_e = vt_e;
@@ -361,7 +372,8 @@ Status eval_coeffs(const State& c, const J2Rates& r, const BurnArc& arc, const b
   } else {
     co->primary = col(3);
     co->draan = col(4);
-    // The tangential part v_t (cos delta - 1) of an exact impulsive plane rotation.
+    // The tangential part: v_t (cos delta - 1) of an exact impulsive plane rotation, or an
+    // oblique arc's tangential component.
     co->t_dex = other(1);
     co->t_dey = other(2);
     co->t_du = other(5);
@@ -390,7 +402,15 @@ void jump_of(const Planner::ArcCoeffs& co, const ArcAxis axis, const bool impuls
   (*dx)(4) = co.draan * q;
   (*dx)(5) = co.du * q + co.t_du * dv(1);
   // Normal thrust does no work; an impulse's v.dv + |dv|^2/2 vanishes for an exact rotation.
-  *de = impulsive ? co.vt * dv(1) + 0.5 * (dv(1) * dv(1) + dv(2) * dv(2)) : 0.0;
+  // An oblique arc's tangential component works as a tangential arc's (kappa of the whole
+  // arc's duration: the component is constant over it).
+  if (impulsive) {
+    *de = co.vt * dv(1) + 0.5 * (dv(1) * dv(1) + dv(2) * dv(2));
+  } else if (axis == ArcAxis::kOblique) {
+    *de = co.vt * dv(1) + 0.5 * tangential_kappa(co.rate, duration) * dv(1) * dv(1);
+  } else {
+    *de = 0.0;
+  }
 }
 
 }  // namespace
@@ -457,7 +477,8 @@ Status Planner::init(const PlannerConfig& cfg) {
       cfg.min_perigee_altitude_m < 0.0 || cfg.start_delay_s < 0.0 || cfg.end_margin_s < 0.0 ||
       cfg.min_arc_gap_s < 0.0 || cfg.energy_degree < 2 || cfg.energy_degree > kMaxZonalDegree ||
       (cfg.mode != ThrustMode::kFinite && cfg.mode != ThrustMode::kImpulsive) ||
-      (cfg.plane_change != PlaneChange::kCheapest && cfg.plane_change != PlaneChange::kNodes)) {
+      (cfg.plane_change != PlaneChange::kCheapest && cfg.plane_change != PlaneChange::kNodes) ||
+      (cfg.oblique_arcs && cfg.mode != ThrustMode::kFinite)) {
     return Status::kPlanBadConfig;
   }
   cfg_ = cfg;
@@ -476,6 +497,7 @@ struct Context {
   double d_raan{0.0}; // RAAN gap wrap_pi(raan_f - raan_0)
   J2Rates rates_f{};
   bool impulsive{false};
+  bool oblique{false};  // PlannerConfig::oblique_arcs (finite mode only: Planner::init)
   // First-order partials of the Kozai rates at the target (j2_secular.hpp's rates: n (R/p)^2
   // ~ a^-7/2, Keplerian n ~ a^-3/2): RAAN and mean-u rates per m of a and per rad of i.
   double raan_da{0.0};
@@ -588,11 +610,13 @@ Candidate closed_form(const Context& cx, const int j, const double split) {
   const double di2 = i_t - cx.s0.i, di4 = f.i - i_t;
   double psi = 0.0;
   split_phases(split, sf, di2, di4, &c.phase2, &c.phase4, &psi);
-  // Eq. 8 estimate: tangential dv ~ |dE| / v, normal dv ~ v |di| / cos(psi).
+  // Eq. 8 estimate: tangential dv ~ |dE| / v, normal dv ~ v |di| / cos(psi); oblique arcs
+  // carry both in one, hypot(tangential, normal) per manoeuvre pair (M1 in M2, M3 in M4).
   const double e_t = energy_from_drift_a(a_t, e0, i_t);
   const double v0 = std::sqrt(kMuEarth / cx.s0.a), vt = std::sqrt(kMuEarth / a_t);
-  c.dv_estimate = std::fabs(e_t - cx.s0.energy) / v0 + std::fabs(f.energy - e_t) / vt +
-                  vt * (std::fabs(di2) + std::fabs(di4)) / std::cos(psi);
+  const double t1 = std::fabs(e_t - cx.s0.energy) / v0, t3 = std::fabs(f.energy - e_t) / vt;
+  const double n2 = vt * std::fabs(di2) / std::cos(psi), n4 = vt * std::fabs(di4) / std::cos(psi);
+  c.dv_estimate = cx.oblique ? std::hypot(t1, n2) + std::hypot(t3, n4) : t1 + t3 + n2 + n4;
   return c;
 }
 
@@ -601,7 +625,11 @@ Candidate closed_form(const Context& cx, const int j, const double split) {
 //   [raan_da raan_di; u_da u_di] tau (a_t - a_f, i_t - i_f) = (d_raan - split, du + cos i split),
 // and dv / v = (|a_t - a0| + |a_f - a_t|) / (2 a) + hypot(|i_t - i0| + |i_f - i_t|, sin i split)
 // (tangential dv = v da / (2a), vis-viva; parallel plane rotations, split_phases). Convex in
-// split: a sum of |affine| terms and the norm of an affine-convex pair.
+// split: a sum of |affine| terms and the norm of an affine-convex pair. Oblique arcs: the plane
+// rotation is shared between M2 and M4 as |di2| : |di4| (split_phases), and each carries its
+// phasing change, dv / v = hypot(|a_t - a0| / (2a), w2) + hypot(|da| / (2a), w4); not proven
+// convex, and the golden section then finds a local minimum (the closed form and Newton that
+// follow do not depend on its being the global one).
 double linear_cost(const Context& cx, const double du, const double split) {
   const State& f = cx.f0;
   const double r0 = cx.d_raan - split;
@@ -613,8 +641,11 @@ double linear_cost(const Context& cx, const double du, const double split) {
   // Plane rotations of ~1e-2 rad: the plain root neither overflows nor underflows.
   const double rot_i = std::fabs(i_t - cx.s0.i) + std::fabs(di);
   const double rot_raan = cx.sin_f * split;
-  return cx.v_f * ((std::fabs(a_t - cx.s0.a) + std::fabs(da)) / (2.0 * f.a) +
-                   std::sqrt(rot_i * rot_i + rot_raan * rot_raan));
+  const double rot = std::sqrt(rot_i * rot_i + rot_raan * rot_raan);
+  const double t1 = std::fabs(a_t - cx.s0.a) / (2.0 * f.a), t3 = std::fabs(da) / (2.0 * f.a);
+  if (!cx.oblique) return cx.v_f * (t1 + t3 + rot);
+  const double w2 = rot_i > 0.0 ? rot * std::fabs(i_t - cx.s0.i) / rot_i : 0.5 * rot;
+  return cx.v_f * (std::hypot(t1, w2) + std::hypot(t3, rot - w2));
 }
 
 // The direct RAAN share that minimises linear_cost for phase gap du: golden section
@@ -663,6 +694,13 @@ Status layout_for(const Context& cx, const Candidate& cand, Layout* lay) {
   lay->dv[1] = vt * std::fabs(i_t - cx.s0.i) / std::cos(cand.phase2);
   lay->dv[2] = std::fabs(cx.f0.energy - e_t) / vt;
   lay->dv[3] = vt * std::fabs(cx.f0.i - i_t) / std::cos(cand.phase4);
+  if (cx.oblique) {
+    // M1 flies inside M2 and M3 inside M4: each arc carries its share of both changes.
+    for (int m = 1; m < kPlanManeuvers; m += 2) {
+      lay->dv[m] = std::hypot(lay->dv[m - 1], lay->dv[m]);
+      lay->dv[m - 1] = 0.0;
+    }
+  }
   J2Rates rt{};
   const Status st = j2_secular_rates(a_t, e0, i_t, &rt);
   if (!ok(st)) return st;
@@ -670,6 +708,11 @@ Status layout_for(const Context& cx, const Candidate& cand, Layout* lay) {
   const double d_max = max_arc_s(cx, rt.u_dot);
   for (int m = 0; m < kPlanManeuvers; ++m) {
     const bool tangential = (m % 2) == 0;
+    if (cx.oblique && tangential) {
+      lay->n_arcs[m] = 0;
+      lay->arc_s[m] = 0.0;
+      continue;
+    }
     if (cx.impulsive) {
       // One exact plane rotation by delta, sin(delta) = dv / v_t (size_arc): it must exist.
       if (!tangential && !(lay->dv[m] < vt)) return Status::kPlanTooManyArcs;
@@ -688,7 +731,10 @@ Status layout_for(const Context& cx, const Candidate& cand, Layout* lay) {
       // A normal arc of half-width phi changes i by (2 f / (v u_dot)) sin(phi).
       const double per_arc_max = f * d_max * sinc(cx.cfg->max_arc_half_angle_rad) * kArcFill;
       const double narcs = std::ceil(lay->dv[m] / per_arc_max);
-      const double na = narcs < 1.0 ? 1.0 : narcs;
+      double na = narcs < 1.0 ? 1.0 : narcs;
+      // Oblique arcs come in pairs half an orbit apart, like tangential arcs, so that their
+      // tangential components' e-vector changes cancel.
+      if (cx.oblique) na = 2.0 * std::ceil(0.5 * na);
       if (na > kPlanMaxArcsPerManeuver) return Status::kPlanTooManyArcs;
       lay->n_arcs[m] = static_cast<int>(na);
       const double s = lay->dv[m] / na * rt.u_dot / (2.0 * f);
@@ -714,17 +760,19 @@ Status build_schedule(const Context& cx, const Candidate& cand, Plan* plan) {
   const double inflate = kGapInflate;
   double anchors[kPlanManeuvers][kPlanMaxArcsPerManeuver];
   // M1: tangential pairs at u = pi/2 + m pi from the earliest start on.
-  {
+  if (lay.n_arcs[0] > 0) {
     const double u_min =
         cx.s0.u + (cx.cfg->start_delay_s + 0.5 * lay.arc_s[0] * inflate) * ud0;
     const double first = next_anchor(u_min, kHalfPi);
     for (int k = 0; k < lay.n_arcs[0]; ++k) anchors[0][k] = first + kPi * k;
   }
-  // M2: normal arcs at the nodes (hybrid: at u = phase2 mod pi) after M1.
+  // M2: normal arcs at the nodes (hybrid: at u = phase2 mod pi) after M1 (oblique: from the
+  // earliest start on).
   {
-    const double last1 = anchors[0][lay.n_arcs[0] - 1];
-    const double u_min =
-        last1 + (0.5 * (lay.arc_s[0] + lay.arc_s[1]) * inflate + gap_s) * udt;
+    const double u_min = lay.n_arcs[0] > 0
+        ? anchors[0][lay.n_arcs[0] - 1] +
+              (0.5 * (lay.arc_s[0] + lay.arc_s[1]) * inflate + gap_s) * udt
+        : cx.s0.u + (cx.cfg->start_delay_s + 0.5 * lay.arc_s[1] * inflate) * ud0;
     const double first = next_anchor(u_min, cand.phase2);
     for (int k = 0; k < lay.n_arcs[1]; ++k) anchors[1][k] = first + kPi * k;
   }
@@ -738,7 +786,7 @@ Status build_schedule(const Context& cx, const Candidate& cand, Plan* plan) {
     }
   }
   // M3: tangential pairs before M4.
-  {
+  if (lay.n_arcs[2] > 0) {
     const double u_max =
         anchors[3][0] - (0.5 * (lay.arc_s[2] + lay.arc_s[3]) * inflate + gap_s) * udf;
     const double last = prev_anchor(u_max, kHalfPi);
@@ -746,9 +794,10 @@ Status build_schedule(const Context& cx, const Candidate& cand, Plan* plan) {
       anchors[2][k] = last - kPi * (lay.n_arcs[2] - 1 - k);
     }
   }
-  // The coast between M2 and M3 must not be negative.
+  // The coast between M2 and M3 (oblique: M4) must not be negative.
   const double end2 = anchors[1][lay.n_arcs[1] - 1] + 0.5 * lay.arc_s[1] * inflate * udt;
-  const double start3 = anchors[2][0] - (0.5 * lay.arc_s[2] * inflate + gap_s) * udt;
+  const int m3 = lay.n_arcs[2] > 0 ? 2 : 3;
+  const double start3 = anchors[m3][0] - (0.5 * lay.arc_s[m3] * inflate + gap_s) * udt;
   if (!(start3 > end2)) return Status::kPlanWindowTooShort;
   int n = 0;
   const double phases[kPlanManeuvers] = {kHalfPi, cand.phase2, kHalfPi, cand.phase4};
@@ -760,7 +809,9 @@ Status build_schedule(const Context& cx, const Candidate& cand, Plan* plan) {
       BurnArc& arc = plan->arcs[static_cast<std::size_t>(n)];
       arc = BurnArc{};
       arc.maneuver = m;
-      arc.axis = (m % 2) == 0 ? ArcAxis::kTransverse : ArcAxis::kNormal;
+      arc.axis = (m % 2) == 0 ? ArcAxis::kTransverse
+                 : cx.oblique   ? ArcAxis::kOblique
+                                : ArcAxis::kNormal;
       arc.u_anchor_rad = anchors[m][k];
       arc.quad_half_s = 0.5 * lay.arc_s[m];
       ++n;
@@ -840,6 +891,55 @@ Status size_pair(const Planner::ArcCoeffs& c1, const double want, const double a
   return Status::kOk;
 }
 
+// dv and duration of one oblique arc (ArcAxis::kOblique): the tangential component t for the
+// energy change `want_energy` [J/kg] and the normal one n for the inclination change `want_i`
+// [rad], both at the duration D = hypot(t, n) / f of the whole arc, which sets the normal
+// component's sinc(u_dot D / 2) and the tangential one's kappa (size_arc). first_of_pair: the
+// arc opens a pair and `want_energy` is the pair's; t then follows size_pair's prediction of
+// the second arc (whose v_t also loses n a (de . (cos u1, sin u1)) to the e-vector the normal
+// component adds, dex q, dey q), so that both arcs carry the same t and their tangential
+// e-vector changes cancel. The fixed point contracts by ~(u_dot D)^2 / 12 a sweep (< 2e-2 at
+// the 15 deg half-arc): kObliqueSweeps reach 1e-13.
+constexpr int kObliqueSweeps = 8;
+
+Status size_oblique(const Planner::ArcCoeffs& c, const double want_energy, const double want_i,
+                    const double a, const double u1, const bool first_of_pair, const double f,
+                    Vec3* dv, double* duration) {
+  dv->setZero();
+  *duration = 0.0;
+  const double v1 = c.vt;
+  const double w0 = v1 - 2.0 * c.vt_e;
+  const double na = std::sqrt(kMuEarth / a);
+  const double g =
+      na * (c.t_dex * std::cos(u1) + c.t_dey * std::sin(u1)) + w0 * a * v1 / kMuEarth;
+  const double h_per_q = na * (c.dex * std::cos(u1) + c.dey * std::sin(u1));
+  if (!(std::fabs(c.primary) > 0.0)) return Status::kPlanNoConvergence;
+  double t = 0.0, n = 0.0, d = 0.0;
+  for (int sweep = 0; sweep < kObliqueSweeps; ++sweep) {
+    const double kappa = tangential_kappa(c.rate, d);
+    const double shape = sinc(0.5 * c.rate * d);
+    n = want_i / (c.primary * shape);
+    if (first_of_pair) {
+      const double lin = v1 + w0 - h_per_q * shape * n;
+      const double quad = kappa - g;
+      const double disc = lin * lin + 4.0 * quad * want_energy;
+      if (!(disc > 0.0)) return Status::kPlanNoConvergence;
+      t = 2.0 * want_energy / (lin + std::sqrt(disc));
+    } else {
+      const double disc = v1 * v1 + 2.0 * kappa * want_energy;
+      if (!(disc > 0.0)) return Status::kPlanNoConvergence;
+      t = 2.0 * want_energy / (v1 + std::sqrt(disc));
+    }
+    d = std::hypot(t, n) / f;
+    // The normal component's change saturates at (2 c0 f / u_dot) when u_dot D = pi.
+    if (!(c.rate * d < kPi)) return Status::kPlanTooManyArcs;
+  }
+  (*dv)(1) = t;
+  (*dv)(2) = n;
+  *duration = d;
+  return Status::kOk;
+}
+
 // Inner model: carry the coefficients to the mean a the trajectory now has at the arc (Newton
 // moves a by metres to kilometres): speeds scale as a^-1/2, the per-dv rates (r/h ~ 1/v) as
 // a^1/2, the mean motion as a^-3/2 (vis-viva, Kepler's third law). Normal arcs also to its
@@ -852,7 +952,7 @@ Planner::ArcCoeffs scaled(const Planner::ArcCoeffs& c, const double a, const dou
   if (!(c.a_ref > 0.0)) return c;
   const double q = std::sqrt(a / c.a_ref);
   Planner::ArcCoeffs o = c;
-  if (axis == ArcAxis::kNormal && c.i_ref > 0.0 && i != c.i_ref) {
+  if (axis != ArcAxis::kTransverse && c.i_ref > 0.0 && i != c.i_ref) {
     const double s_ref = std::sin(c.i_ref), s_now = std::sin(i);
     const double c_ref = std::cos(c.i_ref);
     o.draan = c.draan * (s_ref / s_now);
@@ -922,6 +1022,7 @@ Status simulate(const Context& cx, const double a_t, const double i_t, const Goa
     // earlier arcs of the manoeuvre missed). The full model first evaluates the arc's
     // coefficients on the current trajectory, so the share is met exactly.
     const bool tangential = arc.axis == ArcAxis::kTransverse;
+    const bool oblique = arc.axis == ArcAxis::kOblique;
     const double want = tangential
         ? ((arc.maneuver == 0 ? tg.energy_t : tg.energy_f) - s.energy) / remaining
         : ((arc.maneuver == 1 ? tg.i_t : tg.i_f) - s.i) / remaining;
@@ -936,8 +1037,17 @@ Status simulate(const Context& cx, const double a_t, const double i_t, const Goa
     }
     Vec3 dv = Vec3::Zero();
     double duration = 0.0;
-    const bool first_of_pair = tangential && ((k - man.first_arc) % 2) == 0;
-    if (tangential && !first_of_pair) {
+    const bool first_of_pair = (tangential || oblique) && ((k - man.first_arc) % 2) == 0;
+    if (oblique) {
+      // The energy share of the phasing change this manoeuvre carries (M1's in M2, M3's in M4).
+      const double energy_goal = arc.maneuver == 1 ? tg.energy_t : tg.energy_f;
+      const double want_e = first_of_pair ? 2.0 * (energy_goal - s.energy) / remaining
+                                          : pair_energy - s.energy;
+      st = size_oblique(cc, want_e, want, s.a, arc.u_anchor_rad, first_of_pair, f, &dv,
+                        &duration);
+      if (!ok(st)) return st;
+      if (first_of_pair) pair_energy = s.energy + want_e;
+    } else if (tangential && !first_of_pair) {
       // Second arc of a pair: it closes the pair's energy share with its own coefficients.
       // The first arc was sized so that both need the same dv; the prediction error (O(dv^2/v)
       // and e J2 terms, < 1e-5 of dv) is all the asymmetry left, so the pair's e-vector
@@ -1189,6 +1299,7 @@ Status prepare(const PlanRequest& req, const PlannerConfig& cfg, Context* cx, Pr
   }
   cx->phase_hint = req.hybrid_phase_hint_rad;
   cx->impulsive = cfg.mode == ThrustMode::kImpulsive;
+  cx->oblique = cfg.oblique_arcs;
   st = rates_of(cx->f0, &cx->rates_f);
   if (!ok(st)) return st;
   // Kozai partials at the target (derived from j2_secular.hpp's rates; the i-dependence of
@@ -1302,8 +1413,13 @@ void finish(const Context& cx, const Goal& goal, const State& fin, Plan* plan) {
       man.burn_time_s += arc.duration_s;
       man.dv_mps += arc.dv_rtn_mps.norm();
     }
-    const BurnArc& first = plan->arcs[static_cast<std::size_t>(man.first_arc)];
-    const BurnArc& last = plan->arcs[static_cast<std::size_t>(man.first_arc + man.n_arcs - 1)];
+    // Oblique plans: M1 and M3 have no arcs of their own; their span and waypoint are those of
+    // the manoeuvre that flies them (M2, M4).
+    const ManeuverSummary& host =
+        man.n_arcs > 0 ? man : plan->maneuvers[static_cast<std::size_t>(m + 1)];
+    const BurnArc& first = plan->arcs[static_cast<std::size_t>(host.first_arc)];
+    const BurnArc& last =
+        plan->arcs[static_cast<std::size_t>(host.first_arc + host.n_arcs - 1)];
     man.t_start_s = first.t_start_s;
     man.t_end_s = last.t_start_s + last.duration_s;
     man.waypoint = last.waypoint;

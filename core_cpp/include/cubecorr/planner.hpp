@@ -88,7 +88,9 @@ enum class ThrustMode : std::uint8_t {
                    // normal manoeuvres as one exact plane rotation at a node
 };
 
-enum class ArcAxis : std::uint8_t { kTransverse = 0, kNormal = 1 };
+// kOblique (PlannerConfig::oblique_arcs): a normal arc that also carries a tangential
+// component, fixed in RTN over the arc, so that M1 flies inside M2's arcs and M3 inside M4's.
+enum class ArcAxis : std::uint8_t { kTransverse = 0, kNormal = 1, kOblique = 2 };
 
 // Where the inclination burns M2 and M4 may go.
 enum class PlaneChange : std::uint8_t {
@@ -115,6 +117,12 @@ struct PlannerConfig {
   // 6 matches the J2-J6 truth model (EGM2008, constants.hpp).
   int energy_degree{6};
   PlaneChange plane_change{PlaneChange::kCheapest};
+  // Finite mode only. Fly each phasing change as the tangential component of the next
+  // plane-change arcs (M1 inside M2, M3 inside M4: ArcAxis::kOblique) instead of in tangential
+  // pairs of its own. An arc carrying t along T and n along N costs hypot(t, n) instead of
+  // |t| + |n|; on the default scenario the plan falls from 34.87 to ~26 m/s, the cheapest
+  // first-order transfer's 25.79 (docs/planner.md "Oblique arcs"). M1 and M3 then have no arcs.
+  bool oblique_arcs{false};
 };
 
 // Largest |u| and |raan| of a plan request [rad] (kPlanBadAngle beyond): 1e6 rad is 159 000
@@ -142,7 +150,8 @@ struct PlanRequest {
 
 // --- Plan ----------------------------------------------------------------------------------------
 // One thrust arc (the unit the executor flies). Finite: constant acceleration accel_mps2 along
-// +-T or +-N of the instantaneous RTN frame over [t_start_s, t_start_s + duration_s].
+// the fixed RTN direction of dv_rtn_mps (+-T, +-N, or for kOblique a T-N direction) of the
+// instantaneous RTN frame over [t_start_s, t_start_s + duration_s].
 // Impulsive: dv_rtn_mps added at t_start_s (duration_s = 0).
 struct BurnArc {
   int maneuver{0};                 // 0..3 = M1..M4

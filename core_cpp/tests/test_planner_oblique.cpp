@@ -1,0 +1,158 @@
+// Oblique arcs (PlannerConfig::oblique_arcs, docs/planner.md "Oblique arcs"): M1 flown as the
+// tangential component of M2's arcs and M3 of M4's. Structure of the plan, closure of its own
+// model, dv against the separate-arc plan and against the cheapest first-order transfer of
+// ground/transfer_bound.py (an independent linear programme), bad configuration, no heap.
+#include <doctest/doctest.h>
+
+#include <cmath>
+
+#include "alloc_counter.hpp"
+#include "cubecorr/constants.hpp"
+#include "cubecorr/planner.hpp"
+#include "plan_request_builders.hpp"
+
+using namespace cubecorr;
+
+namespace {
+
+constexpr double kDay = 86400.0;  // [s]
+
+using cubecorr_test::default_request;
+
+PlannerConfig config(const bool oblique) {
+  PlannerConfig c;
+  c.mass_kg = 12.0;
+  c.thrust_n = 0.05;
+  c.isp_s = 220.0;
+  c.oblique_arcs = oblique;
+  return c;
+}
+
+// Plans are ~40 kB: static storage, as on the flight computer.
+Planner g_planner;
+Plan g_plan;
+
+Status run(const PlanRequest& req, const PlannerConfig& cfg) {
+  REQUIRE(g_planner.init(cfg) == Status::kOk);
+  return g_planner.plan(req, &g_plan);
+}
+
+}  // namespace
+
+TEST_CASE("oblique arcs: M1 flies inside M2 and M3 inside M4, in pairs of equal T") {
+  const PlanRequest req = default_request(30.0);
+  const PlannerConfig cfg = config(true);
+  REQUIRE(run(req, cfg) == Status::kOk);
+  CHECK(g_plan.maneuvers[0].n_arcs == 0);
+  CHECK(g_plan.maneuvers[2].n_arcs == 0);
+  double total = 0.0, prev_end = -1.0;
+  for (const int m : {1, 3}) {
+    const ManeuverSummary& man = g_plan.maneuvers[static_cast<std::size_t>(m)];
+    REQUIRE(man.n_arcs >= 2);
+    CHECK(man.n_arcs % 2 == 0);
+    double dv = 0.0;
+    for (int k = man.first_arc; k < man.first_arc + man.n_arcs; ++k) {
+      const BurnArc& arc = g_plan.arcs[static_cast<std::size_t>(k)];
+      CHECK(arc.maneuver == m);
+      CHECK(arc.axis == ArcAxis::kOblique);
+      CHECK(arc.t_start_s >= prev_end + cfg.min_arc_gap_s - 1e-6);
+      prev_end = arc.t_start_s + arc.duration_s;
+      CHECK(arc.duration_s * arc.accel_mps2 == doctest::Approx(arc.dv_rtn_mps.norm()));
+      CHECK(arc.dv_rtn_mps(0) == 0.0);
+      // Both components carry a real share: the phasing change (~0.7 m/s an arc) and the
+      // plane change (~1.5 m/s).
+      CHECK(std::fabs(arc.dv_rtn_mps(1)) > 0.3);
+      CHECK(std::fabs(arc.dv_rtn_mps(2)) > 0.3);
+      CHECK(std::fabs(std::remainder(arc.u_anchor_rad - man.phase_rad, kPi)) < 1e-9);
+      dv += arc.dv_rtn_mps.norm();
+    }
+    for (int k = man.first_arc; k + 1 < man.first_arc + man.n_arcs; k += 2) {
+      const Vec3& a = g_plan.arcs[static_cast<std::size_t>(k)].dv_rtn_mps;
+      const Vec3& b = g_plan.arcs[static_cast<std::size_t>(k + 1)].dv_rtn_mps;
+      // Equal T half an orbit apart (their e-vector changes cancel); N changes sign with the
+      // node so that both turn i the same way.
+      CHECK(b(1) == doctest::Approx(a(1)).epsilon(1e-3));
+      CHECK(a(2) * b(2) < 0.0);
+    }
+    CHECK(man.dv_mps == doctest::Approx(dv));
+    // The empty manoeuvre before it reports its host's span and waypoint, and no dv.
+    const ManeuverSummary& empty = g_plan.maneuvers[static_cast<std::size_t>(m - 1)];
+    CHECK(empty.dv_mps == 0.0);
+    CHECK(empty.t_start_s == man.t_start_s);
+    CHECK(empty.t_end_s == man.t_end_s);
+    CHECK(empty.waypoint.a == man.waypoint.a);
+    total += dv;
+  }
+  CHECK(prev_end <= req.window_s - cfg.end_margin_s);
+  CHECK(g_plan.total_dv_mps == doctest::Approx(total));
+  // After M2 the spacecraft is on the transfer orbit (a and i); after M4 on the target's i.
+  CHECK(g_plan.maneuvers[1].waypoint.a == doctest::Approx(g_plan.transfer.a_m).epsilon(1e-5));
+  CHECK(g_plan.maneuvers[1].waypoint.i == doctest::Approx(g_plan.transfer.i_rad).epsilon(1e-12));
+  CHECK(g_plan.maneuvers[3].waypoint.i ==
+        doctest::Approx(g_plan.target_drift.i).epsilon(1e-12));
+  CHECK(g_plan.final_mass_kg ==
+        doctest::Approx(cfg.mass_kg * std::exp(-total / (cfg.isp_s * kG0))).epsilon(1e-9));
+}
+
+TEST_CASE("oblique arcs: the plan's own model reaches the slot, e-vector as the separate plan") {
+  REQUIRE(run(default_request(30.0), config(true)) == Status::kOk);
+  const PlanResiduals obl = g_plan.residuals;
+  CHECK(std::fabs(obl.raan_rad) < 1e-9);
+  CHECK(std::fabs(obl.u_rad) < 1e-9);
+  CHECK(std::fabs(obl.a_m) < 1e-3);
+  CHECK(std::fabs(obl.i_rad) < 1e-12);
+  // propagate_plan replays the arcs with the energy of their tangential components: M4's
+  // waypoint again at its end.
+  MeanElements end{};
+  const ManeuverSummary& m4 = g_plan.maneuvers[3];
+  REQUIRE(propagate_plan(g_plan, m4.t_end_s, &end) == Status::kOk);
+  CHECK(end.a == doctest::Approx(m4.waypoint.a).epsilon(1e-12));
+  CHECK(end.u == doctest::Approx(m4.waypoint.u).epsilon(1e-12));
+  REQUIRE(run(default_request(30.0), config(false)) == Status::kOk);
+  const double e_obl = std::hypot(obl.ex, obl.ey);
+  const double e_sep = std::hypot(g_plan.residuals.ex, g_plan.residuals.ey);
+  MESSAGE("e-vector residual: oblique " << e_obl << ", separate " << e_sep);
+  // The pairs cancel their T e-vector changes as well as the separate plan's tangential pairs
+  // do (the rest is the Kozai e-vector turning, which neither plan targets).
+  CHECK(e_obl < 1.5 * e_sep);
+}
+
+TEST_CASE("oblique arcs: cheaper than separate arcs at every window, and the cheapest transfer") {
+  const double days[4] = {7.0, 15.0, 30.0, 60.0};
+  for (const double d : days) {
+    REQUIRE(run(default_request(d), config(false)) == Status::kOk);
+    const double sep = g_plan.total_dv_mps;
+    REQUIRE(run(default_request(d), config(true)) == Status::kOk);
+    const double obl = g_plan.total_dv_mps;
+    MESSAGE(d << " d: oblique " << obl << " m/s, separate " << sep << " m/s, ratio "
+              << obl / sep);
+    CHECK(obl < sep);
+    if (d == 30.0) {
+      // ground/transfer_bound.py (session 10; docs/planner.md): the cheapest first-order
+      // transfer on this request, a linear programme over 300 s impulse bins re-linearised
+      // about its own path, costs 25.79 m/s. The planner's oblique four-burn family reaches it
+      // to within 1 %; the separate-arc plan is 35 % above it.
+      CHECK(obl == doctest::Approx(25.79).epsilon(0.01));
+      CHECK(sep > 1.3 * 25.79);
+    }
+  }
+}
+
+TEST_CASE("oblique arcs: refused in impulsive mode; no heap allocation after init") {
+  PlannerConfig imp = config(true);
+  imp.mode = ThrustMode::kImpulsive;
+  CHECK(g_planner.init(imp) == Status::kPlanBadConfig);
+  REQUIRE(g_planner.init(config(true)) == Status::kOk);
+  const PlanRequest req = default_request(30.0);
+  Status s = Status::kCount;
+  const long n = cubecorr_test::count_allocations([&] { s = g_planner.plan(req, &g_plan); });
+  CHECK(s == Status::kOk);
+  CHECK(n == 0);
+  // A window too short for the RAAN gap fails without allocating either.
+  PlanRequest bad = req;
+  bad.window_s = 2.0 * kDay;
+  bad.target.raan = 50.0 * kPi / 180.0;
+  const long m = cubecorr_test::count_allocations([&] { s = g_planner.plan(bad, &g_plan); });
+  CHECK(s != Status::kOk);
+  CHECK(m == 0);
+}
