@@ -17,6 +17,7 @@ def config_from_scenario(sc: Scenario, plane_change: str = "cheapest") -> planne
         isp_s=sc.thruster.isp_s,
         mode=sc.thruster.mode,
         plane_change=plane_change,
+        oblique_arcs=sc.arcs == "oblique",
     )
 
 

@@ -102,6 +102,8 @@ class Scenario:
     controller: str
     seed: int
     source: str = "<defaults>"
+    #: planner.arcs: "separate" or "oblique" (PlannerConfig.oblique_arcs; docs/planner.md)
+    arcs: str = "separate"
 
     def require_thrust(self) -> None:
         """Raise unless the thruster can fly a plan (thrust 0 is valid only with no burns)."""
@@ -201,6 +203,9 @@ def scenario_from_dict(doc: dict[str, Any], where: str = "<dict>") -> Scenario:
             raise ScenarioError(f"{where}: target.epoch must equal initial.epoch")
     sc, th, er, gn, en = (body[k] for k in ("spacecraft", "thruster", "errors", "gnss",
                                            "environment"))
+    if body["planner"]["arcs"] == "oblique" and th["mode"] != "finite":
+        raise ScenarioError(f"{where}: planner.arcs = 'oblique' needs thruster.mode = 'finite' "
+                            f"(got {th['mode']!r})")
     if not sc["dry_mass_kg"] < sc["mass_kg"]:
         raise ScenarioError(f"{where}: spacecraft.dry_mass_kg must be below spacecraft.mass_kg "
                             f"({sc['mass_kg']} kg; got {sc['dry_mass_kg']} kg)")
@@ -219,6 +224,7 @@ def scenario_from_dict(doc: dict[str, Any], where: str = "<dict>") -> Scenario:
         controller=body["controller"]["name"],
         seed=body["run"]["seed"],
         source=where,
+        arcs=body["planner"]["arcs"],
     )
 
 

@@ -89,6 +89,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "isp_s": Key(float, 220.0, "specific impulse", "s", lo=0.0, lo_open=True, hi=1e4),
         "mode": Key(str, "finite", "burn model", choices=("finite", "impulsive")),
     },
+    "planner": {  # added
+        "arcs": Key(str, "separate", "how the phasing changes fly: 'separate' tangential pairs "
+                    "(the paper's four burns) or 'oblique', as the tangential component of the "
+                    "plane-change arcs (finite mode only; added key)", choices=("separate",
+                                                                                "oblique")),
+    },
     "errors": {
         "pointing_sigma_deg": Key(float, 0.0, "alpha: per-burn-arc direction error, 1 sigma",
                                   "deg", lo=0.0, hi=90.0),

@@ -85,3 +85,32 @@ def test_bad_input_exits_2_with_one_line(capsys, tmp_path, toml, fragment):
 def test_missing_file_exits_2(capsys, tmp_path):
     code, _, err = run_cli(capsys, "plan", str(tmp_path / "nope.toml"))
     assert code == 2 and "cannot read" in err
+
+
+def test_oblique_arcs_fly_m1_inside_m2(capsys, tmp_path):
+    """--arcs oblique (or the scenario's planner.arcs): M1 and M3 have no arcs of their own and
+    every arc carries T and N; a quarter cheaper on the default scenario (docs/planner.md)."""
+    _, out, _ = run_cli(capsys, "plan", str(DEFAULT_SCENARIO), "--json")
+    separate = json.loads(out)
+    code, out, _ = run_cli(capsys, "plan", str(DEFAULT_SCENARIO), "--json", "--arcs", "oblique")
+    oblique = json.loads(out)
+    assert code == 0 and separate["arcs"] == "separate" and oblique["arcs"] == "oblique"
+    assert {b["axis"] for b in oblique["burns"]} == {"oblique"}
+    assert [m["n_arcs"] for m in oblique["maneuvers"]][0::2] == [0, 0]
+    assert all(b["dv_rtn_mps"][1] != 0.0 and b["dv_rtn_mps"][2] != 0.0 for b in oblique["burns"])
+    assert oblique["total_dv_mps"] < 0.75 * separate["total_dv_mps"]
+    path = tmp_path / "oblique.toml"
+    path.write_text(DEFAULT_SCENARIO.read_text() + '\n[planner]\narcs = "oblique"\n')
+    _, out, _ = run_cli(capsys, "plan", str(path), "--json")
+    assert json.loads(out)["total_dv_mps"] == oblique["total_dv_mps"]
+    _, out, _ = run_cli(capsys, "plan", str(path))
+    assert "arcs oblique" in out
+
+
+def test_oblique_arcs_with_impulsive_burns_exit_2(capsys, tmp_path):
+    path = tmp_path / "impulsive.toml"
+    path.write_text(DEFAULT_SCENARIO.read_text().replace('mode = "finite"', 'mode = "impulsive"'))
+    code, out, err = run_cli(capsys, "plan", str(path), "--arcs", "oblique")
+    assert code == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1
+    assert "oblique_arcs needs thruster mode 'finite'" in err

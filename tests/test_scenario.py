@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from flight import constants
+from ground.planning import config_from_scenario
 from ground.scenario import (
     DEFAULT_SCENARIO,
     ScenarioError,
@@ -66,6 +67,21 @@ def test_bad_values_name_the_key_and_range(section, key, value, fragment):
         scenario_from_dict(doc)
     assert fragment in str(err.value)
     assert isinstance(err.value, ValueError)
+
+
+def test_planner_arcs_choose_the_oblique_plan_and_need_finite_burns():
+    doc = default_doc()
+    assert scenario_from_dict(doc).arcs == "separate"
+    assert not config_from_scenario(scenario_from_dict(doc)).oblique_arcs
+    doc["planner"] = {"arcs": "oblique"}
+    assert config_from_scenario(scenario_from_dict(doc)).oblique_arcs
+    doc["planner"] = {"arcs": "diagonal"}
+    with pytest.raises(ScenarioError, match=r"planner\.arcs must be one of 'separate', 'oblique'"):
+        scenario_from_dict(doc)
+    doc["planner"] = {"arcs": "oblique"}
+    doc.setdefault("thruster", {})["mode"] = "impulsive"
+    with pytest.raises(ScenarioError, match=r"planner\.arcs = 'oblique' needs thruster\.mode"):
+        scenario_from_dict(doc)
 
 
 def test_unknown_section_is_rejected():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 
 from flight import constants
@@ -27,6 +28,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="cheapest: the paper's node sequence or the hybrid (M2/M4 off the nodes, "
                    "taking part of the RAAN gap), whichever is cheaper (default); nodes: the "
                    "paper's sequence only")
+    p.add_argument("--arcs", choices=("separate", "oblique"), default=None,
+                   help="separate: M1 and M3 in tangential pairs of their own (the paper's); "
+                   "oblique: flown as the tangential component of M2's and M4's arcs (finite "
+                   "burns only). Default: the scenario's planner.arcs")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
@@ -37,6 +42,8 @@ def _finite_or_none(x: float) -> float | None:
 
 def run(args: argparse.Namespace) -> dict:
     sc = load_scenario(args.scenario)
+    if getattr(args, "arcs", None) is not None:
+        sc = dataclasses.replace(sc, arcs=args.arcs)
     p = plan_scenario(sc, getattr(args, "plane_change", "cheapest"))
     r = p.residuals
     t = p.transfer
@@ -44,6 +51,7 @@ def run(args: argparse.Namespace) -> dict:
         "scenario": sc.source,
         "mode": p.mode,
         "sequence": "hybrid" if t.hybrid else "nodes",
+        "arcs": sc.arcs,
         "window_s": p.window_s,
         "burns": [
             {
@@ -114,6 +122,9 @@ def render(out: dict) -> str:
         f"total dv {out['total_dv_mps']:.3f} m/s; direct baseline {_mps(base)}",
         f"  sequence {sequence} (closed-form estimates: nodes {_mps(est['nodes_dv_mps'])}, "
         f"hybrid {_mps(est['hybrid_dv_mps'])})",
+        "  arcs " + ("oblique: M1 flown inside M2's arcs, M3 inside M4's"
+                     if out["arcs"] == "oblique"
+                     else "separate: M1 and M3 in tangential pairs of their own"),
         f"  transfer orbit: mean altitude {(tr['a_m'] - constants.R_EARTH) / KM:.3f} km, "
         f"i {rad_to_deg(tr['i_rad']):.5f} deg, k = {tr['k']} revolutions",
         "  manoeuvre   arcs   start [d]    end [d]   burn [s]   dv [m/s]  u mod 180 [deg]",
