@@ -7,6 +7,7 @@ seconds."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import zlib
@@ -192,6 +193,37 @@ def test_model_blob_uploads_in_segments(scenario):
         with pytest.raises(FswRejectedError, match="nn_blob_bad_crc"):
             proxy.upload_blob(bytes(broken))
         assert proxy.housekeeping()["blob_loaded"] == 0
+        assert shutdown(proxy, proc, 5.0) == 0
+
+
+def test_oblique_plans_fly_over_hil_bit_for_bit(scenario, in_process):
+    """planner.arcs = "oblique" travels in the load-config packet (pl_oblique_arcs): the FSW
+    process plans and re-plans the same oblique arcs as the in-process flight software."""
+    obl = dataclasses.replace(scenario, arcs="oblique")
+    mine = simulate(obl, CONTROLLER, seed=SEED, alpha_deg=ALPHA)
+    res = run_hil(obl, CONTROLLER, seed=SEED, alpha_deg=ALPHA, settings=FAST)
+    hil = res.simulation
+    assert hil.final_r_eci_m == mine.final_r_eci_m
+    assert hil.miss_distance_m == mine.miss_distance_m
+    assert hil.fsw_counters == mine.fsw_counters
+    assert hil.dv_planned_mps == mine.dv_planned_mps != in_process.dv_planned_mps
+    assert res.fsw_exit_code == 0
+
+
+def test_bad_oblique_configurations_are_refused(scenario):
+    """pl_oblique_arcs other than 0 or 1 is a bad value; oblique arcs with impulsive burns are
+    a configuration the planner refuses. Either leaves the FSW unconfigured; a good one loads."""
+    with FswProcess() as proc, Link(proc.address) as link:
+        proxy, _req, _x0, _p0 = _started_proxy(scenario, link)
+        fields = config_fields(proxy.config, proxy.corrector)
+        assert fields["pl_oblique_arcs"] == 0
+        for patch, words in (({"pl_oblique_arcs": 2}, "tc_bad_value"),
+                             ({"pl_oblique_arcs": 1, "pl_mode": 1}, "plan_bad_config")):
+            with pytest.raises(FswRejectedError, match=words):
+                proxy.telecommand(Apid.TC_LOAD_CONFIG, {**fields, **patch})
+            assert proxy.housekeeping()["configured"] == 0
+        proxy.telecommand(Apid.TC_LOAD_CONFIG, {**fields, "pl_oblique_arcs": 1})
+        assert proxy.housekeeping()["configured"] == 1
         assert shutdown(proxy, proc, 5.0) == 0
 
 

@@ -352,7 +352,8 @@ Status FswNode::on_load_config(const SpacePacketView& p) noexcept {
   if (!ok(s)) return s;
   // +inf is meaningful for the NIS gate (no gating); NaN never is.
   if (!all_finite(c, true) || c.corrector > 2 || c.pl_mode > 1 || c.compensate_bias > 1 ||
-      c.second_order_reference > 1 || c.have_target_e_center > 1 || c.nn_residual > 1) {
+      c.second_order_reference > 1 || c.have_target_e_center > 1 || c.nn_residual > 1 ||
+      c.pl_oblique_arcs > 1) {
     return Status::kTcBadValue;
   }
   // The learned corrector needs a validated blob first (the upload's own status otherwise).
@@ -383,6 +384,7 @@ Status FswNode::on_load_config(const SpacePacketView& p) noexcept {
   cfg.planner.end_margin_s = c.pl_end_margin_s;
   cfg.planner.min_arc_gap_s = c.pl_min_arc_gap_s;
   cfg.planner.energy_degree = c.pl_energy_degree;
+  cfg.planner.oblique_arcs = c.pl_oblique_arcs != 0;
   cfg.decision_lead_s = c.decision_lead_s;
   cfg.max_timing_shift_s = c.max_timing_shift_s;
   cfg.coast_decision_interval_s = c.coast_decision_interval_s;

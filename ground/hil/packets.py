@@ -136,7 +136,8 @@ LAYOUTS: dict[Apid, tuple[tuple[str, str], ...]] = {
         [("fb_retarget_raan", "B"), ("fb_retarget_e", "B"), ("fb_coast_phase_keeping", "B"),
          ("fb_coast_keep_min_time_s", "d"), ("fb_coast_keep_min_dv_mps", "d"),
          ("fb_spread_corrections", "B")],
-        [("nn_residual", "B"), ("nn_cap_fraction", "d"), ("nn_cap_abs_mps", "d")]),
+        [("nn_residual", "B"), ("nn_cap_fraction", "d"), ("nn_cap_abs_mps", "d")],
+        [("pl_oblique_arcs", "B")]),
     Apid.TC_LOAD_TARGET: _chain(
         _series(["init_" + n for n in _EL], "d"), _series(["tgt_" + n for n in _EL], "d"),
         [("window_s", "d")], [("x0", "d")] * 9, [("p0", "d")] * 81, [("t0_ns", "q")]),

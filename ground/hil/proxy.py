@@ -81,6 +81,7 @@ def config_fields(cfg: _core.FswConfig, corrector: _core.Corrector) -> dict:
         "pl_max_arc_half_angle_rad": p.max_arc_half_angle_rad,
         "pl_start_delay_s": p.start_delay_s, "pl_end_margin_s": p.end_margin_s,
         "pl_min_arc_gap_s": p.min_arc_gap_s, "pl_energy_degree": p.energy_degree,
+        "pl_oblique_arcs": int(p.oblique_arcs),
         "decision_lead_s": cfg.decision_lead_s, "max_timing_shift_s": cfg.max_timing_shift_s,
         "coast_decision_interval_s": cfg.coast_decision_interval_s,
         "min_replan_window_s": cfg.min_replan_window_s,

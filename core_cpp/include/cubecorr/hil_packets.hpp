@@ -272,6 +272,8 @@ struct LoadConfigPayload {
   // on feedback (the fb_ fields above), and the cap on the network's correction.
   std::uint8_t nn_residual{0};
   double nn_cap_fraction{0.0}, nn_cap_abs_mps{0.0};
+  // The planner's PlannerConfig::oblique_arcs (0 separate arcs, 1 oblique; finite mode only).
+  std::uint8_t pl_oblique_arcs{0};
 };
 template <class V, class P>
 void visit(V& v, P& p, LoadConfigPayload*) {
@@ -335,6 +337,7 @@ void visit(V& v, P& p, LoadConfigPayload*) {
   v.u8("nn_residual", p.nn_residual);
   v.f64("nn_cap_fraction", p.nn_cap_fraction);
   v.f64("nn_cap_abs_mps", p.nn_cap_abs_mps);
+  v.u8("pl_oblique_arcs", p.pl_oblique_arcs);
 }
 
 // Load target: the plan request (mean elements of the spacecraft and of the target slot at the
