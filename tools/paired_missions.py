@@ -10,9 +10,11 @@ docs/inference.md), so their missions are not these.
 
 A variant is a controller name (``feedback``, ``lstm``, ``gru``, ``lstm-float``, ...) or
 ``NAME:MODEL_DIR`` for a learned controller flown with another model directory
-(ground/learned.py). Printed per variant: mean and p95 miss, mean dv, and against the first
-variant the paired mean difference +- its standard error and the number of missions it is
-better in; ``--json FILE`` keeps every mission's (miss, dv). docs/learning.md, "Session 11".
+(ground/learned.py), optionally followed by ``@oblique`` (or ``@separate``, the default) for
+the plan's arcs (scenario planner.arcs, docs/planner.md "Oblique arcs"). Printed per variant:
+mean and p95 miss, mean dv, and against the first variant the paired mean difference +- its
+standard error and the number of missions it is better in; ``--json FILE`` keeps every
+mission's (miss, dv). docs/learning.md, "Session 11".
 
 Usage: python tools/paired_missions.py --alpha 20 --runs 100 --seed 1000 feedback lstm lstm-float
 """
@@ -36,25 +38,32 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "ground" / "data" / "default_scenario.toml"
 
 
-def parse_variant(text: str) -> tuple[str, str]:
-    """("lstm", "/path") for "lstm:/path"; (name, "") for a bare controller name."""
+ARCS = ("separate", "oblique")
+
+
+def parse_variant(text: str) -> tuple[str, str, str]:
+    """("lstm", "/path", "oblique") for "lstm:/path@oblique"; model_dir "" and arcs "separate"
+    where not given."""
     from ground.simulation import CONTROLLERS
 
-    name, _, model_dir = text.partition(":")
+    head, _, arcs = text.partition("@")
+    name, _, model_dir = head.partition(":")
     if name not in CONTROLLERS:
         raise InputError(f"variant {text!r}: controller must be one of {', '.join(CONTROLLERS)}")
-    return name, model_dir
+    if arcs and arcs not in ARCS:
+        raise InputError(f"variant {text!r}: arcs after @ must be one of {', '.join(ARCS)}")
+    return name, model_dir, arcs or "separate"
 
 
-def fly(job: tuple[int, float, str, str]) -> tuple[float, float]:
+def fly(job: tuple[int, float, str, str, str]) -> tuple[float, float]:
     """(miss [m], dv used [m/s]) of one mission."""
     from ground.run_kinds import _shift_altitude
     from ground.scenario import load_scenario
     from ground.simulation import SimulationSettings, simulate
 
-    seed, alpha_deg, name, model_dir = job
+    seed, alpha_deg, name, model_dir, arcs = job
     alt_km = float(np.random.default_rng([seed, 1]).uniform(700.0, 800.0))
-    sc = _shift_altitude(load_scenario(SCENARIO), alt_km)
+    sc = _shift_altitude(dataclasses.replace(load_scenario(SCENARIO), arcs=arcs), alt_km)
     settings = dataclasses.replace(SimulationSettings(), model_dir=model_dir)
     r = simulate(sc, name, seed=seed, alpha_deg=alpha_deg, settings=settings)
     return float(r.miss_distance_m), float(r.dv_used_mps)
@@ -92,7 +101,8 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as err:
         print(f"paired_missions: {err}", file=sys.stderr)
         return 2
-    jobs = [(args.seed + k, args.alpha, name, d) for name, d in variants for k in range(args.runs)]
+    jobs = [(args.seed + k, args.alpha, name, d, arcs) for name, d, arcs in variants
+            for k in range(args.runs)]
     bar = {"total": len(jobs), "desc": "missions", "unit": "mission"}
     if args.workers == 1:  # in-process (also: no pickling of this script's functions)
         flown = [fly(job) for job in tqdm(jobs, **bar)]
