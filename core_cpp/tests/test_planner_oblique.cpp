@@ -4,6 +4,7 @@
 // ground/transfer_bound.py (an independent linear programme), bad configuration, no heap.
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "alloc_counter.hpp"
@@ -155,4 +156,75 @@ TEST_CASE("oblique arcs: refused in impulsive mode; no heap allocation after ini
   const long m = cubecorr_test::count_allocations([&] { s = g_planner.plan(bad, &g_plan); });
   CHECK(s != Status::kOk);
   CHECK(m == 0);
+}
+
+TEST_CASE("oblique arcs: a sweep of requests plans or names its status, and is never dearer") {
+  // The separate-arc sweep of test_planner.cpp (windows 5..90 days, RAAN gaps -1..1 deg, phase
+  // gaps -170..170 deg) with oblique arcs: every request ends with ok or a planner status, and a
+  // plan closes. Where both plan on the same revolution branch the oblique plan is cheaper. The
+  // oblique pricing moves 28 of the 64 to another branch (cheaper for oblique arcs); there the
+  // closed form's estimate, which ignores the burns' own time (docs/planner.md "Limits"), can
+  // miss: for 5 days and 1 deg of RAAN (~130 m/s of burns over days) it picked k = 72 at
+  // 136.96 m/s, where the separate plan's k = 71 costs 136.06 m/s (measured; 1 of the 28).
+  int n_ok = 0, n_both = 0, n_total = 0, max_newton = 0, n_other_branch = 0;
+  double worst_ratio = 0.0;
+  static Plan separate;
+  for (const double days : {5.0, 12.0, 30.0, 90.0}) {
+    for (const double draan : {-1.0, 0.0, 0.4, 1.0}) {
+      for (const double du : {-170.0, -20.0, 60.0, 170.0}) {
+        PlanRequest r = default_request(days);
+        r.target.raan = (30.0 + draan) * kPi / 180.0;
+        r.target.u = std::fmod(du + 360.0, 360.0) * kPi / 180.0;
+        REQUIRE(g_planner.init(config(false)) == Status::kOk);
+        const Status s_sep = g_planner.plan(r, &separate);
+        const Status s = run(r, config(true));
+        ++n_total;
+        CHECK((s == Status::kOk || s == Status::kPlanWindowTooShort ||
+               s == Status::kPlanTooManyArcs || s == Status::kPlanNoTransferInclination ||
+               s == Status::kPlanPerigeeTooLow));
+        if (s != Status::kOk) continue;
+        ++n_ok;
+        CHECK(std::fabs(g_plan.residuals.raan_rad) < kPlanClosureTol);
+        CHECK(std::fabs(g_plan.residuals.u_rad) < kPlanClosureTol);
+        CHECK(std::isfinite(g_plan.total_dv_mps));
+        max_newton = std::max(max_newton, g_plan.residuals.newton_iterations);
+        if (s_sep == Status::kOk) {
+          ++n_both;
+          const double ratio = g_plan.total_dv_mps / separate.total_dv_mps;
+          worst_ratio = std::max(worst_ratio, ratio);
+          if (g_plan.transfer.k == separate.transfer.k) {
+            CHECK(ratio < 1.0);
+          } else {
+            ++n_other_branch;
+            CHECK(ratio < 1.01);
+          }
+        }
+      }
+    }
+  }
+  MESSAGE(n_ok << " of " << n_total << " planned (" << n_both << " by both, " << n_other_branch
+               << " on another branch), at most " << max_newton
+               << " Newton steps, oblique / separate at most " << worst_ratio);
+  CHECK(n_ok >= n_total / 2);
+  CHECK(max_newton <= 12);
+}
+
+TEST_CASE("oblique arcs: other inclinations and the paper's node sequence plan and close") {
+  for (const double i_deg : {28.5, 51.6, 90.0, 120.0}) {
+    PlanRequest r;
+    r.initial = cubecorr_test::mean_elements(600.0, i_deg, 10.0, 0.0);
+    r.target = cubecorr_test::mean_elements(603.0, i_deg + 0.01, 10.3, 45.0);
+    r.window_s = 20.0 * kDay;
+    REQUIRE(run(r, config(true)) == Status::kOk);
+    CHECK(std::fabs(g_plan.residuals.raan_rad) < kPlanClosureTol);
+    CHECK(std::fabs(g_plan.residuals.u_rad) < kPlanClosureTol);
+    CHECK(std::fabs(g_plan.residuals.i_rad) < 1e-9);
+  }
+  PlannerConfig nodes = config(true);
+  nodes.plane_change = PlaneChange::kNodes;
+  REQUIRE(run(default_request(30.0), nodes) == Status::kOk);
+  CHECK_FALSE(g_plan.transfer.hybrid);
+  CHECK(g_plan.maneuvers[1].phase_rad == 0.0);
+  CHECK(g_plan.arcs[0].axis == ArcAxis::kOblique);
+  CHECK(std::fabs(g_plan.residuals.u_rad) < kPlanClosureTol);
 }
