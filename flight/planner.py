@@ -66,6 +66,8 @@ class PlannerConfig:
         if self.plane_change not in _PLANE_CHANGES:
             raise InputError(f"plane_change must be one of {', '.join(_PLANE_CHANGES)} "
                              f"(got {self.plane_change!r})")
+        if not isinstance(self.oblique_arcs, bool):
+            raise InputError(f"oblique_arcs must be true or false (got {self.oblique_arcs!r})")
         if self.oblique_arcs and self.mode != "finite":
             raise InputError(f"oblique_arcs needs thruster mode 'finite' (got {self.mode!r})")
 

@@ -113,4 +113,4 @@ def test_oblique_arcs_with_impulsive_burns_exit_2(capsys, tmp_path):
     code, out, err = run_cli(capsys, "plan", str(path), "--arcs", "oblique")
     assert code == 2 and out == ""
     assert len(err.strip().splitlines()) == 1
-    assert "oblique_arcs needs thruster mode 'finite'" in err
+    assert "--arcs oblique needs thruster.mode = 'finite'" in err

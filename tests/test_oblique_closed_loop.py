@@ -1,5 +1,6 @@
 """Feedback flies oblique-arc plans (scenario planner.arcs = "oblique", PlannerConfig
-oblique_arcs; docs/planner.md "Oblique arcs", docs/closed-loop.md "Oblique arcs").
+oblique_arcs; docs/planner.md "Oblique arcs", docs/closed-loop.md "Session 12: oblique
+arcs").
 
 One 30-day full-force mission of the default scenario at alpha = 0, seed 1, with each plan
 (about 5 s each). Measured: separate plan 35.79 m/s, 37.37 m/s used, 65.2 m miss; oblique plan

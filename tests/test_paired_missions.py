@@ -38,12 +38,17 @@ def test_report_is_the_paired_difference():
 def test_bad_input_exits_2(capsys):
     assert pm.main(["nope"]) == 2
     assert "controller must be one of" in capsys.readouterr().err
-    assert pm.main(["feedback@diagonal"]) == 2
-    assert "arcs after @ must be one of separate, oblique" in capsys.readouterr().err
+    assert pm.main(["--alpha", "nan", "feedback"]) == 2
+    assert pm.main(["--runs", "1", "feedback"]) == 2
+    capsys.readouterr()
+    for bad in ("feedback@diagonal", "feedback@"):
+        assert pm.main([bad]) == 2
+        assert "arcs after @ must be one of separate, oblique" in capsys.readouterr().err
 
 
 def test_variants_name_their_arcs():
     assert pm.parse_variant("feedback") == ("feedback", "", "separate")
     assert pm.parse_variant("lstm:/m@oblique") == ("lstm", "/m", "oblique")
-    assert pm.main(["--alpha", "nan", "feedback"]) == 2
-    assert pm.main(["--runs", "1", "feedback"]) == 2
+    # A model directory may hold an @; only a known suffix after the last one names the arcs.
+    assert pm.parse_variant("lstm:/m@v2") == ("lstm", "/m@v2", "separate")
+    assert pm.parse_variant("lstm:/m@v2@oblique") == ("lstm", "/m@v2", "oblique")

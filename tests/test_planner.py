@@ -111,6 +111,8 @@ def test_thruster_mode_and_plane_change_are_validated():
         planner.PlannerConfig(12.0, 0.05, 220.0, plane_change="apsides")
     with pytest.raises(InputError, match="oblique_arcs needs thruster mode 'finite'"):
         planner.PlannerConfig(12.0, 0.05, 220.0, mode="impulsive", oblique_arcs=True)
+    with pytest.raises(InputError, match="oblique_arcs must be true or false"):
+        planner.PlannerConfig(12.0, 0.05, 220.0, oblique_arcs="false")
 
 
 @pytest.mark.parametrize(

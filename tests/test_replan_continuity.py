@@ -99,8 +99,10 @@ def test_an_oblique_replan_gives_back_its_remainder(first_oblique, t_days):
     print(f"oblique, t = {t_days} d: remainder {remainder:.6f} m/s; re-plan with the hint "
           f"{new.total_dv_mps:.6f}, without {old.total_dv_mps:.6f}")
     assert old.total_dv_mps - remainder > 2e-3  # what the hint saves (3e-3 to 1.8e-2 m/s)
-    assert new.total_dv_mps == pytest.approx(remainder, abs=1e-5)
-    assert new.maneuvers[1].dv_mps < 1e-5
+    assert new.total_dv_mps == pytest.approx(remainder, abs=1e-6)
+    assert new.maneuvers[1].dv_mps < 1e-6
     assert new.maneuvers[3].phase_rad == pytest.approx(first_oblique[1].maneuvers[3].phase_rad,
                                                        abs=1e-12)
+    assert new.maneuvers[3].dv_mps == pytest.approx(first_oblique[1].maneuvers[3].dv_mps,
+                                                    rel=2e-4)
     assert all(a.axis == _core.ArcAxis.oblique for a in new.arcs)

@@ -46,12 +46,16 @@ def parse_variant(text: str) -> tuple[str, str, str]:
     where not given."""
     from ground.simulation import CONTROLLERS
 
-    head, _, arcs = text.partition("@")
-    name, _, model_dir = head.partition(":")
+    base, arcs = text, ""
+    head, at, tail = text.rpartition("@")
+    # A suffix names the arcs; after a model directory an unknown one is part of its name.
+    if at and (tail in ARCS or ":" not in text):
+        if tail not in ARCS:
+            raise InputError(f"variant {text!r}: arcs after @ must be one of {', '.join(ARCS)}")
+        base, arcs = head, tail
+    name, _, model_dir = base.partition(":")
     if name not in CONTROLLERS:
         raise InputError(f"variant {text!r}: controller must be one of {', '.join(CONTROLLERS)}")
-    if arcs and arcs not in ARCS:
-        raise InputError(f"variant {text!r}: arcs after @ must be one of {', '.join(ARCS)}")
     return name, model_dir, arcs or "separate"
 
 
@@ -84,8 +88,9 @@ def report(label: str, x: np.ndarray, ref: np.ndarray | None) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("variants", nargs="+", help="controller or controller:MODEL_DIR; the first "
-                                                "is the reference")
+    ap.add_argument("variants", nargs="+", help="controller or controller:MODEL_DIR, optionally "
+                                                "@oblique or @separate; the first is the "
+                                                "reference")
     ap.add_argument("--alpha", type=float, default=20.0, help="pointing sigma [deg] (20)")
     ap.add_argument("--runs", type=int, default=100, help="missions per variant (100)")
     ap.add_argument("--seed", type=int, default=1000, help="first seed (1000)")

@@ -40,10 +40,17 @@ def main(argv: list[str] | None = None) -> int:
         for row in csv.DictReader(fh):
             sums[row["plan"]] += math.hypot(float(row["dv_r_mps"]), float(row["dv_t_mps"]),
                                             float(row["dv_n_mps"]))
-    for label, p in plans.items():
-        assert math.isclose(sums[label], p.total_dv_mps, rel_tol=1e-9), label
+    bad = [label for label, p in plans.items()
+           if not math.isclose(sums[label], p.total_dv_mps, rel_tol=1e-9)]
+    if bad:
+        print(f"plot_plan_arcs: the CSV of {', '.join(bad)} does not sum to its plan's dv",
+              file=sys.stderr)
+        return 1
     sep, obl = plans["separate"].total_dv_mps, plans["oblique"].total_dv_mps
-    assert obl < sep, "the oblique plan must be the cheaper one"
+    if not obl < sep:
+        print(f"plot_plan_arcs: the oblique plan ({obl:.3f} m/s) is not below the separate one "
+              f"({sep:.3f} m/s)", file=sys.stderr)
+        return 1
     print(f"separate arcs {sep:.3f} m/s, oblique arcs {obl:.3f} m/s ({obl / sep:.3f} x): "
           f"{files.png}, {files.csv}")
     return 0

@@ -898,7 +898,7 @@ Status size_pair(const Planner::ArcCoeffs& c1, const double want, const double a
 // arc opens a pair and `want_energy` is the pair's; t then follows size_pair's prediction of
 // the second arc (whose v_t also loses n a (de . (cos u1, sin u1)) to the e-vector the normal
 // component adds, dex q, dey q), so that both arcs carry the same t and their tangential
-// e-vector changes cancel. The fixed point contracts by ~(u_dot D)^2 / 12 a sweep (< 2e-2 at
+// e-vector changes cancel. The fixed point contracts by ~(u_dot D)^2 / 12 a sweep (2.3e-2 at
 // the 15 deg half-arc): kObliqueSweeps reach 1e-13.
 constexpr int kObliqueSweeps = 8;
 
@@ -1413,10 +1413,18 @@ void finish(const Context& cx, const Goal& goal, const State& fin, Plan* plan) {
       man.burn_time_s += arc.duration_s;
       man.dv_mps += arc.dv_rtn_mps.norm();
     }
-    // Oblique plans: M1 and M3 have no arcs of their own; their span and waypoint are those of
-    // the manoeuvre that flies them (M2, M4).
+    // Oblique plans: M1 and M3 have no arcs of their own; their span, waypoint and phase are
+    // those of the manoeuvre that flies them (M2, M4). build_schedule gives every M2 and M4 at
+    // least one arc, so a host always has one.
     const ManeuverSummary& host =
-        man.n_arcs > 0 ? man : plan->maneuvers[static_cast<std::size_t>(m + 1)];
+        man.n_arcs > 0 || m + 1 >= kPlanManeuvers ? man
+                                                  : plan->maneuvers[static_cast<std::size_t>(m + 1)];
+    if (host.n_arcs == 0) {
+      man.t_start_s = man.t_end_s = 0.0;
+      man.waypoint = MeanElements{};
+      continue;
+    }
+    if (man.n_arcs == 0) man.phase_rad = host.phase_rad;
     const BurnArc& first = plan->arcs[static_cast<std::size_t>(host.first_arc)];
     const BurnArc& last =
         plan->arcs[static_cast<std::size_t>(host.first_arc + host.n_arcs - 1)];

@@ -158,7 +158,7 @@ TEST_CASE("oblique arcs: refused in impulsive mode; no heap allocation after ini
   CHECK(m == 0);
 }
 
-TEST_CASE("oblique arcs: a sweep of requests plans or names its status, and is never dearer") {
+TEST_CASE("oblique arcs: a sweep of requests plans, and is cheaper on the same branch") {
   // The separate-arc sweep of test_planner.cpp (windows 5..90 days, RAAN gaps -1..1 deg, phase
   // gaps -170..170 deg) with oblique arcs: every request ends with ok or a planner status, and a
   // plan closes. Where both plan on the same revolution branch the oblique plan is cheaper. The
@@ -206,6 +206,7 @@ TEST_CASE("oblique arcs: a sweep of requests plans or names its status, and is n
                << " on another branch), at most " << max_newton
                << " Newton steps, oblique / separate at most " << worst_ratio);
   CHECK(n_ok >= n_total / 2);
+  CHECK(n_both == n_total);  // measured: every request plans both ways (docs/planner.md)
   CHECK(max_newton <= 12);
 }
 

@@ -7,6 +7,7 @@ import dataclasses
 import math
 
 from flight import constants
+from flight.errors import InputError
 from ground.planning import plan_scenario
 from ground.scenario import load_scenario
 from ground.serialize import qns_dict
@@ -43,6 +44,9 @@ def _finite_or_none(x: float) -> float | None:
 def run(args: argparse.Namespace) -> dict:
     sc = load_scenario(args.scenario)
     if getattr(args, "arcs", None) is not None:
+        if args.arcs == "oblique" and sc.thruster.mode != "finite":
+            raise InputError(f"--arcs oblique needs thruster.mode = 'finite' ({sc.source} has "
+                             f"{sc.thruster.mode!r})")
         sc = dataclasses.replace(sc, arcs=args.arcs)
     p = plan_scenario(sc, getattr(args, "plane_change", "cheapest"))
     r = p.residuals

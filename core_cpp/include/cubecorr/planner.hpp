@@ -9,7 +9,9 @@
 //   --  coast: differential J2 drift closes the RAAN and argument-of-latitude gaps
 //   M3  a_t -> a_f  tangential pairs, at the end of the window
 //   M4  i_t -> i_f  normal, at the nodes, the last arc ending before tau
-// the spacecraft's mean RAAN and mean argument of latitude equal the target's at tau.
+// the spacecraft's mean RAAN and mean argument of latitude equal the target's at tau. With
+// PlannerConfig::oblique_arcs M1 and M3 have no arcs: M2's and M4's arcs carry their
+// tangential change as a T component (ArcAxis::kOblique; docs/planner.md "Oblique arcs").
 //
 // Hybrid sequence (a departure from the paper, docs/planner.md "Hybrid plane change"). Drift
 // costs ~2 v / (tau dRAAN_dot/di) per rad of RAAN, a direct plane change v sin i: below ~17 days
@@ -167,6 +169,8 @@ struct BurnArc {
   MeanElements waypoint{};         // drift-consistent mean elements after the arc, at its end
 };
 
+// An oblique plan's M1 and M3 have n_arcs = 0, dv_mps = 0 and burn_time_s = 0, and carry the
+// span, waypoint and phase of the manoeuvre that flies them (M2, M4).
 struct ManeuverSummary {
   int first_arc{0};
   int n_arcs{0};
@@ -176,7 +180,7 @@ struct ManeuverSummary {
   double dv_mps{0.0};          // sum of |dv| over the arcs [m/s] (its eq. 8 term)
   MeanElements waypoint{};     // after the last arc, at t_end_s
   // Mean u of the arc centres modulo pi [rad]: pi/2 for tangential pairs; for M2 and M4 0 (the
-  // nodes) in the pure sequence, +-psi in the hybrid one.
+  // nodes) in the pure sequence, +-psi in the hybrid one (oblique arcs too).
   double phase_rad{0.0};
   // RAAN the manoeuvre's arcs change directly in the plan's model (sum of their jumps) [rad];
   // ~0 for node burns, the manoeuvre's share of the RAAN gap in the hybrid sequence.

@@ -23,7 +23,7 @@ enum class Status : std::uint8_t {
   kMeanOscNoConvergence, // osculating -> mean fixed point exceeded its iteration budget
   kBadForceModel,        // truth force model parameters out of range
   // Planner (planner.hpp)
-  kPlanBadConfig,              // mass, thrust, Isp, arc angle, margins or energy degree invalid
+  kPlanBadConfig,              // mass, thrust, Isp, arc angle, margins, energy degree or oblique arcs invalid
   kPlanBadWindow,              // window tau not finite or not > 0
   kPlanNoTransferInclination,  // |cos i_t| > 1: no inclination gives the needed RAAN rate
   kPlanPerigeeTooLow,          // every transfer candidate has its perigee below the minimum
