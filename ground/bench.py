@@ -564,9 +564,9 @@ class NumpyEkfModel:
         if mag == 0.0:
             return np.zeros(3), np.zeros((3, 2))
         z = u / mag
-        xt = np.cross(z, [0.0, 0.0, 1.0])
+        xt = np.array([1.0, 0.0, 0.0]) - z[0] * z  # R made perpendicular to z (ekf.cpp)
         if np.linalg.norm(xt) < 1e-3:
-            xt = np.cross(z, [1.0, 0.0, 0.0])
+            xt = np.array([0.0, 0.0, 1.0]) - z[2] * z
         xt /= np.linalg.norm(xt)
         yt = np.cross(z, xt)
         c1, s1, c2, s2 = math.cos(b[0]), math.sin(b[0]), math.cos(b[1]), math.sin(b[1])

@@ -8,6 +8,7 @@ import pytest
 from scipy import stats
 
 from flight import _core, constants
+from flight.ekf import ekf_thrust_rtn
 from flight.elements import CartesianState, ClassicalElements, classical_to_cartesian
 from ground.scenario import DEFAULT_SCENARIO, ScenarioError, scenario_from_dict
 from ground.thrust_errors import draw_arc, perpendicular_axes
@@ -102,6 +103,23 @@ def test_misalignment_is_a_fixed_bias_and_magnitude_error_scales_thrust():
     assert np.allclose(tilts, bias, rtol=0, atol=1e-15)
     factors = [draw_arc(d, 0.0, 0.0, 0.02, rng).magnitude_factor for _ in range(4000)]
     assert np.std(factors) == pytest.approx(0.02, rel=0.05)
+
+
+@pytest.mark.parametrize("d", [(0.0, 1.0, 0.0), (0.0, 0.0, 1.0), (0.0, 0.0, -1.0),
+                               (0.0, -0.652, 1.612), (0.0, 0.848, -1.229), (0.0, 0.05, 1.0),
+                               (0.1, 0.5, 0.8), (0.0, 1e-4, 1.0)])
+def test_misalignment_is_the_ekfs_bias_for_every_direction(d):
+    """The truth's fixed misalignment is what the EKF models as b = (-angle, 0) in its thruster
+    frame (flight.ekf.ekf_thrust_rtn) for any command: tangential, normal, oblique arcs (the
+    default plan's (0, -0.652, 1.612) and (0, 0.848, -1.229) m/s) and corrected normal arcs.
+    Before session 12 the truth's axes switched at |d_N| = 0.9 and tilted those towards T where
+    the EKF expected R (measured: 3 deg apart for a 3 deg misalignment)."""
+    u = np.asarray(d) / np.linalg.norm(d)
+    bias = math.radians(3.0)
+    flown = draw_arc(u, 0.0, bias, 0.0, np.random.default_rng(0)).dir_rtn
+    model = np.asarray(ekf_thrust_rtn(u, np.array([-bias, 0.0])))
+    np.testing.assert_allclose(flown, model / np.linalg.norm(model), rtol=0, atol=1e-15)
+    assert math.degrees(math.acos(min(1.0, float(np.dot(flown, u))))) == pytest.approx(3.0)
 
 
 def fly(seed, doc):

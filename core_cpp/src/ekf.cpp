@@ -19,7 +19,8 @@ using Mat6m = Eigen::Matrix<double, kEkfMeasDim, kEkfMeasDim>;
 
 // Below this |z_t x N| the command is taken as (anti-)normal and x_t is built from R instead:
 // 1e-3 rad keeps the cross product well conditioned (relative rounding < 1e-13).
-constexpr double kNormalCommandTol = 1e-3;
+// |R - (R . z_t) z_t| below which a command counts as radial (within ~1e-3 rad of +-R).
+constexpr double kRadialCommandTol = 1e-3;
 
 // Smallest radius a state may have [m]: half the Earth's radius, as the truth propagator.
 constexpr double kMinRadius = 0.5 * kREarth;
@@ -33,11 +34,15 @@ Mat3 skew(const Vec3& a) {
 
 bool finite(const EkfVec& x) { return x.allFinite(); }
 
-// Thruster frame of a non-zero command u (ekf.hpp): columns x_t, y_t, z_t in RTN.
+// Thruster frame of a non-zero command u (ekf.hpp): columns x_t, y_t, z_t in RTN. x_t is R
+// made perpendicular to z_t: continuous over every direction in the T-N plane, where all
+// planned arcs lie (tangential, normal, oblique). The earlier unit(z_t x N) turned by up to
+// 90 deg between two normal arcs whose small T corrections had opposite signs, so one bias
+// estimate tilted them different ways and its compensation made them worse (docs/ekf.md).
 Mat3 thruster_frame(const Vec3& u_rtn) {
   const Vec3 z = u_rtn.normalized();
-  Vec3 xt = z.cross(Vec3::UnitZ());  // z_t x N
-  if (xt.norm() < kNormalCommandTol) xt = z.cross(Vec3::UnitX());  // z_t x R
+  Vec3 xt = Vec3::UnitX() - z(0) * z;  // R minus its z_t part
+  if (xt.norm() < kRadialCommandTol) xt = Vec3::UnitZ() - z(2) * z;  // N, for a radial command
   xt.normalize();
   Mat3 f;
   f.col(0) = xt;

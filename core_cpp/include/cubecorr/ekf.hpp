@@ -7,9 +7,10 @@
 //   x[8]   k_drag [-], scale on the nominal exponential-atmosphere drag.
 //
 // Thruster frame (defined per command, in RTN of the current state): z_t = u / |u| is the
-// commanded direction, x_t = unit(z_t x N) (x_t = unit(z_t x R) when z_t is within 1e-3 rad of
-// +-N), y_t = z_t x x_t. For an along-track command z_t = T: x_t = R, y_t = -N, so b1 is the
-// in-plane and b2 the out-of-plane pointing error. The achieved thrust acceleration in RTN is
+// commanded direction, x_t = unit(R - (R . z_t) z_t) (N instead of R when z_t is within 1e-3
+// rad of +-R), y_t = z_t x x_t. Continuous over the T-N plane, where every planned arc lies. For
+// an along-track command z_t = T: x_t = R, y_t = -N, so b1 is the in-plane and b2 the
+// out-of-plane pointing error; for a normal command z_t = N: x_t = R, y_t = T. The achieved thrust acceleration in RTN is
 //   w(u, b) = |u| (cos b1 cos b2 z_t + sin b1 cos b2 x_t + sin b2 y_t)
 // (azimuth/elevation of the achieved direction about the commanded one; exact unit vector, so a
 // pointing bias never changes the magnitude). a_thrust_eci = [R T N] w.
