@@ -74,7 +74,9 @@ class SimulationSettings:
     coast_decision_interval_s: float = 43200.0
     min_replan_window_s: float = 3.0 * 86400.0
     min_replan_interval_s: float = 0.0
-    compensate_bias: bool = True
+    #: Pre-rotate commands by the EKF's pointing-bias estimate (FswConfig::compensate_bias; off
+    #: by default since session 12, docs/closed-loop.md "Session 12").
+    compensate_bias: bool = False
     replan_threshold_m: float = 500.0  #: feedback: re-plan threshold [m]
     #: Terminal trim (fsw_tick.hpp FswConfig::trim_*; docs/closed-loop.md "Terminal trim"):
     #: the reserve at the window's end, planned without manoeuvres, in which the trimming

@@ -165,9 +165,11 @@ def closed_loop_errors(
 # The figure sits on the int8 rounding of layer 0's W, not on the calibration (docs/inference.md,
 # "the floor is one matrix"), so both ship with that matrix int16 (on the Cortex-M7 the step
 # costs no more than int8's).
-#: What the shipped blobs give there today (session 11, max over the kept outputs: LSTM
-#: 0.475 %, GRU 0.268 %), held so that the margin cannot erode unseen.
-LEARNED_WORST = {"lstm": 0.0050, "gru": 0.0030}
+#: What the shipped blobs give there today, held so that the margin cannot erode unseen: max
+#: over the kept outputs, LSTM 0.569 %, GRU 0.310 %, on the sequences re-recorded in session 12
+#: (the same blobs; the closed loop now flies without the bias compensation, so the episodes
+#: differ; on session 11's sequences they read 0.475 % and 0.268 %).
+LEARNED_WORST = {"lstm": 0.0060, "gru": 0.0034}
 
 
 @pytest.mark.parametrize("cell", ["lstm", "gru"])

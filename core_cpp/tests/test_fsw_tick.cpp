@@ -339,7 +339,9 @@ TEST_CASE("feedback: phase keeping cancels a plan-end phase error through the dr
 TEST_CASE("fsw: the command is pre-rotated so that the EKF's achieved direction is the plan's") {
   auto f = std::make_unique<FlightSoftware>();
   OpenLoopCorrector open;
-  REQUIRE(f->init(default_config(), &open) == Status::kOk);
+  FswConfig cfg = default_config();
+  cfg.compensate_bias = true;  // off by default (fsw_tick.hpp)
+  REQUIRE(f->init(cfg, &open) == Status::kOk);
   const PlanRequest req = default_request();
   EkfVec x0 = initial_state(req);
   x0(6) = 2.0 * kDeg;   // in-plane bias

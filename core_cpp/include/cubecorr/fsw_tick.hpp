@@ -87,7 +87,12 @@ struct FswConfig {
   // apart was measured worse (late re-plans act on a noisy a estimate with little window left;
   // docs/closed-loop.md).
   double min_replan_interval_s{0.0};
-  bool compensate_bias{true};              // feed the EKF's pointing bias into the command
+  // Feed the EKF's pointing bias into the command. Off by default (session 12): the bias state
+  // also absorbs each arc's random pointing error, so compensating with it adds the last arcs'
+  // errors to the next one. Measured (30 missions each, docs/closed-loop.md "Session 12"): dv /
+  // plan 1.133 -> 1.111 at alpha = 10 deg and 1.361 -> 1.297 at 20 deg when off. It pays only
+  // for a large fixed misalignment with little random error.
+  bool compensate_bias{false};
   // Compare with a second-order reference (secular_rates.hpp; docs/closed-loop.md): feedback's
   // end-error proxy becomes differential (the target carried with the same J2^2/J4/J6 rates),
   // re-plans aim at the second-order target and wait for the coast phase fit, and the phase
