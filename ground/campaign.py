@@ -21,6 +21,12 @@ from ground.run_kinds import RUN_KINDS
 
 #: Local worker processes allowed (a guard against typos like 100000, which would fork-bomb).
 MAX_WORKERS = 256
+#: The flown behaviour a campaign's results belong to, part of every campaign id. Bump it with
+#: any change that alters what a run returns for the same parameters, so that a store written
+#: by older code is not resumed as if it held this code's runs (it would skip them). 12: the
+#: session that turned the bias compensation off and changed the EKF's thruster frame
+#: (docs/closed-loop.md "Session 12"); ids before it had no such field.
+FLOWN_BEHAVIOUR = 12
 
 
 @dataclass(frozen=True)
@@ -35,7 +41,8 @@ class CampaignSpec:
                              f"(got {self.kind!r})")
 
     def config(self) -> dict:
-        return {"kind": self.kind, "meta": self.meta, "runs": self.runs}
+        return {"kind": self.kind, "meta": self.meta, "runs": self.runs,
+                "behaviour": FLOWN_BEHAVIOUR}
 
     @property
     def campaign_id(self) -> str:

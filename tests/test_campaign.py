@@ -48,6 +48,17 @@ def test_store_is_wal_and_a_rerun_skips_finished_runs(tmp_path, reference):
     assert CampaignSpec("dispersion", RUNS[:4]).campaign_id != first.campaign_id
 
 
+def test_the_id_carries_the_flown_behaviour(monkeypatch):
+    """Runs of older code are not resumed as this code's: the id changes with FLOWN_BEHAVIOUR."""
+    import ground.campaign as campaign
+
+    spec = CampaignSpec("dispersion", RUNS[:2], meta={"test": "x"})
+    now = spec.campaign_id
+    assert spec.config()["behaviour"] == campaign.FLOWN_BEHAVIOUR
+    monkeypatch.setattr(campaign, "FLOWN_BEHAVIOUR", campaign.FLOWN_BEHAVIOUR - 1)
+    assert spec.campaign_id != now
+
+
 def test_results_do_not_depend_on_the_worker_count(tmp_path, reference):
     db = tmp_path / "w2.db"
     with CampaignStore(db) as st:
