@@ -196,6 +196,14 @@ def test_model_blob_uploads_in_segments(scenario):
         assert shutdown(proxy, proc, 5.0) == 0
 
 
+def _same_flight(hil, mine) -> None:
+    """The HIL mission equals the in-process one bit for bit."""
+    assert hil.final_r_eci_m == mine.final_r_eci_m
+    assert hil.final_v_eci_mps == mine.final_v_eci_mps
+    assert hil.miss_distance_m == mine.miss_distance_m
+    assert hil.fsw_counters == mine.fsw_counters
+
+
 def test_oblique_plans_fly_over_hil_bit_for_bit(scenario, in_process):
     """planner.arcs = "oblique" travels in the load-config packet (pl_oblique_arcs): the FSW
     process plans and re-plans the same oblique arcs as the in-process flight software."""
@@ -203,9 +211,7 @@ def test_oblique_plans_fly_over_hil_bit_for_bit(scenario, in_process):
     mine = simulate(obl, CONTROLLER, seed=SEED, alpha_deg=ALPHA)
     res = run_hil(obl, CONTROLLER, seed=SEED, alpha_deg=ALPHA, settings=FAST)
     hil = res.simulation
-    assert hil.final_r_eci_m == mine.final_r_eci_m
-    assert hil.miss_distance_m == mine.miss_distance_m
-    assert hil.fsw_counters == mine.fsw_counters
+    _same_flight(hil, mine)
     assert hil.dv_planned_mps == mine.dv_planned_mps != in_process.dv_planned_mps
     assert res.fsw_exit_code == 0
 
@@ -235,10 +241,7 @@ def test_learned_corrector_flies_the_uploaded_blob_bit_for_bit(scenario, in_proc
     mine = simulate(scenario, cell, seed=SEED, alpha_deg=ALPHA)
     res = run_hil(scenario, cell, seed=SEED, alpha_deg=ALPHA, settings=FAST)
     hil = res.simulation
-    assert hil.final_r_eci_m == mine.final_r_eci_m
-    assert hil.final_v_eci_mps == mine.final_v_eci_mps
-    assert hil.miss_distance_m == mine.miss_distance_m
-    assert hil.fsw_counters == mine.fsw_counters
+    _same_flight(hil, mine)
     assert hil.final_r_eci_m != in_process.final_r_eci_m  # feedback's mission, same seed
     hk = res.housekeeping
     blob = (SHIPPED_MODELS / cell / "flight.blob").read_bytes()

@@ -23,6 +23,18 @@ inline cubecorr::MeanElements mean_elements(const double alt_km, const double i_
   return m;
 }
 
+// The default scenario's spacecraft and thruster (12 kg, 50 mN, Isp 220 s).
+inline cubecorr::PlannerConfig default_planner_config(
+    const cubecorr::ThrustMode mode = cubecorr::ThrustMode::kFinite, const bool oblique = false) {
+  cubecorr::PlannerConfig c;
+  c.mass_kg = 12.0;
+  c.thrust_n = 0.05;
+  c.isp_s = 220.0;
+  c.mode = mode;
+  c.oblique_arcs = oblique;
+  return c;
+}
+
 inline cubecorr::PlanRequest default_request(const double window_days = 30.0) {
   constexpr double kDay = 86400.0;  // [s]
   cubecorr::PlanRequest r;

@@ -24,14 +24,7 @@ constexpr double kDay = 86400.0;  // s
 using cubecorr_test::default_request;
 using cubecorr_test::mean_elements;
 
-PlannerConfig config(ThrustMode mode) {
-  PlannerConfig c;
-  c.mass_kg = 12.0;
-  c.thrust_n = 0.05;
-  c.isp_s = 220.0;
-  c.mode = mode;
-  return c;
-}
+PlannerConfig config(ThrustMode mode) { return cubecorr_test::default_planner_config(mode); }
 
 // Plans are ~40 kB: static storage, as on the flight computer.
 Planner g_planner;

@@ -21,12 +21,7 @@ constexpr double kDay = 86400.0;  // [s]
 using cubecorr_test::default_request;
 
 PlannerConfig config(const bool oblique) {
-  PlannerConfig c;
-  c.mass_kg = 12.0;
-  c.thrust_n = 0.05;
-  c.isp_s = 220.0;
-  c.oblique_arcs = oblique;
-  return c;
+  return cubecorr_test::default_planner_config(ThrustMode::kFinite, oblique);
 }
 
 // Plans are ~40 kB: static storage, as on the flight computer.
