@@ -13,6 +13,7 @@
 #include "cubecorr/j2_secular.hpp"
 #include "cubecorr/planner.hpp"
 #include "plan_request_builders.hpp"
+#include "planner_fixture.hpp"
 
 using namespace cubecorr;
 
@@ -26,14 +27,9 @@ using cubecorr_test::mean_elements;
 
 PlannerConfig config(ThrustMode mode) { return cubecorr_test::default_planner_config(mode); }
 
-// Plans are ~40 kB: static storage, as on the flight computer.
-Planner g_planner;
-Plan g_plan;
-
-Status run(const PlanRequest& req, const PlannerConfig& cfg) {
-  REQUIRE(g_planner.init(cfg) == Status::kOk);
-  return g_planner.plan(req, &g_plan);
-}
+using cubecorr_test::g_plan;
+using cubecorr_test::g_planner;
+using cubecorr_test::run;
 
 }  // namespace
 
@@ -140,16 +136,7 @@ TEST_CASE("planner: four burns, anchored arcs, no overlap, eq. 8 total") {
     CHECK(man.dv_mps == doctest::Approx(dv));
     total += dv;
   }
-  CHECK(prev_end <= req.window_s - cfg.end_margin_s);
-  CHECK(g_plan.total_dv_mps == doctest::Approx(total));
-  // Waypoints: after M1 the transfer a, after M2 the transfer i, after M4 the target's i.
-  CHECK(g_plan.maneuvers[0].waypoint.a == doctest::Approx(g_plan.transfer.a_m).epsilon(1e-5));
-  CHECK(g_plan.maneuvers[1].waypoint.i == doctest::Approx(g_plan.transfer.i_rad).epsilon(1e-12));
-  CHECK(g_plan.maneuvers[3].waypoint.i ==
-        doctest::Approx(g_plan.target_drift.i).epsilon(1e-12));
-  // Mass: rocket equation over the total dv.
-  CHECK(g_plan.final_mass_kg ==
-        doctest::Approx(cfg.mass_kg * std::exp(-total / (cfg.isp_s * kG0))).epsilon(1e-9));
+  cubecorr_test::check_plan_end(req, cfg, prev_end, total);
 }
 
 namespace {
@@ -342,8 +329,12 @@ TEST_CASE("planner: infeasible requests name the cause and the shortest window")
 }
 
 TEST_CASE("planner: no heap allocation after init") {
-  for (const ThrustMode mode : {ThrustMode::kFinite, ThrustMode::kImpulsive}) {
-    REQUIRE(g_planner.init(config(mode)) == Status::kOk);
+  // Finite, impulsive, and finite with oblique arcs (PlannerConfig::oblique_arcs).
+  const PlannerConfig configs[3] = {config(ThrustMode::kFinite), config(ThrustMode::kImpulsive),
+                                    cubecorr_test::default_planner_config(ThrustMode::kFinite,
+                                                                          true)};
+  for (const PlannerConfig& cfg : configs) {
+    REQUIRE(g_planner.init(cfg) == Status::kOk);
     const PlanRequest req = default_request(30.0);
     Status s = Status::kCount;
     const long n = cubecorr_test::count_allocations([&] { s = g_planner.plan(req, &g_plan); });

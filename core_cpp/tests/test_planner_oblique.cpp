@@ -1,16 +1,16 @@
 // Oblique arcs (PlannerConfig::oblique_arcs, docs/planner.md "Oblique arcs"): M1 flown as the
 // tangential component of M2's arcs and M3 of M4's. Structure of the plan, closure of its own
 // model, dv against the separate-arc plan and against the cheapest first-order transfer of
-// ground/transfer_bound.py (an independent linear programme), bad configuration, no heap.
+// ground/transfer_bound.py (an independent linear programme), bad configuration.
 #include <doctest/doctest.h>
 
 #include <algorithm>
 #include <cmath>
 
-#include "alloc_counter.hpp"
 #include "cubecorr/constants.hpp"
 #include "cubecorr/planner.hpp"
 #include "plan_request_builders.hpp"
+#include "planner_fixture.hpp"
 
 using namespace cubecorr;
 
@@ -24,14 +24,9 @@ PlannerConfig config(const bool oblique) {
   return cubecorr_test::default_planner_config(ThrustMode::kFinite, oblique);
 }
 
-// Plans are ~40 kB: static storage, as on the flight computer.
-Planner g_planner;
-Plan g_plan;
-
-Status run(const PlanRequest& req, const PlannerConfig& cfg) {
-  REQUIRE(g_planner.init(cfg) == Status::kOk);
-  return g_planner.plan(req, &g_plan);
-}
+using cubecorr_test::g_plan;
+using cubecorr_test::g_planner;
+using cubecorr_test::run;
 
 }  // namespace
 
@@ -79,15 +74,8 @@ TEST_CASE("oblique arcs: M1 flies inside M2 and M3 inside M4, in pairs of equal 
     CHECK(empty.waypoint.a == man.waypoint.a);
     total += dv;
   }
-  CHECK(prev_end <= req.window_s - cfg.end_margin_s);
-  CHECK(g_plan.total_dv_mps == doctest::Approx(total));
-  // After M2 the spacecraft is on the transfer orbit (a and i); after M4 on the target's i.
-  CHECK(g_plan.maneuvers[1].waypoint.a == doctest::Approx(g_plan.transfer.a_m).epsilon(1e-5));
-  CHECK(g_plan.maneuvers[1].waypoint.i == doctest::Approx(g_plan.transfer.i_rad).epsilon(1e-12));
-  CHECK(g_plan.maneuvers[3].waypoint.i ==
-        doctest::Approx(g_plan.target_drift.i).epsilon(1e-12));
-  CHECK(g_plan.final_mass_kg ==
-        doctest::Approx(cfg.mass_kg * std::exp(-total / (cfg.isp_s * kG0))).epsilon(1e-9));
+  // After M2 (M1's waypoint is its host's) the spacecraft is on the transfer orbit.
+  cubecorr_test::check_plan_end(req, cfg, prev_end, total);
 }
 
 TEST_CASE("oblique arcs: the plan's own model reaches the slot, e-vector as the separate plan") {
@@ -134,23 +122,12 @@ TEST_CASE("oblique arcs: cheaper than separate arcs at every window, and the che
   }
 }
 
-TEST_CASE("oblique arcs: refused in impulsive mode; no heap allocation after init") {
+TEST_CASE("oblique arcs: refused in impulsive mode") {
+  // (No heap after init: test_planner.cpp's allocation test covers the oblique path.)
   PlannerConfig imp = config(true);
   imp.mode = ThrustMode::kImpulsive;
   CHECK(g_planner.init(imp) == Status::kPlanBadConfig);
-  REQUIRE(g_planner.init(config(true)) == Status::kOk);
-  const PlanRequest req = default_request(30.0);
-  Status s = Status::kCount;
-  const long n = cubecorr_test::count_allocations([&] { s = g_planner.plan(req, &g_plan); });
-  CHECK(s == Status::kOk);
-  CHECK(n == 0);
-  // A window too short for the RAAN gap fails without allocating either.
-  PlanRequest bad = req;
-  bad.window_s = 2.0 * kDay;
-  bad.target.raan = 50.0 * kPi / 180.0;
-  const long m = cubecorr_test::count_allocations([&] { s = g_planner.plan(bad, &g_plan); });
-  CHECK(s != Status::kOk);
-  CHECK(m == 0);
+  CHECK(g_planner.init(config(true)) == Status::kOk);
 }
 
 TEST_CASE("oblique arcs: a sweep of requests plans, and is cheaper on the same branch") {
