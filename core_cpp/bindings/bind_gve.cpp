@@ -55,6 +55,20 @@ void bind_gve(py::module_& m) {
       },
       py::arg("a"), py::arg("e"), py::arg("i"), py::arg("mu") = kMuEarth, py::arg("j2") = kJ2,
       py::arg("r_ref") = kREarth);
+  py::class_<J2RatePartials>(m, "J2RatePartials",
+                             "Kozai rate partials: du_dot, dRAAN_dot per m of a and per rad of i")
+      .def_readonly("du_da", &J2RatePartials::du_da)
+      .def_readonly("du_di", &J2RatePartials::du_di)
+      .def_readonly("draan_da", &J2RatePartials::draan_da)
+      .def_readonly("draan_di", &J2RatePartials::draan_di);
+  m.def(
+      "j2_rate_partials",
+      [](const MeanElements& x) {
+        J2RatePartials p;
+        raise_if_error(j2_rate_partials(x, &p), "j2_rate_partials");
+        return p;
+      },
+      py::arg("mean"));
   m.def(
       "j2_secular_drift",
       [](const MeanElements& x, double mu, double j2, double r_ref) {

@@ -23,28 +23,6 @@ double true_u_first_order(const MeanElements& m) {
   return m.u + 2.0 * (m.ex * std::sin(m.u) - m.ey * std::cos(m.u));
 }
 
-// Central-difference partials of the Kozai rates with respect to a [per m] and i [per rad].
-struct RatePartials {
-  double du_da{0.0}, du_di{0.0}, draan_da{0.0}, draan_di{0.0};
-};
-
-Status rate_partials(const MeanElements& m, RatePartials* out) {
-  constexpr double kDi = 1e-5;  // [rad]; the a partials: j2_secular_rates_da (10 m step)
-  const double e = std::hypot(m.ex, m.ey);
-  J2Rates d_da{}, ip{}, im{};
-  Status s = j2_secular_rates_da(m.a, e, m.i, &d_da);
-  if (!ok(s)) return s;
-  s = j2_secular_rates(m.a, e, m.i + kDi, &ip);
-  if (!ok(s)) return s;
-  s = j2_secular_rates(m.a, e, m.i - kDi, &im);
-  if (!ok(s)) return s;
-  out->du_da = d_da.u_dot;
-  out->draan_da = d_da.raan_dot;
-  out->du_di = (ip.u_dot - im.u_dot) / (2.0 * kDi);
-  out->draan_di = (ip.raan_dot - im.raan_dot) / (2.0 * kDi);
-  return Status::kOk;
-}
-
 // Second-order minus first-order (Kozai) secular rates of u and RAAN [rad/s] at (a, e, i).
 Status extra_rates(const MeanElements& m, double* du_dot, double* draan_dot) {
   const double e = std::hypot(m.ex, m.ey);
@@ -161,8 +139,8 @@ Status predicted_end_error_m(const MeanElements& estimate, const MeanElements& p
       !std::isfinite(time_remaining_s)) {
     return Status::kNonFinite;
   }
-  RatePartials p{};
-  const Status s = rate_partials(planned, &p);
+  J2RatePartials p{};
+  const Status s = j2_rate_partials(planned, &p);
   if (!ok(s)) return s;
   const double t_rem = time_remaining_s > 0.0 ? time_remaining_s : 0.0;
   const double da = estimate.a - planned.a;
@@ -194,8 +172,8 @@ Status differential_end_errors(const MeanElements& estimate, const MeanElements&
     return Status::kNonFinite;
   }
   if (plan.n_arcs < 0 || plan.n_arcs > kPlanMaxArcs) return Status::kFswBadArgument;
-  RatePartials p{};
-  Status s = rate_partials(planned, &p);
+  J2RatePartials p{};
+  Status s = j2_rate_partials(planned, &p);
   if (!ok(s)) return s;
   double t_end = t_plan_s + (time_remaining_s > 0.0 ? time_remaining_s : 0.0);
   if (t_end > plan.window_s) t_end = plan.window_s;
@@ -295,8 +273,8 @@ Status FeedbackCorrector::phase_keeping(const DecisionInput& in, Adjustment* out
                                      in.time_to_window_end_s, &e);
   if (!ok(s)) return s;
   const double along_m = e.a * (e.du + std::cos(e.i) * e.draan);
-  RatePartials p{};
-  s = rate_partials(in.planned, &p);
+  J2RatePartials p{};
+  s = j2_rate_partials(in.planned, &p);
   if (!ok(s)) return s;
   const double dlam_da = p.du_da + std::cos(in.planned.i) * p.draan_da;  // [rad/s per m]
   const double v = std::sqrt(kMuEarth / in.planned.a);

@@ -77,4 +77,21 @@ Status j2_secular_rates_da(const double a, const double e, const double i, J2Rat
   return Status::kOk;
 }
 
+Status j2_rate_partials(const MeanElements& m, J2RatePartials* const out) {
+  constexpr double kDi = 1e-5;  // [rad]
+  const double e = std::hypot(m.ex, m.ey);
+  J2Rates d_da{}, ip{}, im{};
+  Status s = j2_secular_rates_da(m.a, e, m.i, &d_da);
+  if (!ok(s)) return s;
+  s = j2_secular_rates(m.a, e, m.i + kDi, &ip);
+  if (!ok(s)) return s;
+  s = j2_secular_rates(m.a, e, m.i - kDi, &im);
+  if (!ok(s)) return s;
+  out->du_da = d_da.u_dot;
+  out->draan_da = d_da.raan_dot;
+  out->du_di = (ip.u_dot - im.u_dot) / (2.0 * kDi);
+  out->draan_di = (ip.raan_dot - im.raan_dot) / (2.0 * kDi);
+  return Status::kOk;
+}
+
 }  // namespace cubecorr

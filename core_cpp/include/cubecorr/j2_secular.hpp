@@ -31,6 +31,16 @@ Status j2_secular_rates(double a, double e, double i, J2Rates* out, double mu = 
 Status j2_secular_rates_da(double a, double e, double i, J2Rates* d_da, double mu = kMuEarth,
                            double j2 = kJ2, double r_ref = kREarth);
 
+// Partials of the Kozai rates of u and RAAN with respect to a [rad/s per m] and i [rad/s per
+// rad] at the mean elements m: the a partials from j2_secular_rates_da, the i partials by
+// central differences with a 1e-5 rad step. They carry an element difference in time
+// (d(du)/dt = du_da da + du_di di, the same for RAAN): the correctors' end-of-window proxy
+// and the flight software's external-drift model (external_drift.hpp) share them.
+struct J2RatePartials {
+  double du_da{0.0}, du_di{0.0}, draan_da{0.0}, draan_di{0.0};
+};
+Status j2_rate_partials(const MeanElements& m, J2RatePartials* out);
+
 // Set-up common to the first- and second-order secular rates (secular_rates.hpp): validates
 // (a, e, i) like check_classical with r_min = 0.
 Status check_secular_elements(double a, double e, double i);
