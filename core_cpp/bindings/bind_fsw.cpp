@@ -135,6 +135,14 @@ void bind_fsw(py::module_& m) {
       py::arg("j4") = true, py::arg("j6") = true,
       py::arg("a_is_drift") = true, "Brouwer secular rates with J2^2 and J4 (secular_rates.hpp)");
 
+  py::class_<ExternalRates>(m, "ExternalRates",
+                            "direct secular rates beyond the zonal model (external_drift.hpp)")
+      .def(py::init<>())
+      .def_readwrite("a_dot_mps", &ExternalRates::a_dot_mps)
+      .def_readwrite("i_dot_rad_s", &ExternalRates::i_dot_rad_s)
+      .def_readwrite("raan_dot_rad_s", &ExternalRates::raan_dot_rad_s)
+      .def_readwrite("u_dot_rad_s", &ExternalRates::u_dot_rad_s);
+
   py::class_<FswConfig>(m, "FswConfig", "flight-software tick configuration (fsw_tick.hpp)")
       .def(py::init<>())
       .def_readwrite("ekf", &FswConfig::ekf)
@@ -158,7 +166,9 @@ void bind_fsw(py::module_& m) {
       .def_readwrite("have_target_e_center", &FswConfig::have_target_e_center)
       .def_readwrite("target_e_center_ex", &FswConfig::target_e_center_ex)
       .def_readwrite("target_e_center_ey", &FswConfig::target_e_center_ey)
-      .def_readwrite("dry_mass_kg", &FswConfig::dry_mass_kg);
+      .def_readwrite("dry_mass_kg", &FswConfig::dry_mass_kg)
+      .def_readwrite("have_external_drift", &FswConfig::have_external_drift)
+      .def_readwrite("external_rates", &FswConfig::external_rates);
 
   py::class_<ThrustCommand>(m, "ThrustCommand", "one thrust command of the tick")
       .def(py::init<>())

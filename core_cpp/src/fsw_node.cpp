@@ -353,7 +353,7 @@ Status FswNode::on_load_config(const SpacePacketView& p) noexcept {
   // +inf is meaningful for the NIS gate (no gating); NaN never is.
   if (!all_finite(c, true) || c.corrector > 2 || c.pl_mode > 1 || c.compensate_bias > 1 ||
       c.second_order_reference > 1 || c.have_target_e_center > 1 || c.nn_residual > 1 ||
-      c.pl_oblique_arcs > 1) {
+      c.pl_oblique_arcs > 1 || c.have_external_drift > 1) {
     return Status::kTcBadValue;
   }
   // The learned corrector needs a validated blob first (the upload's own status otherwise).
@@ -405,6 +405,11 @@ Status FswNode::on_load_config(const SpacePacketView& p) noexcept {
   cfg.have_target_e_center = c.have_target_e_center != 0;
   cfg.target_e_center_ex = c.target_e_center_ex;
   cfg.target_e_center_ey = c.target_e_center_ey;
+  cfg.have_external_drift = c.have_external_drift != 0;
+  cfg.external_rates.a_dot_mps = c.ext_a_dot_mps;
+  cfg.external_rates.i_dot_rad_s = c.ext_i_dot_rad_s;
+  cfg.external_rates.raan_dot_rad_s = c.ext_raan_dot_rad_s;
+  cfg.external_rates.u_dot_rad_s = c.ext_u_dot_rad_s;
   Corrector* corrector = &open_loop_;
   if (c.corrector >= 1) {
     FeedbackConfig fb;

@@ -44,7 +44,8 @@ Status FlightSoftware::init(const FswConfig& cfg, Corrector* const corrector) no
                     finite_nonneg(cfg.trim_end_margin_s) && finite_nonneg(cfg.trim_min_dv_mps) &&
                     std::isfinite(cfg.target_e_center_ex) &&
                     std::isfinite(cfg.target_e_center_ey) && finite_nonneg(cfg.dry_mass_kg) &&
-                    cfg.dry_mass_kg < cfg.planner.mass_kg;
+                    cfg.dry_mass_kg < cfg.planner.mass_kg &&
+                    ok(check_external_rates(cfg.external_rates));
   if (!good) return Status::kFswBadConfig;
   // Durations become int64 ns in the event arithmetic: beyond kFswMaxDurationS it would
   // overflow (undefined behaviour, found by the HIL packet fuzzer, docs/hil.md).
@@ -79,6 +80,26 @@ Status FlightSoftware::start(const PlanRequest& req, const EkfVec& x0, const Ekf
   if (!(cfg_.trim_reserve_s < req.window_s)) return Status::kFswBadArgument;
   PlanRequest planned_req = req;
   planned_req.window_s = req.window_s - cfg_.trim_reserve_s;
+  // The reference the tick carries on: the slot's drift-consistent elements at t0 (what the
+  // planner derives from req.target, planner.cpp).
+  MeanElements target_drift{};
+  double energy = 0.0;
+  s = plan_drift_elements(req.target, cfg_.planner.energy_degree, &target_drift, &energy);
+  if (!ok(s)) return s;
+  ext_partials_ = J2RatePartials{};
+  ext_end_ = ElementOffset{};
+  if (cfg_.have_external_drift) {
+    // The first plan aims at the apparent target at t0 (external_drift.hpp).
+    s = j2_rate_partials(target_drift, &ext_partials_);
+    if (!ok(s)) return s;
+    ext_end_ = external_deviation(cfg_.external_rates, ext_partials_, req.window_s);
+    const ElementOffset shift = carried_back(ext_end_, ext_partials_, req.window_s);
+    planned_req.target = minus_offset(req.target, shift);
+    // The drift-consistent a depends on i and u too: keep the shifted target's drift a at the
+    // slot's less the shift (1 cm of drift a is ~40 m of phase in 30 days).
+    s = match_drift_a(target_drift.a - shift.a, &planned_req.target);
+    if (!ok(s)) return s;
+  }
   s = planner_.plan(planned_req, &scratch_);
   if (!ok(s)) return s;
   s = ekf_.reset(x0, P0, t0_ns);
@@ -87,7 +108,7 @@ Status FlightSoftware::start(const PlanRequest& req, const EkfVec& x0, const Ekf
   first_plan_.total_dv_mps = scratch_.total_dv_mps;
   first_plan_.window_s = scratch_.window_s;
   first_plan_.n_arcs = scratch_.n_arcs;
-  first_plan_.target_drift = scratch_.target_drift;
+  first_plan_.target_drift = target_drift;
   request_ = req;
   t0_ns_ = t0_ns;
   plan_offset_ns_ = t0_ns;
@@ -381,7 +402,24 @@ Status FlightSoftware::estimate_drift(MeanElements* const out) const noexcept {
   Status s = ekf_.mean_elements(&m);
   if (!ok(s)) return s;
   double energy = 0.0;
-  return plan_drift_elements(m, cfg_.planner.energy_degree, out, &energy);
+  s = plan_drift_elements(m, cfg_.planner.energy_degree, out, &energy);
+  if (!ok(s)) return s;
+  if (cfg_.have_external_drift) *out = minus_offset(*out, external_deviation_at(ekf_.time_ns()));
+  return Status::kOk;
+}
+
+ElementOffset FlightSoftware::external_deviation_at(const std::int64_t t_ns) const noexcept {
+  if (!cfg_.have_external_drift) return ElementOffset{};
+  return external_deviation(cfg_.external_rates, ext_partials_, ns_to_seconds(t_ns - t0_ns_));
+}
+
+Status FlightSoftware::apparent_target_at(const std::int64_t t_ns, const bool second_order,
+                                          MeanElements* const out) const noexcept {
+  const Status s = second_order ? target_second_order_at(t_ns, out) : target_drift_at(t_ns, out);
+  if (!ok(s) || !cfg_.have_external_drift) return s;
+  *out = minus_offset(*out, carried_back(ext_end_, ext_partials_,
+                                         ns_to_seconds(window_end_ns_ - t_ns)));
+  return Status::kOk;
 }
 
 Status FlightSoftware::target_drift_at(const std::int64_t t_ns, MeanElements* const out) const
@@ -414,10 +452,25 @@ Status FlightSoftware::target_second_order_at(const std::int64_t t_ns,
   return Status::kOk;
 }
 
+Status FlightSoftware::match_drift_a(const double drift_a, MeanElements* const m) const noexcept {
+  for (int k = 0; k < kFswTargetIter; ++k) {
+    MeanElements d{};
+    double energy = 0.0;
+    const Status s = plan_drift_elements(*m, cfg_.planner.energy_degree, &d, &energy);
+    if (!ok(s)) return s;
+    m->a += drift_a - d.a;
+  }
+  return Status::kOk;
+}
+
 Status FlightSoftware::replan(const std::int64_t t_ns) noexcept {
   PlanRequest req{};
   Status s = ekf_.mean_elements(&req.initial);
   if (!ok(s)) return s;
+  // In drift-removed coordinates like every decision (external_drift.hpp).
+  if (cfg_.have_external_drift) {
+    req.initial = minus_offset(req.initial, external_deviation_at(ekf_.time_ns()));
+  }
   {
     // Replace the instantaneous drift-a error by the coast value (the first-order a moves
     // one for one with the drift a at a fixed position on the orbit).
@@ -432,21 +485,15 @@ Status FlightSoftware::replan(const std::int64_t t_ns) noexcept {
   // The target where the second-order secular model puts it now (the plan then carries it on
   // with Kozai rates, like the spacecraft: the common-mode drift cancels at the window end).
   MeanElements td{};
-  s = cfg_.second_order_reference ? target_second_order_at(t_ns, &td)
-                                  : target_drift_at(t_ns, &td);
+  s = apparent_target_at(t_ns, cfg_.second_order_reference, &td);
   if (!ok(s)) return s;
   // The planner takes first-order mean elements and derives the drift-consistent a from their
   // exact energy, which depends on where on the orbit they are; find the first-order a whose
   // drift a is the target's (fixed point, the map's slope is 1 + O(J2)).
   MeanElements tm = td;
   tm.a = request_.target.a;
-  for (int k = 0; k < kFswTargetIter; ++k) {
-    MeanElements d{};
-    double energy = 0.0;
-    s = plan_drift_elements(tm, cfg_.planner.energy_degree, &d, &energy);
-    if (!ok(s)) return s;
-    tm.a += td.a - d.a;
-  }
+  s = match_drift_a(td.a, &tm);
+  if (!ok(s)) return s;
   req.target = tm;
   req.window_s = ns_to_seconds(window_end_ns_ - t_ns) - cfg_.trim_reserve_s;
   // Continue the plane change the old plan set up (PlanRequest::hybrid_phase_hint_rad): with
@@ -513,7 +560,7 @@ void FlightSoftware::decide(const std::int64_t t_ns, const bool before_arc) noex
     in.time_to_next_burn_s = to_burn > 0.0 ? to_burn : 0.0;
   }
   in.have_target = cfg_.second_order_reference && have_input &&
-                   ok(target_second_order_at(t_ns, &in.target));
+                   ok(apparent_target_at(t_ns, true, &in.target));
   // A re-plan on the instantaneous a error alone (12 m of EKF noise reads as tens of km at the
   // window end) is not allowed: wait until the coast phase fit pins a.
   if (in.have_target && !(avg_n_ >= kFswMinAvgSamples &&
@@ -797,7 +844,7 @@ Status FlightSoftware::trim(const std::int64_t t_ns, ThrustCommand* const cmd) n
   in.last_cmd_dv_rtn_mps = last_cmd_dv_;
   const bool have_input = ok(estimate_drift(&in.estimate)) &&
                           ok(propagate_plan(plan_, plan_.window_s, &in.planned)) &&
-                          ok(target_second_order_at(t_ns, &in.target));
+                          ok(apparent_target_at(t_ns, true, &in.target));
   if (!have_input) {
     ++counters_.estimate_failures;
     return Status::kOk;

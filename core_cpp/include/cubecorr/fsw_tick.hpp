@@ -44,6 +44,7 @@
 #include "cubecorr/corrector.hpp"
 #include "cubecorr/ekf.hpp"
 #include "cubecorr/elements.hpp"
+#include "cubecorr/external_drift.hpp"
 #include "cubecorr/planner.hpp"
 #include "cubecorr/status.hpp"
 #include "cubecorr/types.hpp"
@@ -143,6 +144,13 @@ struct FswConfig {
   bool have_target_e_center{false};
   double target_e_center_ex{0.0};
   double target_e_center_ey{0.0};
+  // The spacecraft's secular drift beyond the zonal model (external_drift.hpp): the Sun, the
+  // Moon and SRP, as direct rates of its mean elements from the epoch of start(), e.g. the
+  // ground's fit (ground/external_drift.py). When have_external_drift, the
+  // decisions, re-plans and trims work in drift-removed coordinates and aim at the apparent
+  // target; otherwise the zonal model alone (as before).
+  bool have_external_drift{false};
+  ExternalRates external_rates{};
 };
 
 // One thrust command. Finite: fire for duration_s from t_start_ns along dir_rtn at thrust_n.
@@ -267,6 +275,16 @@ class FlightSoftware {
   bool coast_a_error(const MeanElements& planned, double* da_m) const noexcept;
   void decide(std::int64_t t_ns, bool before_arc) noexcept;
   Status replan(std::int64_t t_ns) noexcept;
+  // m->a moved so that m's drift-consistent a is drift_a (kFswTargetIter fixed-point steps:
+  // the map's slope is 1 + O(J2)).
+  Status match_drift_a(double drift_a, MeanElements* m) const noexcept;
+  // The external deviation D(t) at t_ns (zero without have_external_drift).
+  ElementOffset external_deviation_at(std::int64_t t_ns) const noexcept;
+  // The target the decisions, re-plans and trims aim at (external_drift.hpp): the second-order
+  // (or, without second_order_reference, the Kozai) target at t_ns minus the deviation still
+  // to come, carried back to t_ns.
+  Status apparent_target_at(std::int64_t t_ns, bool second_order, MeanElements* out) const
+      noexcept;
   Status issue(std::int64_t t_ns, ThrustCommand* cmd) noexcept;
   // Command dv (RTN, desired achieved) now: bias pre-rotation, duration, EKF hold/step, mass.
   Status fire(std::int64_t t_ns, const Vec3& dv, const Vec3& correction, int arc_index,
@@ -287,6 +305,8 @@ class FlightSoftware {
   InitialPlanSummary first_plan_{};  // start()'s plan: target reference, dv planned
   Plan scratch_{};       // re-plan buffer (a failed plan leaves plan_ untouched)
   PlanRequest request_{};
+  J2RatePartials ext_partials_{};  // the Kozai coupling of the external drift, at start()
+  ElementOffset ext_end_{};        // D(window end), the whole external deviation
   std::int64_t t0_ns_{0};
   std::int64_t plan_offset_ns_{0};
   std::int64_t window_end_ns_{0};

@@ -274,6 +274,10 @@ struct LoadConfigPayload {
   double nn_cap_fraction{0.0}, nn_cap_abs_mps{0.0};
   // The planner's PlannerConfig::oblique_arcs (0 separate arcs, 1 oblique; finite mode only).
   std::uint8_t pl_oblique_arcs{0};
+  // The spacecraft's external secular drift (FswConfig::have_external_drift, external_rates).
+  std::uint8_t have_external_drift{0};
+  double ext_a_dot_mps{0.0}, ext_i_dot_rad_s{0.0}, ext_raan_dot_rad_s{0.0},
+      ext_u_dot_rad_s{0.0};
 };
 template <class V, class P>
 void visit(V& v, P& p, LoadConfigPayload*) {
@@ -338,6 +342,11 @@ void visit(V& v, P& p, LoadConfigPayload*) {
   v.f64("nn_cap_fraction", p.nn_cap_fraction);
   v.f64("nn_cap_abs_mps", p.nn_cap_abs_mps);
   v.u8("pl_oblique_arcs", p.pl_oblique_arcs);
+  v.u8("have_external_drift", p.have_external_drift);
+  v.f64("ext_a_dot_mps", p.ext_a_dot_mps);
+  v.f64("ext_i_dot_rad_s", p.ext_i_dot_rad_s);
+  v.f64("ext_raan_dot_rad_s", p.ext_raan_dot_rad_s);
+  v.f64("ext_u_dot_rad_s", p.ext_u_dot_rad_s);
 }
 
 // Load target: the plan request (mean elements of the spacecraft and of the target slot at the
