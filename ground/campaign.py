@@ -25,8 +25,10 @@ MAX_WORKERS = 256
 #: any change that alters what a run returns for the same parameters, so that a store written
 #: by older code is not resumed as if it held this code's runs (it would skip them). 12: the
 #: session that turned the bias compensation off and changed the EKF's thruster frame
-#: (docs/closed-loop.md "Session 12"); ids before it had no such field.
-FLOWN_BEHAVIOUR = 12
+#: (docs/closed-loop.md "Session 12"); ids before it had no such field. 13: feedback models the
+#: spacecraft's external secular drift (the Sun, the Moon, SRP; docs/closed-loop.md "External
+#: drift").
+FLOWN_BEHAVIOUR = 13
 
 
 @dataclass(frozen=True)

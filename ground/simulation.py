@@ -36,6 +36,7 @@ import numpy as np
 from flight import _core, constants
 from flight.ekf import EkfSettings
 from flight.errors import InputError
+from ground.external_drift import external_drift_rates
 from ground.frames import rtn_matrix
 from ground.learned import LEARNED_CONTROLLERS, is_residual_model, make_learned_corrector
 from ground.oracle import OracleConfig, OracleCorrector
@@ -104,6 +105,10 @@ class SimulationSettings:
     #: feedback: the closing manoeuvres also re-target the plan-end e-vector
     #: (FeedbackConfig::retarget_e)
     retarget_e: bool = True
+    #: feedback: model the spacecraft's secular drift from the Sun, the Moon and SRP
+    #: (FswConfig::have_external_drift, the ground's fit ground.external_drift; docs/closed-loop.md
+    #: "External drift"). On since session 13.
+    external_drift: bool = True
     #: The run ends with status "reentry" when the truth's altitude above the equatorial
     #: radius falls below this [m] (100 km: the Karman line, where a CubeSat re-enters).
     altitude_floor_m: float = 100e3
@@ -336,6 +341,9 @@ def fsw_config(scenario: Scenario, settings: SimulationSettings,
         # The target's e-vector model: the ground's fit of the slot's libration centre.
         cfg.have_target_e_center = True
         cfg.target_e_center_ex, cfg.target_e_center_ey = frozen_e_center(scenario)
+        if settings.external_drift:
+            cfg.have_external_drift = True
+            cfg.external_rates = external_drift_rates(scenario).to_core()
     return cfg
 
 

@@ -166,10 +166,11 @@ def closed_loop_errors(
 # "the floor is one matrix"), so both ship with that matrix int16 (on the Cortex-M7 the step
 # costs no more than int8's).
 #: What the shipped blobs give there today, held so that the margin cannot erode unseen: max
-#: over the kept outputs, LSTM 0.569 %, GRU 0.310 %, on the sequences re-recorded in session 12
-#: (the same blobs; the closed loop now flies without the bias compensation, so the episodes
-#: differ; on session 11's sequences they read 0.475 % and 0.268 %).
-LEARNED_WORST = {"lstm": 0.0060, "gru": 0.0034}
+#: over the kept outputs, LSTM 0.406 %, GRU 0.346 %, on the sequences re-recorded in session 13
+#: (the same blobs; the closed loop now models the external drift, docs/closed-loop.md
+#: "External drift", so the episodes differ; on session 12's sequences they read 0.569 % and
+#: 0.310 %, on session 11's 0.475 % and 0.268 %).
+LEARNED_WORST = {"lstm": 0.0044, "gru": 0.0037}
 
 
 @pytest.mark.parametrize("cell", ["lstm", "gru"])

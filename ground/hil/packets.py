@@ -137,7 +137,10 @@ LAYOUTS: dict[Apid, tuple[tuple[str, str], ...]] = {
          ("fb_coast_keep_min_time_s", "d"), ("fb_coast_keep_min_dv_mps", "d"),
          ("fb_spread_corrections", "B")],
         [("nn_residual", "B"), ("nn_cap_fraction", "d"), ("nn_cap_abs_mps", "d")],
-        [("pl_oblique_arcs", "B")]),
+        [("pl_oblique_arcs", "B")],
+        [("have_external_drift", "B")],
+        _series(["ext_a_dot_mps", "ext_i_dot_rad_s", "ext_raan_dot_rad_s", "ext_u_dot_rad_s"],
+                "d")),
     Apid.TC_LOAD_TARGET: _chain(
         _series(["init_" + n for n in _EL], "d"), _series(["tgt_" + n for n in _EL], "d"),
         [("window_s", "d")], [("x0", "d")] * 9, [("p0", "d")] * 81, [("t0_ns", "q")]),

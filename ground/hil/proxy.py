@@ -105,6 +105,11 @@ def config_fields(cfg: _core.FswConfig, corrector: _core.Corrector) -> dict:
         "fb_coast_keep_min_time_s": fb.coast_keep_min_time_s,
         "fb_coast_keep_min_dv_mps": fb.coast_keep_min_dv_mps,
         "fb_spread_corrections": int(fb.spread_corrections),
+        "have_external_drift": int(cfg.have_external_drift),
+        "ext_a_dot_mps": cfg.external_rates.a_dot_mps,
+        "ext_i_dot_rad_s": cfg.external_rates.i_dot_rad_s,
+        "ext_raan_dot_rad_s": cfg.external_rates.raan_dot_rad_s,
+        "ext_u_dot_rad_s": cfg.external_rates.u_dot_rad_s,
     }
 
 
