@@ -27,8 +27,9 @@ MAX_WORKERS = 256
 #: session that turned the bias compensation off and changed the EKF's thruster frame
 #: (docs/closed-loop.md "Session 12"); ids before it had no such field. 13: feedback models the
 #: spacecraft's external secular drift (the Sun, the Moon, SRP; docs/closed-loop.md "External
-#: drift").
-FLOWN_BEHAVIOUR = 13
+#: drift"). 14: its re-plans match the drift-removed drift a (FlightSoftware::match_drift_a;
+#: the same session, last bits and millimetres).
+FLOWN_BEHAVIOUR = 14
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ import numpy as np
 
 from flight import _core
 from ground.frames import state_from_mean
+from ground.planning import config_from_scenario
 from ground.scenario import Scenario
 from ground.truth import force_model_for
 
@@ -97,12 +98,24 @@ def _slope(t: np.ndarray, y: np.ndarray) -> float:
     return float(np.dot(t, y) / np.dot(t, t))
 
 
-def external_drift_rates(scenario: Scenario, step_s: float = 600.0) -> ExternalRates:
-    """The direct rates r of D(t) = r t + C r t^2 / 2, fitted to flown_deviation (module doc)."""
-    t, d = flown_deviation(scenario, step_s)
-    c = _core.j2_rate_partials(scenario.target.elements)
+def coupling_partials(scenario: Scenario) -> _core.J2RatePartials:
+    """C of the model, at the target's drift-consistent mean elements (as the flight software
+    evaluates it at start(): fsw_tick.cpp)."""
+    degree = config_from_scenario(scenario).energy_degree
+    target_drift, _ = _core.plan_drift_elements(scenario.target.elements, degree)
+    return _core.j2_rate_partials(target_drift)
+
+
+def fit_rates(t: np.ndarray, d: np.ndarray, c: _core.J2RatePartials) -> ExternalRates:
+    """The direct rates r of D(t) = r t + C r t^2 / 2 fitted to a deviation d (N, 4) at t (N,)
+    (module doc): a and i first, then RAAN and u less the coupling of those two."""
     r_a, r_i = _slope(t, d[:, 0]), _slope(t, d[:, 1])
-    half_t2 = 0.5 * t * t
-    r_raan = _slope(t, d[:, 2] - (c.draan_da * r_a + c.draan_di * r_i) * half_t2)
-    r_u = _slope(t, d[:, 3] - (c.du_da * r_a + c.du_di * r_i) * half_t2)
-    return ExternalRates(r_a, r_i, r_raan, r_u)
+    coupled = ExternalRates(r_a, r_i, 0.0, 0.0).deviation(c, t)
+    return ExternalRates(r_a, r_i, _slope(t, d[:, 2] - coupled[:, 2]),
+                         _slope(t, d[:, 3] - coupled[:, 3]))
+
+
+def external_drift_rates(scenario: Scenario, step_s: float = 600.0) -> ExternalRates:
+    """The ground product: fit_rates on flown_deviation."""
+    t, d = flown_deviation(scenario, step_s)
+    return fit_rates(t, d, coupling_partials(scenario))

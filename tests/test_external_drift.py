@@ -14,7 +14,7 @@ import pytest
 
 from flight import _core
 from flight.errors import InputError
-from ground.external_drift import external_drift_rates, flown_deviation
+from ground.external_drift import coupling_partials, fit_rates, flown_deviation
 from ground.scenario import load_scenario
 from ground.simulation import SimulationSettings, fsw_config, simulate
 
@@ -27,15 +27,14 @@ def scenario():
 @pytest.fixture(scope="module")
 def fitted(scenario):
     t, d = flown_deviation(scenario)
-    return t, d, external_drift_rates(scenario)
+    return t, d, fit_rates(t, d, coupling_partials(scenario))
 
 
 def test_the_fit_follows_the_flown_deviation(scenario, fitted):
     """The model D(t) = r t + C r t^2 / 2 reproduces the truth's deviation: over the window the
     plane turns by hundreds of metres and the phase by km, the model within tens of metres."""
     t, d, rates = fitted
-    c = _core.j2_rate_partials(scenario.target.elements)
-    model = rates.deviation(c, t)
+    model = rates.deviation(coupling_partials(scenario), t)
     el = scenario.target.elements
     # a [m]; i, RAAN (cross-track, a sin i), u (along-track) in metres.
     w = np.array([1.0, el.a, el.a * math.sin(el.i), el.a])
@@ -83,9 +82,13 @@ def test_modelled_drift_saves_the_corrections_it_made(scenario):
 
 def test_non_finite_rates_are_refused(scenario):
     """A NaN or infinite rate never reaches the flight path: FlightSoftware.init refuses the
-    configuration with kFswBadConfig."""
+    configuration with kFswBadConfig, whose message names the field."""
+    cfg = fsw_config(scenario, SimulationSettings(), "feedback")
     for name in ("a_dot_mps", "i_dot_rad_s", "raan_dot_rad_s", "u_dot_rad_s"):
-        bad = fsw_config(scenario, SimulationSettings(), "feedback")
-        setattr(bad.external_rates, name, math.nan)
-        with pytest.raises(InputError, match="external_rates"):
-            _core.FlightSoftware(bad, _core.OpenLoopCorrector())
+        good = getattr(cfg.external_rates, name)
+        for bad in (math.nan, math.inf, -math.inf):
+            setattr(cfg.external_rates, name, bad)
+            with pytest.raises(InputError, match="external_rates"):
+                _core.FlightSoftware(cfg, _core.OpenLoopCorrector())
+        setattr(cfg.external_rates, name, good)
+    _core.FlightSoftware(cfg, _core.OpenLoopCorrector())

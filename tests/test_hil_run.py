@@ -233,6 +233,37 @@ def test_bad_oblique_configurations_are_refused(scenario):
         assert shutdown(proxy, proc, 5.0) == 0
 
 
+def test_external_drift_flies_over_hil_bit_for_bit(scenario, in_process):
+    """With the Sun, the Moon and SRP in the truth the ground's fitted rates travel in the
+    load-config packet (have_external_drift, ext_*): the FSW process flies the same mission as
+    the in-process flight software, and not the one without them."""
+    env = dataclasses.replace(scenario.environment, third_body=True, srp=True)
+    lunisolar = dataclasses.replace(scenario, environment=env)
+    cfg = fsw_config(lunisolar, SimulationSettings(), CONTROLLER)
+    assert cfg.have_external_drift and cfg.external_rates.i_dot_rad_s != 0.0
+    mine = simulate(lunisolar, CONTROLLER, seed=SEED, alpha_deg=ALPHA)
+    res = run_hil(lunisolar, CONTROLLER, seed=SEED, alpha_deg=ALPHA, settings=FAST)
+    _same_flight(res.simulation, mine)
+    assert res.simulation.dv_planned_mps == mine.dv_planned_mps != in_process.dv_planned_mps
+    assert res.fsw_exit_code == 0
+
+
+def test_bad_external_drift_fields_are_refused(scenario):
+    """have_external_drift other than 0 or 1, or a rate that is not finite, is a bad value
+    before anything changes; a good one loads."""
+    with FswProcess() as proc, Link(proc.address) as link:
+        proxy, _req, _x0, _p0 = _started_proxy(scenario, link)
+        fields = config_fields(proxy.config, proxy.corrector)
+        assert fields["have_external_drift"] == 1
+        for patch in ({"have_external_drift": 2}, {"ext_i_dot_rad_s": math.inf},
+                      {"ext_u_dot_rad_s": -math.inf}, {"ext_a_dot_mps": math.nan}):
+            with pytest.raises(FswRejectedError, match="tc_bad_value"):
+                proxy.telecommand(Apid.TC_LOAD_CONFIG, {**fields, **patch})
+        proxy.telecommand(Apid.TC_LOAD_CONFIG, fields)
+        assert proxy.housekeeping()["configured"] == 1
+        assert shutdown(proxy, proc, 5.0) == 0
+
+
 @pytest.mark.parametrize("cell", ["lstm", "gru"])
 def test_learned_corrector_flies_the_uploaded_blob_bit_for_bit(scenario, in_process, cell):
     """The shipped network in the FSW process: the ground uploads its flight blob in segments

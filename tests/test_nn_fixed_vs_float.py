@@ -166,7 +166,7 @@ def closed_loop_errors(
 # "the floor is one matrix"), so both ship with that matrix int16 (on the Cortex-M7 the step
 # costs no more than int8's).
 #: What the shipped blobs give there today, held so that the margin cannot erode unseen: max
-#: over the kept outputs, LSTM 0.406 %, GRU 0.346 %, on the sequences re-recorded in session 13
+#: over the kept outputs, LSTM 0.395 %, GRU 0.346 %, on the sequences re-recorded in session 13
 #: (the same blobs; the closed loop now models the external drift, docs/closed-loop.md
 #: "External drift", so the episodes differ; on session 12's sequences they read 0.569 % and
 #: 0.310 %, on session 11's 0.475 % and 0.268 %).

@@ -353,7 +353,9 @@ Status FswNode::on_load_config(const SpacePacketView& p) noexcept {
   // +inf is meaningful for the NIS gate (no gating); NaN never is.
   if (!all_finite(c, true) || c.corrector > 2 || c.pl_mode > 1 || c.compensate_bias > 1 ||
       c.second_order_reference > 1 || c.have_target_e_center > 1 || c.nn_residual > 1 ||
-      c.pl_oblique_arcs > 1 || c.have_external_drift > 1) {
+      c.pl_oblique_arcs > 1 || c.have_external_drift > 1 || !std::isfinite(c.ext_a_dot_mps) ||
+      !std::isfinite(c.ext_i_dot_rad_s) || !std::isfinite(c.ext_raan_dot_rad_s) ||
+      !std::isfinite(c.ext_u_dot_rad_s)) {
     return Status::kTcBadValue;
   }
   // The learned corrector needs a validated blob first (the upload's own status otherwise).

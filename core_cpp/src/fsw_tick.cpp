@@ -479,8 +479,12 @@ Status FlightSoftware::replan(const std::int64_t t_ns) noexcept {
     if (!ok(s)) return s;
     s = propagate_plan(plan_, ns_to_seconds(t_ns - plan_offset_ns_), &pl);
     if (!ok(s)) return s;
+    // The first-order a whose drift a is the decisions' (the shift by D(t) above moved i and
+    // u, on which the drift a also depends: match_drift_a, as for start()'s target).
     double da_coast = 0.0;
-    if (coast_a_error(pl, &da_coast)) req.initial.a += (pl.a + da_coast) - est.a;
+    const double drift_a = coast_a_error(pl, &da_coast) ? pl.a + da_coast : est.a;
+    s = match_drift_a(drift_a, &req.initial);
+    if (!ok(s)) return s;
   }
   // The target where the second-order secular model puts it now (the plan then carries it on
   // with Kozai rates, like the spacecraft: the common-mode drift cancels at the window end).

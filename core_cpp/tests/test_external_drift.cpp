@@ -7,7 +7,6 @@
 #include <cstdint>
 #include <cstring>
 #include <limits>
-#include <memory>
 
 #include "alloc_counter.hpp"
 #include "cubecorr/constants.hpp"
@@ -54,6 +53,12 @@ FswConfig config_with(const bool external, const ExternalRates& rates) {
   return c;
 }
 
+bool external_deviation_matches(const FlightSoftware& f, const std::int64_t t_ns,
+                                const ElementOffset& d) {
+  const ElementOffset x = f.external_deviation_at(t_ns);
+  return x.a == d.a && x.i == d.i && x.raan == d.raan && x.u == d.u;
+}
+
 }  // namespace
 
 TEST_CASE("external drift: D(t) is the solution of the coupled secular ODE") {
@@ -91,7 +96,9 @@ TEST_CASE("external drift: carried_back is undone by the zonal model's carrying"
   const PlanRequest req = cubecorr_test::default_request();
   J2RatePartials c;
   REQUIRE(j2_rate_partials(req.target, &c) == Status::kOk);
-  const ElementOffset d = external_deviation(default_rates(), c, 29.0 * kDay);
+  ExternalRates r = default_rates();
+  r.a_dot_mps = -2.5e-5;  // the a partials too
+  const ElementOffset d = external_deviation(r, c, 29.0 * kDay);
   const double tau = 12.5 * kDay;
   const ElementOffset b = carried_back(d, c, tau);
   // Carrying an element offset x over tau: a, i unchanged, RAAN and u gain C x tau.
@@ -122,6 +129,13 @@ TEST_CASE("j2_rate_partials: the analytic Kozai derivatives") {
   CHECK(p.draan_da == doctest::Approx(-3.5 * raan_dot / m.a).epsilon(2e-3));
   // u_dot = nbar + argp_dot: the Keplerian -3/2 n / a dominates du_dot/da.
   CHECK(p.du_da == doctest::Approx(-1.5 * n / m.a).epsilon(5e-3));
+  // argp_dot = 3/4 nbar J2 (R/p)^2 (4 - 5 sin^2 i), so du_dot/di = dnbar/di + 3/4 J2 (R/p)^2
+  // (dnbar/di (4 - 5 sin^2 i) - 10 nbar sin i cos i).
+  const double s2 = std::sin(m.i) * std::sin(m.i);
+  const double du_di =
+      dnbar_di + 0.75 * q * (dnbar_di * (4.0 - 5.0 * s2) - 10.0 * nbar * std::sin(m.i) *
+                                                                std::cos(m.i));
+  CHECK(p.du_di == doctest::Approx(du_di).epsilon(1e-6));
 }
 
 TEST_CASE("fsw: with external drift the first plan aims at the target minus D(T)") {
@@ -149,6 +163,55 @@ TEST_CASE("fsw: with external drift the first plan aims at the target minus D(T)
   REQUIRE(cubecorr_test::start_at(&plain, req) == Status::kOk);
   CHECK(std::memcmp(&plain.initial_plan().target_drift, &f.initial_plan().target_drift,
                     sizeof(MeanElements)) == 0);
+}
+
+TEST_CASE("fsw: the decisions see the estimate less D(t) and aim at the apparent target") {
+  const PlanRequest req = cubecorr_test::default_request();
+  OpenLoopCorrector open_a, open_b;
+  FlightSoftware off, on;
+  FswConfig c_off = config_with(false, ExternalRates{});
+  FswConfig c_on = config_with(true, default_rates());
+  c_off.second_order_reference = c_on.second_order_reference = true;
+  REQUIRE(off.init(c_off, &open_a) == Status::kOk);
+  REQUIRE(on.init(c_on, &open_b) == Status::kOk);
+  REQUIRE(cubecorr_test::start_at(&off, req) == Status::kOk);
+  REQUIRE(cubecorr_test::start_at(&on, req) == Status::kOk);
+  // The same filter (the model does not touch the EKF): predict both to 600 s, before the
+  // first decision, and compare what the decisions would see.
+  const std::int64_t t = 600LL * 1000000000LL;
+  ThrustCommand cmd;
+  REQUIRE(tick_complete(off, t, nullptr, &cmd) == Status::kOk);
+  REQUIRE(tick_complete(on, t, nullptr, &cmd) == Status::kOk);
+  REQUIRE(!cmd.fire);
+  MeanElements e_off, e_on;
+  REQUIRE(off.estimate_drift(&e_off) == Status::kOk);
+  REQUIRE(on.estimate_drift(&e_on) == Status::kOk);
+  J2RatePartials c;
+  REQUIRE(j2_rate_partials(on.initial_plan().target_drift, &c) == Status::kOk);
+  const ElementOffset d = external_deviation(default_rates(), c, 600.0);
+  CHECK(e_on.i == doctest::Approx(e_off.i - d.i).epsilon(1e-15));
+  CHECK(wrap_pi(e_on.u - (e_off.u - d.u)) == doctest::Approx(0.0).epsilon(1e-15));
+  CHECK(std::abs(d.u) > 1e-8);
+  // The apparent target: the slot less the whole deviation D(T), carried back to t. At the
+  // window end it is the slot less D(T), the same shift as the estimate's there, so that the
+  // trims close the true relative state.
+  const ElementOffset d_end = external_deviation(default_rates(), c, req.window_s);
+  MeanElements slot, app;
+  REQUIRE(on.target_second_order_at(on.window_end_ns(), &slot) == Status::kOk);
+  REQUIRE(on.apparent_target_at(on.window_end_ns(), true, &app) == Status::kOk);
+  CHECK(app.i == doctest::Approx(slot.i - d_end.i).epsilon(1e-15));
+  CHECK(wrap_pi(app.u - (slot.u - d_end.u)) == doctest::Approx(0.0).epsilon(1e-15));
+  CHECK(external_deviation_matches(on, on.window_end_ns(), d_end));
+  REQUIRE(on.target_second_order_at(t, &slot) == Status::kOk);
+  REQUIRE(on.apparent_target_at(t, true, &app) == Status::kOk);
+  const double tau = static_cast<double>(on.window_end_ns() - t) * 1e-9;
+  const ElementOffset back = carried_back(d_end, c, tau);
+  CHECK(app.i == doctest::Approx(slot.i - back.i).epsilon(1e-15));
+  CHECK(wrap_pi(app.u - (slot.u - back.u)) == doctest::Approx(0.0).epsilon(1e-15));
+  CHECK(wrap_pi(app.raan - (slot.raan - back.raan)) == doctest::Approx(0.0).epsilon(1e-15));
+  MeanElements plain;
+  REQUIRE(off.apparent_target_at(t, true, &plain) == Status::kOk);
+  CHECK(std::memcmp(&plain, &slot, sizeof(MeanElements)) == 0);
 }
 
 TEST_CASE("fsw: zero external rates fly bit-identically to none; the model allocates nothing") {

@@ -6,7 +6,8 @@
 // Kozai (and second-order zonal) rates. The target slot is flown in the zonal field alone
 // (shared/DESIGN.md "Target slot"), but the spacecraft is not: in the default scenario the Sun
 // and the Moon turn its plane by 4.5 mdeg of i in 30 days (560 m cross-track), which through
-// the J2 nodal rate is 920 m of RAAN more and 3.9 km along-track (ground/external_drift.py). Unmodelled, every re-plan met a new plane error and every closing arc
+// the J2 nodal rate is 920 m of RAAN more and 3.9 km along-track (ground/external_drift.py).
+// Unmodelled, every re-plan met a new plane error and every closing arc
 // corrected it after the fact (0.69 m/s of the 1.55 m/s overhead at alpha = 0).
 //
 // The model: the spacecraft's mean (a, i, RAAN, u) deviate from the zonal-only path by
@@ -19,8 +20,8 @@
 // aims at the target slot minus the deviation still to come, carried back to now:
 //   apparent target(t) = target(t) - (I - C tau) D(T),  tau = T - t, T the window end,
 // which the zonal model carries to target(T) - D(T) at the window end (C C = 0, so
-// (I - C tau)^-1 = I + C tau). At t = T both corrections vanish: the terminal trim aims at the
-// slot itself.
+// (I - C tau)^-1 = I + C tau). At t = T the estimate and the target are shifted by the same
+// D(T), so the relative state the terminal trim closes is the true one: it aims at the slot.
 //
 // Flight discipline: no heap, no exceptions, no recursion.
 #pragma once

@@ -18,12 +18,14 @@
 //      are sampled (coast average of a; phase-slope fit of a over >= phase_fit_min_span_s).
 //   3. At a decision epoch -- decision_lead_s before every planned arc, and every
 //      coast_decision_interval_s while coasting between manoeuvres -- the corrector's
-//      decide() gets the estimate (plan_drift_elements of the EKF's mean elements), the plan's
+//      decide() gets the estimate (plan_drift_elements of the EKF's mean elements, less the
+//      external deviation D(t) with have_external_drift: external_drift.hpp), the plan's
 //      own model at t, the next arc, the bias estimate and the mass. Its Adjustment adds a dv
 //      correction to the next arc, shifts its start (clamped to [-decision_lead_s,
 //      max_timing_shift_s]), or requests a re-plan: the flight planner re-plans the rest of the
 //      sequence from the estimate to the target slot (the original plan's drift-consistent
-//      target, Kozai-propagated to t) over the rest of the window. Re-plans are allowed only at
+//      target, Kozai- or second-order-propagated to t; the apparent target with
+//      have_external_drift) over the rest of the window. Re-plans are allowed only at
 //      coast decisions (never between two arcs of one manoeuvre, so tangential pairs stay whole),
 //      at most kFswMaxReplans times, at least min_replan_interval_s apart, and only with
 //      min_replan_window_s or more left.
@@ -249,13 +251,21 @@ class FlightSoftware {
   double mass_kg() const noexcept { return mass_kg_; }
   const FswCounters& counters() const noexcept { return counters_; }
   bool started() const noexcept { return started_; }
-  // The estimate as the planner's drift-consistent mean elements (kOk or the conversion's).
+  // The estimate as the planner's drift-consistent mean elements (kOk or the conversion's);
+  // with have_external_drift in drift-removed coordinates (less D(t), external_drift.hpp).
   Status estimate_drift(MeanElements* out) const noexcept;
   // The target slot's planner-model mean elements at t (drift-consistent a).
   Status target_drift_at(std::int64_t t_ns, MeanElements* out) const noexcept;
   // The same target carried from the epoch with the second-order secular rates
-  // (secular_rates.hpp): the reference of the re-plans and of feedback's end-error proxy.
+  // (secular_rates.hpp).
   Status target_second_order_at(std::int64_t t_ns, MeanElements* out) const noexcept;
+  // The target the decisions, re-plans and trims aim at (external_drift.hpp): the second-order
+  // (or, without second_order_reference, the Kozai) target at t_ns less the external deviation
+  // still to come, carried back to t_ns; the target itself without have_external_drift.
+  Status apparent_target_at(std::int64_t t_ns, bool second_order, MeanElements* out) const
+      noexcept;
+  // The external deviation D(t) at t_ns (zero without have_external_drift).
+  ElementOffset external_deviation_at(std::int64_t t_ns) const noexcept;
 
  private:
   // Predict towards t_ns with at most max_steps RK4 substeps (*steps), resuming a predict in
@@ -278,13 +288,6 @@ class FlightSoftware {
   // m->a moved so that m's drift-consistent a is drift_a (kFswTargetIter fixed-point steps:
   // the map's slope is 1 + O(J2)).
   Status match_drift_a(double drift_a, MeanElements* m) const noexcept;
-  // The external deviation D(t) at t_ns (zero without have_external_drift).
-  ElementOffset external_deviation_at(std::int64_t t_ns) const noexcept;
-  // The target the decisions, re-plans and trims aim at (external_drift.hpp): the second-order
-  // (or, without second_order_reference, the Kozai) target at t_ns minus the deviation still
-  // to come, carried back to t_ns.
-  Status apparent_target_at(std::int64_t t_ns, bool second_order, MeanElements* out) const
-      noexcept;
   Status issue(std::int64_t t_ns, ThrustCommand* cmd) noexcept;
   // Command dv (RTN, desired achieved) now: bias pre-rotation, duration, EKF hold/step, mass.
   Status fire(std::int64_t t_ns, const Vec3& dv, const Vec3& correction, int arc_index,
