@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flight import _core
+from flight.errors import InputError
 from ground.frames import state_from_mean
 from ground.planning import config_from_scenario
 from ground.scenario import Scenario
@@ -75,7 +76,9 @@ def _mean_aiou(states: np.ndarray) -> np.ndarray:
 def flown_deviation(scenario: Scenario, step_s: float = 600.0) -> tuple[np.ndarray, np.ndarray]:
     """Times (N,) [s] and the mean (a, i, RAAN, u) of the scenario's force model minus the same
     without the Sun, the Moon and SRP (N, 4), from the initial orbit without thrust over the
-    window."""
+    window. step_s: the sampling interval [s], finite and > 0."""
+    if not (isinstance(step_s, int | float) and math.isfinite(step_s) and step_s > 0.0):
+        raise InputError(f"external_drift: step_s must be finite and > 0 s (got {step_s!r})")
     t = np.arange(0.0, scenario.window_s + 0.5 * step_s, step_s)
     x0 = state_from_mean(scenario.initial.elements)
     # The reference keeps drag: its decay is left to the EKF's drag state and feedback's phase

@@ -92,3 +92,9 @@ def test_non_finite_rates_are_refused(scenario):
                 _core.FlightSoftware(cfg, _core.OpenLoopCorrector())
         setattr(cfg.external_rates, name, good)
     _core.FlightSoftware(cfg, _core.OpenLoopCorrector())
+
+
+@pytest.mark.parametrize("step", [0.0, -600.0, math.nan, math.inf])
+def test_a_bad_sampling_step_is_refused(scenario, step):
+    with pytest.raises(InputError, match="step_s must be finite and > 0"):
+        flown_deviation(scenario, step)
