@@ -51,6 +51,9 @@ class PlannerConfig:
     mode: str = "finite"
     min_perigee_altitude_m: float = 300.0e3
     max_arc_half_angle_rad: float = _core.PlannerConfig().max_arc_half_angle_rad
+    #: Half-width the arcs are split to, widened up to max_arc_half_angle_rad only where a
+    #: manoeuvre would otherwise need more than the flight core's arc limit per manoeuvre.
+    arc_half_angle_rad: float = _core.PlannerConfig().arc_half_angle_rad
     start_delay_s: float = 0.0
     end_margin_s: float = 60.0
     min_arc_gap_s: float = 30.0
@@ -79,6 +82,7 @@ class PlannerConfig:
         cfg.mode = _MODES[self.mode]
         cfg.min_perigee_altitude_m = self.min_perigee_altitude_m
         cfg.max_arc_half_angle_rad = self.max_arc_half_angle_rad
+        cfg.arc_half_angle_rad = self.arc_half_angle_rad
         cfg.start_delay_s = self.start_delay_s
         cfg.end_margin_s = self.end_margin_s
         cfg.min_arc_gap_s = self.min_arc_gap_s

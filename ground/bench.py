@@ -264,10 +264,11 @@ def make_flight_software(x0: np.ndarray, p0: np.ndarray, controller: str = "feed
     sc = load_scenario(None)
     st = SimulationSettings()
     if direct_nn and controller in ("lstm", "gru"):
-        from ground.learned import model_path
+        from ground.learned import model_arc_half_angle_rad, model_path
 
         corrector = _core.NnCorrector(model_path(controller).read_bytes())
         cfg = fsw_config(sc, st, "open-loop")  # the direct form's tick configuration
+        cfg.planner.arc_half_angle_rad = model_arc_half_angle_rad(controller)  # its arcs
     else:
         corrector = make_corrector(controller, st)
         cfg = fsw_config(sc, st, controller)

@@ -28,8 +28,9 @@ MAX_WORKERS = 256
 #: (docs/closed-loop.md "Session 12"); ids before it had no such field. 13: feedback models the
 #: spacecraft's external secular drift (the Sun, the Moon, SRP; docs/closed-loop.md "External
 #: drift"). 14: its re-plans match the drift-removed drift a (FlightSoftware::match_drift_a;
-#: the same session, last bits and millimetres).
-FLOWN_BEHAVIOUR = 14
+#: the same session, last bits and millimetres). 15: the planner splits arcs to 7.5 deg
+#: half-widths (PlannerConfig::arc_half_angle_rad; docs/closed-loop.md "Session 14").
+FLOWN_BEHAVIOUR = 15
 
 
 @dataclass(frozen=True)

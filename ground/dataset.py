@@ -332,12 +332,25 @@ def feedback_base_of(manifest: dict) -> dict[str, bool]:
     return {"retarget_e": bool(manifest.get("config", {}).get("feedback_retarget_e", False))}
 
 
+def arc_half_angle_of(manifest: dict) -> float:
+    """The planner's arc half-width [deg] the dataset's episodes flew (ground/learned.py
+    "arc_half_angle_deg"): datasets made before the key existed flew 15 deg arcs."""
+    from ground.learned import LEGACY_ARC_HALF_ANGLE_DEG
+
+    deg = manifest.get("arc_half_angle_deg", LEGACY_ARC_HALF_ANGLE_DEG)
+    if not (isinstance(deg, (int, float)) and not isinstance(deg, bool) and 0.0 < deg <= 15.0):
+        raise InputError(f"dataset manifest: arc_half_angle_deg must be a number in (0, 15] "
+                         f"(got {deg!r})")
+    return float(deg)
+
+
 def label_kind(manifest: dict) -> str:
     """The dataset's label definition ("oracle" for datasets made before the residual form)."""
     return str(manifest.get("config", {}).get("labels", "oracle"))
 
 
 __all__ = ["DATA_FILE", "FEATURES", "LABELS", "MANIFEST_FILE", "NORM_FILE", "Dataset",
-           "DatasetConfig", "episode_params", "episode_run", "feedback_base_of", "label_kind",
+           "DatasetConfig", "arc_half_angle_of", "episode_params", "episode_run",
+           "feedback_base_of", "label_kind",
            "load_dataset",
            "normalization", "write_dataset"]

@@ -263,6 +263,7 @@ def export_model(model_dir: str | Path, weight_bits: int = 8,
     info = {"arch": cfg.arch, "policy": policy,
             **({"feedback_base": feedback_base_of_training(d)}
                if policy == "residual-feedback" else {}),
+            "arc_half_angle_deg": arc_half_angle_of_training(d),
             "onnx_file": ONNX_FILE, "blob_file": BLOB_FILE,
             "output_units": ["m/s", "m/s", "m/s", "ks"],
             "onnx_vs_torch_max_abs": worst, "onnx_tolerance": ONNX_TOL,
@@ -313,6 +314,7 @@ def requantize_model(model_dir: str | Path, weight_bits: int = 8,
     calib = calibration_sets(d)
     if info.get("policy") == "residual-feedback" and "feedback_base" not in info:
         info["feedback_base"] = feedback_base_of_training(d)  # exports from before the key
+    info.setdefault("arc_half_angle_deg", arc_half_angle_of_training(d))  # the same
     info.update(_quantise_to_blob(d, onnx_bytes, ort_session(onnx_bytes), calib, quant_cfg))
     check_dropped_outputs(info)
     (d / EXPORT_FILE).write_text(json.dumps(info, indent=1))
@@ -391,6 +393,14 @@ def feedback_base_of_training(model_dir: Path) -> dict[str, bool]:
     from ground.dataset import feedback_base_of
 
     return feedback_base_of(_training_manifest(model_dir))
+
+
+def arc_half_angle_of_training(model_dir: Path) -> float:
+    """export.json "arc_half_angle_deg" (ground/learned.py): the planner arc half-width the
+    training dataset's episodes flew [deg]."""
+    from ground.dataset import arc_half_angle_of
+
+    return arc_half_angle_of(_training_manifest(model_dir))
 
 
 def stack_sequences(seqs: list[np.ndarray]) -> np.ndarray:

@@ -11,6 +11,8 @@ trim), and ``feedback_flown_episode`` flies one episode of ``cubecorr dataset``'
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from flight import _core
@@ -33,10 +35,13 @@ class FeatureTap(_core.Corrector):
         return self._feedback.decide(inp)
 
 
-def feedback_flown_episode(params: dict, base: dict[str, bool] | None = None) -> np.ndarray:
+def feedback_flown_episode(params: dict, base: dict[str, bool] | None = None,
+                           arc_half_angle_rad: float | None = None) -> np.ndarray:
     """One episode of ``ground.dataset.episode_params`` flown by ``feedback`` (the default
     simulation settings, with ``base``'s FeedbackConfig settings written in: a residual model's
-    base, ground/learned.py) -> its (T, n_features) before-arc feature rows."""
+    base, ground/learned.py; planned with ``arc_half_angle_rad`` when given: the model's arcs,
+    ground/learned.py model_arc_half_angle_rad) -> its (T, n_features) before-arc feature
+    rows."""
     from ground.dataset import episode_scenario
     from ground.learned import apply_feedback_base
     from ground.simulation import SimulationSettings, feedback_config, simulate
@@ -44,7 +49,10 @@ def feedback_flown_episode(params: dict, base: dict[str, bool] | None = None) ->
     settings = SimulationSettings()
     cfg = apply_feedback_base(feedback_config(settings), base or {})
     tap = FeatureTap(_core.FeedbackCorrector(cfg))
-    simulate(episode_scenario(params), "feedback", seed=int(params["seed"]),
+    sc = episode_scenario(params)
+    if arc_half_angle_rad is not None:
+        sc = replace(sc, arc_half_angle_rad=arc_half_angle_rad)
+    simulate(sc, "feedback", seed=int(params["seed"]),
              alpha_deg=params["alpha_deg"], settings=settings,
              corrector_factory=lambda _truth, _sc: tap)
     return np.stack(tap.features) if tap.features else np.zeros((0, _core.NN_FEATURES))

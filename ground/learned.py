@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from pathlib import Path
 
 from flight import _core
@@ -33,6 +34,11 @@ FEEDBACK_BASE_FIELDS: tuple[str, ...] = ("retarget_e",)
 #: corrections, and have flown on the spreading feedback since their session-5 calibration on
 #: it; spreading is not a base field: docs/learning.md, "The base a model flies on".)
 LEGACY_FEEDBACK_BASE: dict[str, bool] = {"retarget_e": False}
+#: export.json "arc_half_angle_deg": the planner's arc half-width (PlannerConfig.
+#: arc_half_angle_rad) of the episodes a model was trained on, which it flies: the next arc's
+#: planned dv is one of its features, and an arc of half the width is outside what it saw.
+#: Models exported without the key were trained before session 14, on 15 deg arcs.
+LEGACY_ARC_HALF_ANGLE_DEG = 15.0
 
 
 def cell_of(name: str) -> str:
@@ -86,6 +92,17 @@ def model_feedback_base(name: str, model_dir: str | Path = "") -> dict[str, bool
         raise InputError(f"model_dir: {str(path)!r} feedback_base must map some of "
                          f"{', '.join(FEEDBACK_BASE_FIELDS)} to true/false (got {base!r})")
     return {**LEGACY_FEEDBACK_BASE, **base}
+
+
+def model_arc_half_angle_rad(name: str, model_dir: str | Path = "") -> float:
+    """The arc half-width [rad] a learned model flies (export.json "arc_half_angle_deg", or
+    LEGACY_ARC_HALF_ANGLE_DEG when the key or the file is absent)."""
+    path, info = _export_info(cell_of(name), model_dir)
+    deg = info.get("arc_half_angle_deg", LEGACY_ARC_HALF_ANGLE_DEG)
+    if not (isinstance(deg, (int, float)) and not isinstance(deg, bool) and 0.0 < deg <= 15.0):
+        raise InputError(f"model_dir: {str(path)!r} arc_half_angle_deg must be a number in "
+                         f"(0, 15] (got {deg!r})")
+    return math.radians(deg)
 
 
 #: The controllers that fly a model file (their results depend on more than the run parameters).

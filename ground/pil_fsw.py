@@ -156,6 +156,7 @@ def golden_fsw(stream_ticks: int = STREAM_TICKS, outage_ticks: int = OUTAGE_TICK
     from ground.learned import model_path
 
     req, pcfg = bench.plan_inputs()
+    pcfg.arc_half_angle_rad = _fsw_config().planner.arc_half_angle_rad  # the network's arcs
     plan = _core.Planner(pcfg).plan(req)
     stream = bench.tick_stream(stream_ticks, controller=CONTROLLER, direct_nn=True)
     fsw = bench.make_flight_software(stream.x0, stream.p0, CONTROLLER, direct_nn=True)
@@ -228,11 +229,15 @@ def _nn_config():
 
 
 def _fsw_config():
-    """The direct form's tick configuration (bench.make_flight_software direct_nn)."""
+    """The direct form's tick configuration (bench.make_flight_software direct_nn), planned
+    with the network's arcs (ground/learned.py model_arc_half_angle_rad)."""
+    from ground.learned import model_arc_half_angle_rad
     from ground.scenario import load_scenario
     from ground.simulation import SimulationSettings, fsw_config
 
-    return fsw_config(load_scenario(None), SimulationSettings(), "open-loop")
+    cfg = fsw_config(load_scenario(None), SimulationSettings(), "open-loop")
+    cfg.planner.arc_half_angle_rad = model_arc_half_angle_rad(CONTROLLER)
+    return cfg
 
 
 # ------------------------------------------------------------------------------------------

@@ -18,6 +18,7 @@ def config_from_scenario(sc: Scenario, plane_change: str = "cheapest") -> planne
         mode=sc.thruster.mode,
         plane_change=plane_change,
         oblique_arcs=sc.arcs == "oblique",
+        arc_half_angle_rad=sc.arc_half_angle_rad,
     )
 
 

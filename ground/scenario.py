@@ -104,6 +104,8 @@ class Scenario:
     source: str = "<defaults>"
     #: planner.arcs: "separate" or "oblique" (PlannerConfig.oblique_arcs; docs/planner.md)
     arcs: str = "separate"
+    #: planner.arc_half_angle_deg in rad (PlannerConfig.arc_half_angle_rad; docs/planner.md)
+    arc_half_angle_rad: float = math.radians(7.5)
 
     def require_thrust(self) -> None:
         """Raise unless the thruster can fly a plan (thrust 0 is valid only with no burns)."""
@@ -225,6 +227,7 @@ def scenario_from_dict(doc: dict[str, Any], where: str = "<dict>") -> Scenario:
         seed=body["run"]["seed"],
         source=where,
         arcs=body["planner"]["arcs"],
+        arc_half_angle_rad=math.radians(body["planner"]["arc_half_angle_deg"]),
     )
 
 

@@ -94,6 +94,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
                     "(the paper's four burns) or 'oblique', as the tangential component of the "
                     "plane-change arcs (finite mode only; added key)", choices=("separate",
                                                                                 "oblique")),
+        "arc_half_angle_deg": Key(float, 7.5, "half-width in argument of latitude the thrust "
+                                  "arcs are split to, widened up to 15 deg only where a "
+                                  "manoeuvre would need more than 48 arcs (finite mode; added "
+                                  "key)", "deg", lo=0.0, lo_open=True, hi=15.0),
     },
     "errors": {
         "pointing_sigma_deg": Key(float, 0.0, "alpha: per-burn-arc direction error, 1 sigma",

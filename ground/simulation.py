@@ -38,7 +38,12 @@ from flight.ekf import EkfSettings
 from flight.errors import InputError
 from ground.external_drift import external_drift_rates
 from ground.frames import rtn_matrix
-from ground.learned import LEARNED_CONTROLLERS, is_residual_model, make_learned_corrector
+from ground.learned import (
+    LEARNED_CONTROLLERS,
+    is_residual_model,
+    make_learned_corrector,
+    model_arc_half_angle_rad,
+)
 from ground.oracle import OracleConfig, OracleCorrector
 from ground.planning import config_from_scenario
 from ground.scenario import Scenario
@@ -317,6 +322,8 @@ def fsw_config(scenario: Scenario, settings: SimulationSettings,
     cfg = _core.FswConfig()
     cfg.ekf = ekf.to_core()
     cfg.planner = config_from_scenario(scenario).to_core()
+    if controller in LEARNED_CONTROLLERS:  # the arcs of its training episodes (ground/learned.py)
+        cfg.planner.arc_half_angle_rad = model_arc_half_angle_rad(controller, settings.model_dir)
     cfg.decision_lead_s = settings.decision_lead_s
     cfg.coast_decision_interval_s = settings.coast_decision_interval_s
     cfg.min_replan_window_s = settings.min_replan_window_s

@@ -10,7 +10,7 @@ import pytest
 from flight import _core
 from ground.dataset import DatasetConfig, episode_params, episode_scenario
 from ground.feature_tap import FeatureTap, feedback_flown_episode
-from ground.learned import model_feedback_base
+from ground.learned import model_arc_half_angle_rad, model_feedback_base
 from ground.simulation import SimulationSettings, feedback_config, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,9 +40,11 @@ def test_the_tap_does_not_change_the_flight(episode):
 
 def test_the_recorded_feedback_sequence_starts_with_this_episode(episode):
     """tests/data/nn_closed_loop_feedback.npz (tools/record_nn_sequences.py --feedback) holds
-    seed 3's episodes in order, flown by feedback on the shipped residual models' base
-    (ground/learned.py model_feedback_base); its first episode is this flight's rows."""
-    rows = feedback_flown_episode(episode, model_feedback_base("lstm"))
+    seed 3's episodes in order, flown by feedback on the shipped residual models' base and
+    arcs (ground/learned.py model_feedback_base, model_arc_half_angle_rad: 15 deg, their
+    training episodes'); its first episode is this flight's rows."""
+    rows = feedback_flown_episode(episode, model_feedback_base("lstm"),
+                                  model_arc_half_angle_rad("lstm"))
     rec = np.load(ROOT / "tests" / "data" / "nn_closed_loop_feedback.npz")
     assert int(rec["seed"]) == 3
     n = int(rec["episode_start"][1])

@@ -73,7 +73,7 @@ def test_every_apid_has_a_vector_and_the_sizes_of_docs_packets_md():
     assert packets.payload_size(Apid.THRUST_COMMAND) == 127
     assert packets.payload_size(Apid.HOUSEKEEPING) == 401
     assert packets.payload_size(Apid.TC_LOAD_TARGET) == 832
-    assert packets.payload_size(Apid.TC_LOAD_CONFIG) == 436
+    assert packets.payload_size(Apid.TC_LOAD_CONFIG) == 444
 
 
 def test_payload_length_is_exact():

@@ -15,14 +15,14 @@ _SPEC.loader.exec_module(tool)
 
 def test_the_csv_holds_every_arc_of_both_plans(tmp_path, capsys):
     assert tool.main(["--out", str(tmp_path)]) == 0
-    assert "oblique arcs 25.866 m/s (0.742 x)" in capsys.readouterr().out
+    assert "oblique arcs 25.933 m/s (0.740 x)" in capsys.readouterr().out
     assert (tmp_path / "plan_arcs.png").stat().st_size > 10_000
     with (tmp_path / "plan_arcs.csv").open(encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
     sep = [r for r in rows if r["plan"] == "separate"]
     obl = [r for r in rows if r["plan"] == "oblique"]
-    assert {r["axis"] for r in sep} == {"transverse", "normal"} and len(sep) == 21
-    assert {r["axis"] for r in obl} == {"oblique"} and len(obl) == 16
+    assert {r["axis"] for r in sep} == {"transverse", "normal"} and len(sep) == 39
+    assert {r["axis"] for r in obl} == {"oblique"} and len(obl) == 30
     assert all(float(r["dv_t_mps"]) != 0.0 and float(r["dv_n_mps"]) != 0.0 for r in obl)
     assert {r["maneuver"] for r in obl} == {"2", "4"}
 

@@ -55,28 +55,30 @@ def dv_table(plane_change):
 
 
 def test_dv_table_falls_with_the_window_and_is_below_the_baseline():
-    """The issue's table (default scenario, finite burns). Measured 66.25 / 51.46 / 34.87 /
-    19.06 m/s against the baseline's 71.89 / 67.50 / 66.78 / 66.78 m/s, all hybrid."""
+    """The issue's table (default scenario, finite burns). Measured 67.39 / 51.91 / 35.02 /
+    19.02 m/s against the baseline's 71.89 / 67.50 / 66.78 / 66.78 m/s, all hybrid (with
+    15 deg arcs instead of the default 7.5: 66.25 / 51.46 / 34.87 / 19.06 m/s)."""
     rows = dv_table("cheapest")
     j2 = [rows[d][0] for d in (7, 15, 30, 60)]
     assert all(b < a for a, b in itertools.pairwise(j2))
     for days in (7, 15, 30, 60):  # RAAN must change by 0.5 deg in every row
         assert rows[days][0] < rows[days][1]
-    assert rows[30][0] == pytest.approx(34.87, abs=0.1)
-    assert rows[7][0] == pytest.approx(66.25, abs=0.1)
+    assert rows[30][0] == pytest.approx(35.02, abs=0.1)
+    assert rows[7][0] == pytest.approx(67.39, abs=0.1)
 
 
 def test_the_papers_node_sequence_alone_loses_to_the_baseline_below_17_days():
     """Why the hybrid exists: with RAAN moved by drift alone the four-burn sequence costs more
-    than a direct plane change for short windows (measured 194.99 / 77.02 / 37.88 / 19.37 m/s;
-    docs/planner.md), and the hybrid is cheaper than it in every row."""
+    than a direct plane change for short windows (measured 210.30 / 80.46 / 38.25 / 19.38 m/s;
+    15 deg arcs: 194.99 / 77.02 / 37.88 / 19.37; docs/planner.md), and the hybrid is cheaper
+    than it in every row."""
     nodes = dv_table("nodes")
     hybrid = dv_table("cheapest")
     assert not any(row[2] for row in nodes.values())
     assert nodes[7][0] > nodes[7][1]
     assert nodes[15][0] > nodes[15][1]
     assert nodes[30][0] < nodes[30][1]
-    assert nodes[30][0] == pytest.approx(37.88, abs=0.1)
+    assert nodes[30][0] == pytest.approx(38.25, abs=0.1)
     for days in (7, 15, 30, 60):
         assert hybrid[days][0] < nodes[days][0]
 

@@ -7,12 +7,13 @@ a reference spacecraft started from the target's mean elements converted to oscu
 epoch, in the same gravity. Miss = |r_sc - r_slot| at the window end.
 
 Measured (x86-64). The planner's default (cheapest) plan is the hybrid sequence, transfer at
-737 km: impulsive 149 m (RTN -24, 116, -90 m), finite 144 m (RTN -20, 117, -81 m). The paper's
-node sequence (plane_change="nodes", transfer at 726 km): impulsive 200 m (RTN -15, 176, -94 m),
-finite 341 m (RTN -55, 320, -102 m). The remainder is what the first-order J2 secular model
-cannot see: J4 and J2^2 secular rates differ between the transfer orbit and the 750 km slot
-(RAAN -1.4e-5 rad over 30 days at 726 km; less at 737 km), and J3 keeps the eccentricity frozen
-where Kozai turns it.
+737 km: impulsive 149 m (RTN -24, 116, -90 m), finite 104 m (RTN 3, 65, -81 m; with 15 deg arcs
+instead of the default 7.5: 144 m, RTN -20, 117, -81 m). The paper's node sequence
+(plane_change="nodes", transfer at 726 km): impulsive 200 m (RTN -15, 176, -94 m), finite 244 m
+(RTN -13, 222, -101 m; 15 deg arcs: 341 m, RTN -55, 320, -102 m). The remainder is what the
+first-order J2 secular model cannot see: J4 and J2^2 secular rates differ between the transfer
+orbit and the 750 km slot (RAAN -1.4e-5 rad over 30 days at 726 km; less at 737 km), and J3
+keeps the eccentricity frozen where Kozai turns it.
 """
 
 import math
@@ -72,9 +73,9 @@ def slot_at_end(sc):
 # stays under 1 km still fails.
 @pytest.mark.parametrize(("plane_change", "mode", "bound_m", "measured_m"),
                          [("cheapest", "impulsive", 1000.0, 149.0),
-                          ("cheapest", "finite", 1000.0, 144.0),
+                          ("cheapest", "finite", 1000.0, 104.0),
                           ("nodes", "impulsive", 1000.0, 200.0),
-                          ("nodes", "finite", 1000.0, 341.0)])
+                          ("nodes", "finite", 1000.0, 244.0)])
 def test_default_scenario_ends_within_1_km_of_the_target_slot(scenario, plane_change, mode,
                                                                bound_m, measured_m):
     sc = scenario
@@ -97,9 +98,10 @@ def test_default_scenario_ends_within_1_km_of_the_target_slot(scenario, plane_ch
 
 def test_the_oblique_plan_ends_within_1_km_of_the_target_slot(scenario):
     """The oblique-arc plan (PlannerConfig.oblique_arcs: M1 inside M2, M3 inside M4) flown the
-    same way. Measured: 100.6 m (RTN 7, 66, -76 m) for 25.87 m/s, against the separate arcs'
-    144 m for 34.87 m/s: the transfer is the same (737 km), and the a change now comes in the
-    first and last hours instead of an hour before and after the plane changes."""
+    same way. Measured: 101.2 m for 25.93 m/s (15 deg arcs: 100.6 m, RTN 7, 66, -76 m, for
+    25.87 m/s), against the separate arcs' 104 m for 35.02 m/s: the transfer is the same
+    (737 km), and the a change now comes in the first and last hours instead of an hour before
+    and after the plane changes."""
     sc = scenario
     cfg = planner.PlannerConfig(sc.spacecraft.mass_kg, sc.thruster.thrust_n, sc.thruster.isp_s,
                                 oblique_arcs=True)

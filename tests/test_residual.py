@@ -21,6 +21,7 @@ from ground.learned import (
     SHIPPED_MODELS,
     apply_feedback_base,
     make_learned_corrector,
+    model_arc_half_angle_rad,
     model_dropped_outputs,
     model_feedback_base,
     model_policy,
@@ -29,7 +30,7 @@ from ground.onnx_corrector import OnnxCorrector
 from ground.oracle import _Arc
 from ground.residual_labels import LabelConfig, ResidualLabeller
 from ground.scenario import scenario_from_dict
-from ground.simulation import SimulationSettings, feedback_config, simulate
+from ground.simulation import SimulationSettings, feedback_config, fsw_config, simulate
 from tests.scenarios import SHORT_J2J6_MISSION
 
 ALPHA_DEG = 5.0
@@ -40,11 +41,13 @@ def short():
     return scenario_from_dict(tomllib.loads(SHORT_J2J6_MISSION))
 
 
-def _model_dir(root, blob: bytes, policy: str, base: dict | None = None):
+def _model_dir(root, blob: bytes, policy: str, base: dict | None = None,
+               arc_half_angle_deg: float | None = None):
     d = root / "lstm"
     d.mkdir(parents=True)
     (d / "flight.blob").write_bytes(blob)
-    info = {"arch": "lstm", "policy": policy, **({"feedback_base": base} if base else {})}
+    info = {"arch": "lstm", "policy": policy, **({"feedback_base": base} if base else {}),
+            **({"arc_half_angle_deg": arc_half_angle_deg} if arc_half_angle_deg else {})}
     (d / "export.json").write_text(json.dumps(info))
     return root
 
@@ -55,7 +58,7 @@ def test_zero_network_residual_is_feedback_bit_for_bit(short, tmp_path):
     model = replace(model, head_w=np.zeros_like(model.head_w),
                     head_b=np.zeros_like(model.head_b))
     root = _model_dir(tmp_path / "zero", write_fixed_blob(model), "residual-feedback",
-                      {"retarget_e": True})
+                      {"retarget_e": True}, math.degrees(short.arc_half_angle_rad))
     st = SimulationSettings(model_dir=str(root))
     res = simulate(short, "lstm", seed=3, alpha_deg=ALPHA_DEG, settings=st)
     fb = simulate(short, "feedback", seed=3, alpha_deg=ALPHA_DEG)
@@ -65,12 +68,15 @@ def test_zero_network_residual_is_feedback_bit_for_bit(short, tmp_path):
     assert res.miss_distance_m == fb.miss_distance_m and res.dv_used_mps == fb.dv_used_mps
     assert res.fsw_counters == fb.fsw_counters
     # A model without "feedback_base" (exported before session 9) flies on the feedback it
-    # was trained on, without the closing manoeuvres' e rows: that feedback, bit for bit.
+    # was trained on, without the closing manoeuvres' e rows, and one without
+    # "arc_half_angle_deg" (before session 14) the 15 deg arcs of its training episodes:
+    # that feedback on those plans, bit for bit.
     legacy = _model_dir(tmp_path / "legacy", write_fixed_blob(model), "residual-feedback")
     res_l = simulate(short, "lstm", seed=3, alpha_deg=ALPHA_DEG,
                      settings=SimulationSettings(model_dir=str(legacy)))
-    fb_l = simulate(short, "feedback", seed=3, alpha_deg=ALPHA_DEG,
-                    settings=SimulationSettings(retarget_e=False))
+    fb_l = simulate(replace(short, arc_half_angle_rad=math.radians(15.0)), "feedback", seed=3,
+                    alpha_deg=ALPHA_DEG, settings=SimulationSettings(retarget_e=False))
+    assert res_l.dv_planned_mps == fb_l.dv_planned_mps != res.dv_planned_mps
     assert res_l.final_r_eci_m == fb_l.final_r_eci_m and res_l.fsw_counters == fb_l.fsw_counters
     assert res_l.final_r_eci_m != res.final_r_eci_m  # the two bases fly differently here
     # The same zero network in the direct form is open loop, not feedback.
@@ -342,3 +348,47 @@ def test_export_records_the_training_feedback_base(tmp_path):
         assert ("feedback_retarget_e" in episode_params(cfg, 0, {})) is expected
     (tmp_path / "none").mkdir()  # no train.json: the legacy base
     assert feedback_base_of_training(tmp_path / "none") == {"retarget_e": False}
+
+
+def test_a_model_flies_the_arcs_of_its_training_episodes(tmp_path, short):
+    """export.json "arc_half_angle_deg" (ground/learned.py): the planner arc half-width of the
+    model's training episodes, which it flies; models exported before session 14 (no key, the
+    shipped ones) were trained on 15 deg arcs. Anything but a number in (0, 15] is refused,
+    naming the field."""
+    blob = (SHIPPED_MODELS / "lstm" / "flight.blob").read_bytes()
+    legacy = _model_dir(tmp_path / "legacy", blob, "residual-feedback")
+    assert model_arc_half_angle_rad("lstm", legacy) == math.radians(15.0)
+    assert model_arc_half_angle_rad("lstm") == model_arc_half_angle_rad("gru") == \
+        math.radians(15.0)
+    new = _model_dir(tmp_path / "new", blob, "residual-feedback", None, 7.5)
+    assert model_arc_half_angle_rad("lstm-float", new) == math.radians(7.5)
+    # The tick of a learned controller plans with them; feedback with the scenario's.
+    assert fsw_config(short, SimulationSettings(model_dir=str(legacy)),
+                      "lstm").planner.arc_half_angle_rad == math.radians(15.0)
+    assert fsw_config(short, SimulationSettings(), "feedback").planner.arc_half_angle_rad == \
+        short.arc_half_angle_rad == math.radians(7.5)
+    info = json.loads((new / "lstm" / "export.json").read_text())
+    for bad in (0.0, 16.0, "7.5", True, None):
+        (new / "lstm" / "export.json").write_text(json.dumps({**info,
+                                                              "arc_half_angle_deg": bad}))
+        with pytest.raises(InputError, match=r"arc_half_angle_deg must be a number in \(0, 15\]"):
+            model_arc_half_angle_rad("lstm", new)
+
+
+def test_export_records_the_training_arcs(tmp_path):
+    """export.json "arc_half_angle_deg" comes from the training dataset's manifest (cubecorr
+    dataset writes the scenario's); a dataset made before the key flew 15 deg arcs."""
+    from ground.export import arc_half_angle_of_training
+
+    d = tmp_path / "new"
+    d.mkdir()
+    (d / "train.json").write_text(json.dumps({"dataset_manifest": {"arc_half_angle_deg": 7.5}}))
+    assert arc_half_angle_of_training(d) == 7.5
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old" / "train.json").write_text(json.dumps({"dataset_manifest": {}}))
+    assert arc_half_angle_of_training(tmp_path / "old") == 15.0
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "train.json").write_text(json.dumps(
+        {"dataset_manifest": {"arc_half_angle_deg": "wide"}}))
+    with pytest.raises(InputError, match=r"arc_half_angle_deg must be a number in \(0, 15\]"):
+        arc_half_angle_of_training(tmp_path / "bad")

@@ -84,6 +84,17 @@ def test_planner_arcs_choose_the_oblique_plan_and_need_finite_burns():
         scenario_from_dict(doc)
 
 
+def test_planner_arc_half_angle_reaches_the_planner_and_is_bounded():
+    doc = default_doc()
+    assert config_from_scenario(scenario_from_dict(doc)).arc_half_angle_rad == math.radians(7.5)
+    doc["planner"] = {"arc_half_angle_deg": 15.0}
+    assert config_from_scenario(scenario_from_dict(doc)).arc_half_angle_rad == math.radians(15.0)
+    for bad in (0.0, 15.5, float("nan"), "7.5"):
+        doc["planner"] = {"arc_half_angle_deg": bad}
+        with pytest.raises(ScenarioError, match=r"planner\.arc_half_angle_deg"):
+            scenario_from_dict(doc)
+
+
 def test_unknown_section_is_rejected():
     doc = default_doc()
     doc["propulsion"] = {"thrust_mN": 1.0}

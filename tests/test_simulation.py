@@ -42,9 +42,9 @@ def test_zero_error_open_loop_reproduces_the_planner_truth_result(zero_error_ope
     print(f"open-loop zero error: miss {r.miss_distance_m:.1f} m, RTN "
           f"{np.round(r.miss_rtn_m, 1)}, dv {r.dv_used_mps:.4f}/{r.dv_planned_mps:.4f} m/s, "
           f"{r.wall_s:.2f} s")
-    assert r.miss_distance_m < 1000.0  # measured 142.9 m (planner test: 144 m)
+    assert r.miss_distance_m < 1000.0  # measured 103.4 m (planner test: 104 m)
     # Same figure as the planner's own truth test to within 20 m: the same physics.
-    assert abs(r.miss_distance_m - 144.0) < 20.0
+    assert abs(r.miss_distance_m - 104.0) < 20.0
     # The tick commanded exactly the plan, and the truth achieved it (rocket equation).
     assert r.dv_commanded_mps == pytest.approx(r.dv_planned_mps, rel=1e-12)
     assert r.dv_used_mps == pytest.approx(r.dv_planned_mps, rel=1e-9)

@@ -30,16 +30,17 @@ from tqdm import tqdm
 
 from ground.dataset import DatasetConfig, episode_params
 from ground.feature_tap import feedback_flown_episode
-from ground.learned import model_feedback_base, model_path
+from ground.learned import model_arc_half_angle_rad, model_feedback_base, model_path
 from ground.train import CALIB_ALL_FILE, load_calibration
 
 
-def feedback_flown_features(seed: int, episodes: int,
-                            base: dict[str, bool]) -> list[np.ndarray]:
+def feedback_flown_features(seed: int, episodes: int, base: dict[str, bool],
+                            arc_half_angle_rad: float) -> list[np.ndarray]:
     """The before-arc feature rows of ``episodes`` dataset episodes flown by feedback on
-    ``base`` (the shipped residual models' own base, ground/learned.py)."""
+    ``base`` with the models' arcs (the shipped residual models' own base and arc half-width,
+    ground/learned.py)."""
     cfg = DatasetConfig(seed=seed, episodes=episodes)
-    rows = (feedback_flown_episode(episode_params(cfg, k, {}), base)
+    rows = (feedback_flown_episode(episode_params(cfg, k, {}), base, arc_half_angle_rad)
             for k in tqdm(range(episodes), desc="feedback-flown episodes", unit="ep"))
     return [x for x in rows if len(x)]
 
@@ -51,11 +52,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=24)
     args = ap.parse_args(argv)
     cells = args.cell.split(",")
-    bases = {cell: model_feedback_base(cell) for cell in cells}
-    base = bases[cells[0]]
-    if any(b != base for b in bases.values()):
-        raise SystemExit(f"the models fly on different feedback bases: {bases}")
-    seqs = feedback_flown_features(args.seed, args.episodes, base)
+    bases = {cell: (model_feedback_base(cell), model_arc_half_angle_rad(cell)) for cell in cells}
+    base, arcs = bases[cells[0]]
+    if any(b != (base, arcs) for b in bases.values()):
+        raise SystemExit(f"the models fly on different feedback bases or arcs: {bases}")
+    seqs = feedback_flown_features(args.seed, args.episodes, base, arcs)
     for cell in cells:
         d = model_path(cell, "").parent
         allseq = seqs + load_calibration(d)

@@ -49,7 +49,7 @@ from tqdm import tqdm
 from flight import _core
 from ground.dataset import DatasetConfig, episode_params
 from ground.feature_tap import feedback_flown_episode
-from ground.learned import ONNX_NAME, model_feedback_base, model_path
+from ground.learned import ONNX_NAME, model_arc_half_angle_rad, model_feedback_base, model_path
 from ground.onnx_corrector import OnnxCorrector
 
 DATA_DIR = Path(__file__).resolve().parents[1] / "tests" / "data"
@@ -162,10 +162,11 @@ def main() -> None:
         seed = 3 if args.seed is None else args.seed
         # The closed loop the shipped residual models were trained in: feedback on their base.
         base = model_feedback_base("lstm")
-        if model_feedback_base("gru") != base:
-            raise SystemExit("the shipped lstm and gru fly on different feedback bases")
-        rows = record_rows(partial(feedback_flown_episode, base=base), args.steps, seed,
-                           "feedback")
+        arcs = model_arc_half_angle_rad("lstm")
+        if model_feedback_base("gru") != base or model_arc_half_angle_rad("gru") != arcs:
+            raise SystemExit("the shipped lstm and gru fly on different feedback bases or arcs")
+        rows = record_rows(partial(feedback_flown_episode, base=base, arc_half_angle_rad=arcs),
+                           args.steps, seed, "feedback")
         save(args.out or DATA_DIR / "nn_closed_loop_feedback.npz", rows, seed, "feedback")
         return
     seed = 1 if args.seed is None else args.seed

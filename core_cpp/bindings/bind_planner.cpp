@@ -69,6 +69,7 @@ void bind_planner(py::module_& m) {
       .def_readwrite("mode", &PlannerConfig::mode)
       .def_readwrite("min_perigee_altitude_m", &PlannerConfig::min_perigee_altitude_m)
       .def_readwrite("max_arc_half_angle_rad", &PlannerConfig::max_arc_half_angle_rad)
+      .def_readwrite("arc_half_angle_rad", &PlannerConfig::arc_half_angle_rad)
       .def_readwrite("start_delay_s", &PlannerConfig::start_delay_s)
       .def_readwrite("end_margin_s", &PlannerConfig::end_margin_s)
       .def_readwrite("min_arc_gap_s", &PlannerConfig::min_arc_gap_s)

@@ -382,6 +382,7 @@ Status FswNode::on_load_config(const SpacePacketView& p) noexcept {
   cfg.planner.mode = c.pl_mode == 0 ? ThrustMode::kFinite : ThrustMode::kImpulsive;
   cfg.planner.min_perigee_altitude_m = c.pl_min_perigee_altitude_m;
   cfg.planner.max_arc_half_angle_rad = c.pl_max_arc_half_angle_rad;
+  cfg.planner.arc_half_angle_rad = c.pl_arc_half_angle_rad;
   cfg.planner.start_delay_s = c.pl_start_delay_s;
   cfg.planner.end_margin_s = c.pl_end_margin_s;
   cfg.planner.min_arc_gap_s = c.pl_min_arc_gap_s;

@@ -470,10 +470,12 @@ Status Planner::init(const PlannerConfig& cfg) {
   const bool finite = std::isfinite(cfg.mass_kg) && std::isfinite(cfg.thrust_n) &&
                       std::isfinite(cfg.isp_s) && std::isfinite(cfg.min_perigee_altitude_m) &&
                       std::isfinite(cfg.max_arc_half_angle_rad) &&
+                      std::isfinite(cfg.arc_half_angle_rad) &&
                       std::isfinite(cfg.start_delay_s) && std::isfinite(cfg.end_margin_s) &&
                       std::isfinite(cfg.min_arc_gap_s);
   if (!finite || !(cfg.mass_kg > 0.0) || !(cfg.thrust_n > 0.0) || !(cfg.isp_s > 0.0) ||
       !(cfg.max_arc_half_angle_rad > 0.0) || !(cfg.max_arc_half_angle_rad < kHalfPi) ||
+      !(cfg.arc_half_angle_rad > 0.0) || !(cfg.arc_half_angle_rad <= cfg.max_arc_half_angle_rad) ||
       cfg.min_perigee_altitude_m < 0.0 || cfg.start_delay_s < 0.0 || cfg.end_margin_s < 0.0 ||
       cfg.min_arc_gap_s < 0.0 || cfg.energy_degree < 2 || cfg.energy_degree > kMaxZonalDegree ||
       (cfg.mode != ThrustMode::kFinite && cfg.mode != ThrustMode::kImpulsive) ||
@@ -517,9 +519,31 @@ struct Context {
 
 double accel_of(const Context& cx, const double mass) { return cx.cfg->thrust_n / mass; }
 
-// Largest arc duration [s] at mean-u rate `rate`.
-double max_arc_s(const Context& cx, const double rate) {
-  return 2.0 * cx.cfg->max_arc_half_angle_rad / rate;
+// Arc duration [s] of half-width `half` [rad] at mean-u rate `rate`.
+double arc_s_of(const double half, const double rate) { return 2.0 * half / rate; }
+
+// Arcs [-] a normal manoeuvre of dv [m/s] needs at acceleration f [m/s^2] and mean-u rate
+// `rate` with arcs of half-width at most `half`: each changes i by sinc(half) of its dv.
+double normal_arcs(const double dv, const double f, const double rate, const double half) {
+  const double n = std::ceil(dv / (f * arc_s_of(half, rate) * sinc(half) * kArcFill));
+  return n < 1.0 ? 1.0 : n;
+}
+
+// Tangential pairs [-] a manoeuvre of dv needs with arcs of half-width at most `half`.
+double tangential_pairs(const double dv, const double f, const double rate, const double half) {
+  const double n = std::ceil(dv / (2.0 * f * arc_s_of(half, rate) * kArcFill));
+  return n < 1.0 ? 1.0 : n;
+}
+
+// The half-width a manoeuvre's arcs are split to (PlannerConfig::arc_half_angle_rad), widened
+// to max_arc_half_angle_rad where the preferred one needs more than kPlanMaxArcsPerManeuver
+// arcs (`arcs_of(half)` counts them).
+template <typename ArcsOf>
+double split_half_angle(const Context& cx, const ArcsOf& arcs_of) {
+  const double pref = cx.cfg->arc_half_angle_rad;
+  return arcs_of(pref) > static_cast<double>(kPlanMaxArcsPerManeuver)
+             ? cx.cfg->max_arc_half_angle_rad
+             : pref;
 }
 
 // Arc phases of the inclination burns for a direct RAAN share `split`: both burns get the same
@@ -705,7 +729,7 @@ Status layout_for(const Context& cx, const Candidate& cand, Layout* lay) {
   const Status st = j2_secular_rates(a_t, e0, i_t, &rt);
   if (!ok(st)) return st;
   const double f = accel_of(cx, cx.cfg->mass_kg);  // initial mass: the longest durations
-  const double d_max = max_arc_s(cx, rt.u_dot);
+  const double rate = rt.u_dot;
   for (int m = 0; m < kPlanManeuvers; ++m) {
     const bool tangential = (m % 2) == 0;
     if (cx.oblique && tangential) {
@@ -722,19 +746,24 @@ Status layout_for(const Context& cx, const Candidate& cand, Layout* lay) {
     }
     if (tangential) {
       // Pairs of equal arcs half an orbit apart (their e-vector changes cancel).
-      const double pairs = std::ceil(lay->dv[m] / (2.0 * f * d_max * kArcFill));
-      const double np = pairs < 1.0 ? 1.0 : pairs;
+      const double dv = lay->dv[m];
+      const double half = split_half_angle(
+          cx, [&](const double h) { return 2.0 * tangential_pairs(dv, f, rate, h); });
+      const double np = tangential_pairs(dv, f, rate, half);
       if (2.0 * np > kPlanMaxArcsPerManeuver) return Status::kPlanTooManyArcs;
       lay->n_arcs[m] = 2 * static_cast<int>(np);
       lay->arc_s[m] = lay->dv[m] / (2.0 * np * f);
     } else {
-      // A normal arc of half-width phi changes i by (2 f / (v u_dot)) sin(phi).
-      const double per_arc_max = f * d_max * sinc(cx.cfg->max_arc_half_angle_rad) * kArcFill;
-      const double narcs = std::ceil(lay->dv[m] / per_arc_max);
-      double na = narcs < 1.0 ? 1.0 : narcs;
-      // Oblique arcs come in pairs half an orbit apart, like tangential arcs, so that their
-      // tangential components' e-vector changes cancel.
-      if (cx.oblique) na = 2.0 * std::ceil(0.5 * na);
+      // A normal arc of half-width phi changes i by (2 f / (v u_dot)) sin(phi). Oblique arcs
+      // come in pairs half an orbit apart, like tangential arcs, so that their tangential
+      // components' e-vector changes cancel.
+      const double dv = lay->dv[m];
+      const bool pairs = cx.oblique;
+      const auto count = [&](const double h) {
+        const double n = normal_arcs(dv, f, rate, h);
+        return pairs ? 2.0 * std::ceil(0.5 * n) : n;
+      };
+      const double na = count(split_half_angle(cx, count));
       if (na > kPlanMaxArcsPerManeuver) return Status::kPlanTooManyArcs;
       lay->n_arcs[m] = static_cast<int>(na);
       const double s = lay->dv[m] / na * rt.u_dot / (2.0 * f);
@@ -1353,9 +1382,9 @@ Status baseline(const Context& cx, BaselinePlan* out) {
   if (!cx.impulsive && dv_plane > 0.0) {
     // Same arc split as the J2 plan's normal arcs: n arcs of half-width phi cost phi/sin(phi).
     const double accel = accel_of(cx, cx.cfg->mass_kg);
-    const double per_arc_max =
-        accel * max_arc_s(cx, r0.u_dot) * sinc(cx.cfg->max_arc_half_angle_rad) * kArcFill;
-    const double na = std::fmax(1.0, std::ceil(dv_plane / per_arc_max));
+    const double rate = r0.u_dot;
+    const auto count = [&](const double h) { return normal_arcs(dv_plane, accel, rate, h); };
+    const double na = count(split_half_angle(cx, count));
     const double s = std::fmin(1.0, dv_plane / na * r0.u_dot / (2.0 * accel));
     dv_plane /= sinc(std::asin(s));
   }

@@ -18,7 +18,7 @@ const char* status_message(Status s) {
     case Status::kMaxStepsExceeded: return "integrator step budget max_steps exhausted before the end time";
     case Status::kBadRadius: return "position r_eci must have a norm >= half the Earth's radius (3189068 m)";
     case Status::kMeanOscNoConvergence: return "osculating-to-mean iteration did not converge within kMeanOscMaxIter = 20 corrections: eccentricity e must be well below 1 (e < 0.99)";
-    case Status::kPlanBadConfig: return "planner configuration: mass_kg, thrust_n and isp_s must be finite and > 0, max_arc_half_angle_rad in (0, pi/2), start_delay_s, end_margin_s, min_arc_gap_s and min_perigee_altitude_m finite and >= 0, energy_degree in 2..6, oblique_arcs only with mode finite";
+    case Status::kPlanBadConfig: return "planner configuration: mass_kg, thrust_n and isp_s must be finite and > 0, max_arc_half_angle_rad in (0, pi/2), arc_half_angle_rad in (0, max_arc_half_angle_rad], start_delay_s, end_margin_s, min_arc_gap_s and min_perigee_altitude_m finite and >= 0, energy_degree in 2..6, oblique_arcs only with mode finite";
     case Status::kPlanBadWindow: return "window must be finite and > 0 s (and at most kPlanMaxWindowS = 1e9 s)";
     case Status::kPlanNoTransferInclination: return "no transfer inclination closes the RAAN gap within the window: the required node rate needs |cos i_t| > 1 (window too short for J2 drift)";
     case Status::kPlanPerigeeTooLow: return "transfer orbit perigee below the minimum altitude (min_perigee_altitude_m, default 300 km): the phase gap needs too low a transfer orbit for this window";

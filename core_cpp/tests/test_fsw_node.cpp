@@ -104,6 +104,7 @@ LoadConfigPayload default_config() {
   p.pl_mode = 0;
   p.pl_min_perigee_altitude_m = c.planner.min_perigee_altitude_m;
   p.pl_max_arc_half_angle_rad = c.planner.max_arc_half_angle_rad;
+  p.pl_arc_half_angle_rad = c.planner.arc_half_angle_rad;
   p.pl_start_delay_s = c.planner.start_delay_s;
   p.pl_end_margin_s = c.planner.end_margin_s;
   p.pl_min_arc_gap_s = c.planner.min_arc_gap_s;

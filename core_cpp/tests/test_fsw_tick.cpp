@@ -458,7 +458,7 @@ TEST_CASE("fsw: a burn past the propellant is clipped, and with none left refuse
   FswConfig cfg = default_config();
   cfg.compensate_bias = false;
   const double ve = cfg.planner.isp_s * kG0;
-  cfg.dry_mass_kg = 11.995;  // 5 g of propellant: 0.90 m/s, less than the first 1.85 m/s arc
+  cfg.dry_mass_kg = 11.9975;  // 2.5 g of propellant: 0.45 m/s, less than the first 0.88 m/s arc
   FswConfig bad = cfg;
   bad.dry_mass_kg = cfg.planner.mass_kg;
   CHECK(f->init(bad, &open) == Status::kFswBadConfig);

@@ -107,8 +107,9 @@ TEST_CASE("planner: four burns, anchored arcs, no overlap, eq. 8 total") {
       // Finite arc: duration = |dv| / (F/m) at the arc's mass.
       CHECK(arc.duration_s * arc.accel_mps2 == doctest::Approx(arc.dv_rtn_mps.norm()));
       CHECK(arc.accel_mps2 == doctest::Approx(cfg.thrust_n / arc.mass_kg));
-      // At most 2 x 15 deg of argument of latitude per arc.
-      CHECK(arc.duration_s * 1.06e-3 < 2.0 * cfg.max_arc_half_angle_rad * 1.05);
+      // At most 2 x 7.5 deg of argument of latitude per arc (arc_half_angle_rad: no
+      // manoeuvre here needs the widening to max_arc_half_angle_rad).
+      CHECK(arc.duration_s * 1.06e-3 < 2.0 * cfg.arc_half_angle_rad * 1.05);
       // Anchor modulo pi.
       const double anchor = std::fmod(arc.u_anchor_rad, kPi);
       if (arc.axis == ArcAxis::kNormal) {
@@ -154,6 +155,37 @@ double raan_beyond_drift(const ManeuverSummary& man, double* di) {
 
 }  // namespace
 
+TEST_CASE("planner: arcs widen past arc_half_angle_rad only where the arc limit needs it") {
+  // 1 deg of RAAN in 5 days: ~140 m/s, whose plane changes need more than
+  // kPlanMaxArcsPerManeuver arcs of 2 x 7.5 deg; they are split to at most 2 x 15 deg instead.
+  PlanRequest r = default_request(5.0);
+  r.target = mean_elements(750.0, 98.40, 31.0, 60.0);
+  const PlannerConfig cfg = config(ThrustMode::kFinite);
+  REQUIRE(run(r, cfg) == Status::kOk);
+  const double rate = 1.06e-3;  // mean-u rate at ~740 km [rad/s]
+  bool widened = false;
+  for (int k = 0; k < g_plan.n_arcs; ++k) {
+    const BurnArc& arc = g_plan.arcs[static_cast<std::size_t>(k)];
+    CHECK(arc.duration_s * rate < 2.0 * cfg.max_arc_half_angle_rad * 1.05);
+    if (arc.duration_s * rate > 2.0 * cfg.arc_half_angle_rad * 1.2) widened = true;
+  }
+  CHECK(widened);
+  for (const ManeuverSummary& man : g_plan.maneuvers) {
+    CHECK(man.n_arcs <= kPlanMaxArcsPerManeuver);
+  }
+  MESSAGE("5 d, 1 deg of RAAN: " << g_plan.total_dv_mps << " m/s, arcs per manoeuvre "
+                                 << g_plan.maneuvers[0].n_arcs << " / " << g_plan.maneuvers[1].n_arcs
+                                 << " / " << g_plan.maneuvers[2].n_arcs << " / "
+                                 << g_plan.maneuvers[3].n_arcs);
+  // With the default window nothing widens, and 15 deg arcs halve the arc count.
+  REQUIRE(run(default_request(30.0), cfg) == Status::kOk);
+  const int short_arcs = g_plan.maneuvers[1].n_arcs;
+  PlannerConfig wide = cfg;
+  wide.arc_half_angle_rad = wide.max_arc_half_angle_rad;
+  REQUIRE(run(default_request(30.0), wide) == Status::kOk);
+  CHECK(short_arcs >= 2 * g_plan.maneuvers[1].n_arcs - 1);
+}
+
 TEST_CASE("planner: the paper's sequence burns at the nodes and leaves RAAN to the drift") {
   PlannerConfig cfg = config(ThrustMode::kFinite);
   cfg.plane_change = PlaneChange::kNodes;
@@ -176,7 +208,12 @@ TEST_CASE("planner: the paper's sequence burns at the nodes and leaves RAAN to t
     CHECK(std::fabs(beyond) < 2e-6);
     CHECK(std::fabs(man.raan_jump_rad) < 2e-6);
   }
-  CHECK(g_plan.total_dv_mps == doctest::Approx(37.88).epsilon(0.003));  // measured 37.883
+  // Measured 38.254 with the default 7.5 deg arcs; 37.883 with 15 deg ones, which start
+  // later and end earlier (twice the duty cycle), so the RAAN drift has ~5 h more coast.
+  CHECK(g_plan.total_dv_mps == doctest::Approx(38.25).epsilon(0.003));
+  cfg.arc_half_angle_rad = cfg.max_arc_half_angle_rad;
+  REQUIRE(run(default_request(30.0), cfg) == Status::kOk);
+  CHECK(g_plan.total_dv_mps == doctest::Approx(37.88).epsilon(0.003));
 }
 
 TEST_CASE("planner: the hybrid sequence shares the RAAN gap between M2, M4 and the drift") {
@@ -318,6 +355,13 @@ TEST_CASE("planner: infeasible requests name the cause and the shortest window")
     CHECK(p.plan(default_request(30.0), &g_plan) == Status::kPlanBadConfig);
     bad = cfg;
     bad.max_arc_half_angle_rad = 2.0;
+    CHECK(p.init(bad) == Status::kPlanBadConfig);
+    bad = cfg;
+    bad.arc_half_angle_rad = cfg.max_arc_half_angle_rad * 1.01;
+    CHECK(p.init(bad) == Status::kPlanBadConfig);
+    bad.arc_half_angle_rad = 0.0;
+    CHECK(p.init(bad) == Status::kPlanBadConfig);
+    bad.arc_half_angle_rad = std::numeric_limits<double>::quiet_NaN();
     CHECK(p.init(bad) == Status::kPlanBadConfig);
     bad = cfg;
     bad.energy_degree = 7;

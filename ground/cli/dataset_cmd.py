@@ -10,6 +10,7 @@ written to OUT_DIR as Parquet with normalisation statistics and a manifest (docs
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -61,7 +62,7 @@ def run(args: argparse.Namespace) -> dict:
                         label_target=args.label_target,
                         feedback_retarget_e=not args.legacy_feedback)
     cfg.validate()
-    load_scenario(args.scenario)  # a bad scenario fails before any episode runs
+    scenario = load_scenario(args.scenario)  # a bad scenario fails before any episode runs
     doc = _scenario_doc(args.scenario)
     runs = [episode_params(cfg, k, doc) for k in range(cfg.episodes)]
     meta = {"command": "dataset", **config_dict(cfg)}
@@ -90,7 +91,8 @@ def run(args: argparse.Namespace) -> dict:
         rows = store.runs(outcome.campaign_id)
     wall = time.perf_counter() - t0
     manifest = {"campaign_id": outcome.campaign_id, "config": config_dict(cfg),
-                "scenario": doc, "command": " ".join(["cubecorr", "dataset", *sys.argv[2:]])}
+                "scenario": doc, "arc_half_angle_deg": math.degrees(scenario.arc_half_angle_rad),
+                "command": " ".join(["cubecorr", "dataset", *sys.argv[2:]])}
     ds = write_dataset(out, [(r.params, r.result) for r in rows], manifest)
     return {"out_dir": str(out), "db": db, "campaign_id": outcome.campaign_id,
             "episodes": len(ds.x), "rows": ds.n_rows, "runs_completed": outcome.runs_completed,

@@ -120,6 +120,7 @@ LAYOUTS: dict[Apid, tuple[tuple[str, str], ...]] = {
                    "ekf_gate_nis", "pl_mass_kg", "pl_thrust_n", "pl_isp_s"], "d"),
         [("pl_mode", "B")],
         _series(["pl_min_perigee_altitude_m", "pl_max_arc_half_angle_rad",
+                   "pl_arc_half_angle_rad",
                    "pl_start_delay_s", "pl_end_margin_s", "pl_min_arc_gap_s"], "d"),
         [("pl_energy_degree", "i")],
         _series(["decision_lead_s", "max_timing_shift_s", "coast_decision_interval_s",

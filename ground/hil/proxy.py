@@ -79,6 +79,7 @@ def config_fields(cfg: _core.FswConfig, corrector: _core.Corrector) -> dict:
         "pl_mass_kg": p.mass_kg, "pl_thrust_n": p.thrust_n, "pl_isp_s": p.isp_s,
         "pl_mode": int(p.mode), "pl_min_perigee_altitude_m": p.min_perigee_altitude_m,
         "pl_max_arc_half_angle_rad": p.max_arc_half_angle_rad,
+        "pl_arc_half_angle_rad": p.arc_half_angle_rad,
         "pl_start_delay_s": p.start_delay_s, "pl_end_margin_s": p.end_margin_s,
         "pl_min_arc_gap_s": p.min_arc_gap_s, "pl_energy_degree": p.energy_degree,
         "pl_oblique_arcs": int(p.oblique_arcs),

@@ -93,9 +93,9 @@ class OpenLoopCorrector final : public Corrector {
 
 struct FeedbackConfig {
   // Re-plan when the predicted end-of-window position error (below) exceeds this [m]. 500 m:
-  // half the 1 km requirement of the Closed-loop issue; the zero-error plan itself ends 341 m
-  // from the slot in the J2-J6 truth (docs/planner.md), so a lower threshold would re-plan
-  // on model error alone.
+  // half the 1 km requirement of the Closed-loop issue; the zero-error plan itself ends 104 m
+  // (the paper's node sequence: 244 m) from the slot in the J2-J6 truth (docs/planner.md), so
+  // a much lower threshold would re-plan on model error alone.
   double replan_threshold_m{500.0};
   // Damping of the re-targeting least squares, as a fraction of the typical gain 2a/v of a
   // tangential dv on a (~1900 s at 750 km): directions whose gain is below ~5 % of that are

@@ -248,7 +248,8 @@ struct LoadConfigPayload {
       ekf_sigma_pos_m{0.0}, ekf_sigma_vel_mps{0.0}, ekf_gate_nis{0.0};
   double pl_mass_kg{0.0}, pl_thrust_n{0.0}, pl_isp_s{0.0};
   std::uint8_t pl_mode{0};  // ThrustMode: 0 finite, 1 impulsive
-  double pl_min_perigee_altitude_m{0.0}, pl_max_arc_half_angle_rad{0.0}, pl_start_delay_s{0.0},
+  double pl_min_perigee_altitude_m{0.0}, pl_max_arc_half_angle_rad{0.0},
+      pl_arc_half_angle_rad{0.0}, pl_start_delay_s{0.0},
       pl_end_margin_s{0.0}, pl_min_arc_gap_s{0.0};
   std::int32_t pl_energy_degree{0};
   double decision_lead_s{0.0}, max_timing_shift_s{0.0}, coast_decision_interval_s{0.0},
@@ -305,6 +306,7 @@ void visit(V& v, P& p, LoadConfigPayload*) {
   v.u8("pl_mode", p.pl_mode);
   v.f64("pl_min_perigee_altitude_m", p.pl_min_perigee_altitude_m);
   v.f64("pl_max_arc_half_angle_rad", p.pl_max_arc_half_angle_rad);
+  v.f64("pl_arc_half_angle_rad", p.pl_arc_half_angle_rad);
   v.f64("pl_start_delay_s", p.pl_start_delay_s);
   v.f64("pl_end_margin_s", p.pl_end_margin_s);
   v.f64("pl_min_arc_gap_s", p.pl_min_arc_gap_s);

@@ -112,6 +112,14 @@ struct PlannerConfig {
   // Largest half-width of one thrust arc in argument of latitude [rad]. A normal arc of
   // half-width phi centred on a node changes i by sin(phi)/phi of its dv: 15 deg costs 1.1 %.
   double max_arc_half_angle_rad{15.0 * kPi / 180.0};
+  // Half-width the arcs are split to [rad], in (0, max_arc_half_angle_rad]; widened up to
+  // max_arc_half_angle_rad only where a manoeuvre would otherwise need more than
+  // kPlanMaxArcsPerManeuver arcs. Shorter arcs carry smaller execution errors, and the
+  // last arc of M2 and of M4 has no later arc of its manoeuvre to fold its error into: it is
+  // paid by coast burns and trims at about its own size. 7.5 deg against 15 (30 paired
+  // missions, docs/closed-loop.md "Session 14"): 1.103 -> 1.086 x plan at alpha = 10 deg and
+  // 1.293 -> 1.246 at 20 deg, 0.1 % dearer plans.
+  double arc_half_angle_rad{7.5 * kPi / 180.0};
   double start_delay_s{0.0};   // earliest start of the first arc after the epoch [s]
   double end_margin_s{60.0};   // the last arc ends at least this long before tau [s]
   double min_arc_gap_s{30.0};  // least coast between two arcs [s] (attitude slew)
