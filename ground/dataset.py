@@ -335,13 +335,10 @@ def feedback_base_of(manifest: dict) -> dict[str, bool]:
 def arc_half_angle_of(manifest: dict) -> float:
     """The planner's arc half-width [deg] the dataset's episodes flew (ground/learned.py
     "arc_half_angle_deg"): datasets made before the key existed flew 15 deg arcs."""
-    from ground.learned import LEGACY_ARC_HALF_ANGLE_DEG
+    from ground.learned import LEGACY_ARC_HALF_ANGLE_DEG, checked_arc_half_angle_deg
 
-    deg = manifest.get("arc_half_angle_deg", LEGACY_ARC_HALF_ANGLE_DEG)
-    if not (isinstance(deg, (int, float)) and not isinstance(deg, bool) and 0.0 < deg <= 15.0):
-        raise InputError(f"dataset manifest: arc_half_angle_deg must be a number in (0, 15] "
-                         f"(got {deg!r})")
-    return float(deg)
+    return checked_arc_half_angle_deg(
+        manifest.get("arc_half_angle_deg", LEGACY_ARC_HALF_ANGLE_DEG), "dataset manifest:")
 
 
 def label_kind(manifest: dict) -> str:

@@ -94,15 +94,26 @@ def model_feedback_base(name: str, model_dir: str | Path = "") -> dict[str, bool
     return {**LEGACY_FEEDBACK_BASE, **base}
 
 
+#: The planner's widest arc half-width [deg] (PlannerConfig.max_arc_half_angle_rad).
+MAX_ARC_HALF_ANGLE_DEG = round(math.degrees(_core.PlannerConfig().max_arc_half_angle_rad), 9)
+
+
+def checked_arc_half_angle_deg(deg: object, where: str) -> float:
+    """``deg`` as an arc half-width [deg] in (0, MAX_ARC_HALF_ANGLE_DEG], or an InputError
+    naming ``where``'s field."""
+    if not (isinstance(deg, (int, float)) and not isinstance(deg, bool)
+            and 0.0 < deg <= MAX_ARC_HALF_ANGLE_DEG):
+        raise InputError(f"{where} arc_half_angle_deg must be a number in "
+                         f"(0, {MAX_ARC_HALF_ANGLE_DEG:g}] (got {deg!r})")
+    return float(deg)
+
+
 def model_arc_half_angle_rad(name: str, model_dir: str | Path = "") -> float:
     """The arc half-width [rad] a learned model flies (export.json "arc_half_angle_deg", or
     LEGACY_ARC_HALF_ANGLE_DEG when the key or the file is absent)."""
     path, info = _export_info(cell_of(name), model_dir)
     deg = info.get("arc_half_angle_deg", LEGACY_ARC_HALF_ANGLE_DEG)
-    if not (isinstance(deg, (int, float)) and not isinstance(deg, bool) and 0.0 < deg <= 15.0):
-        raise InputError(f"model_dir: {str(path)!r} arc_half_angle_deg must be a number in "
-                         f"(0, 15] (got {deg!r})")
-    return math.radians(deg)
+    return math.radians(checked_arc_half_angle_deg(deg, f"model_dir: {str(path)!r}"))
 
 
 #: The controllers that fly a model file (their results depend on more than the run parameters).

@@ -98,17 +98,23 @@ def test_campaign_id_carries_the_learned_models(tmp_path):
     assert model_fingerprints(["feedback", "oracle"]) == {}
 
 
-def test_dataset_id_carries_the_policy_model(tmp_path):
+def test_dataset_id_carries_the_policy_model(tmp_path, capsys):
     """cubecorr dataset --policy-model-dir: the episodes fly that model, so its fingerprint is
-    in the dataset campaign's id (and a directory without a model is refused, exit 2)."""
+    in the dataset campaign's id (and a directory without a model is refused, exit 2, as is a
+    model trained on other arcs than the scenario's: the shipped ones fly 15 deg arcs)."""
     import shutil
 
     from ground.learned import SHIPPED_MODELS, model_fingerprints
 
     scen = tmp_path / "short.toml"
     scen.write_text(SHORT)
-    policy = tmp_path / "policy" / "lstm"
-    shutil.copytree(SHIPPED_MODELS / "lstm", policy)
+    policy_dir = tmp_path / "policy"
+    shutil.copytree(SHIPPED_MODELS / "lstm", policy_dir / "lstm")
+    assert cli.main(["dataset", str(tmp_path / "ds0"), "--scenario", str(scen), "--episodes",
+                     "1", "--policy-model-dir", str(policy_dir), "--workers", "1"]) == 2
+    assert "set [planner] arc_half_angle_deg = 15" in capsys.readouterr().err
+    scen.write_text(SHORT + "\n[planner]\narc_half_angle_deg = 15.0\n")
+    policy = policy_dir / "lstm"
     db = tmp_path / "d.sqlite"
     argv = ["dataset", str(tmp_path / "ds"), "--scenario", str(scen), "--episodes", "1",
             "--policy-model-dir", str(policy.parent), "--db", str(db), "--workers", "1", "--json"]

@@ -218,13 +218,18 @@ def test_oblique_plans_fly_over_hil_bit_for_bit(scenario, in_process):
 
 def test_bad_oblique_configurations_are_refused(scenario):
     """pl_oblique_arcs other than 0 or 1 is a bad value; oblique arcs with impulsive burns are
-    a configuration the planner refuses. Either leaves the FSW unconfigured; a good one loads."""
+    a configuration the planner refuses, as is an arc half-width (pl_arc_half_angle_rad) above
+    the 15 deg maximum or infinite (NaN is a bad value). Either leaves the FSW unconfigured; a
+    good one loads."""
     with FswProcess() as proc, Link(proc.address) as link:
         proxy, _req, _x0, _p0 = _started_proxy(scenario, link)
         fields = config_fields(proxy.config, proxy.corrector)
         assert fields["pl_oblique_arcs"] == 0
         for patch, words in (({"pl_oblique_arcs": 2}, "tc_bad_value"),
-                             ({"pl_oblique_arcs": 1, "pl_mode": 1}, "plan_bad_config")):
+                             ({"pl_oblique_arcs": 1, "pl_mode": 1}, "plan_bad_config"),
+                             ({"pl_arc_half_angle_rad": math.nan}, "tc_bad_value"),
+                             ({"pl_arc_half_angle_rad": math.inf}, "plan_bad_config"),
+                             ({"pl_arc_half_angle_rad": 0.3}, "plan_bad_config")):
             with pytest.raises(FswRejectedError, match=words):
                 proxy.telecommand(Apid.TC_LOAD_CONFIG, {**fields, **patch})
             assert proxy.housekeeping()["configured"] == 0

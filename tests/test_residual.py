@@ -392,3 +392,17 @@ def test_export_records_the_training_arcs(tmp_path):
         {"dataset_manifest": {"arc_half_angle_deg": "wide"}}))
     with pytest.raises(InputError, match=r"arc_half_angle_deg must be a number in \(0, 15\]"):
         arc_half_angle_of_training(tmp_path / "bad")
+
+
+def test_the_direct_network_paths_plan_with_the_models_arcs():
+    """The bench's and the PIL's direct-network flight software (ground/bench.py
+    make_flight_software direct_nn, ground/pil_fsw.py) plan with the shipped network's 15 deg
+    arcs, not the scenario's 7.5: the PIL compares the host with itself, so only this catches
+    a path that loses them."""
+    from ground import bench, pil_fsw
+
+    assert pil_fsw._fsw_config().planner.arc_half_angle_rad == model_arc_half_angle_rad("lstm")
+    stream = bench.tick_stream(1, controller="lstm", direct_nn=True)
+    fsw = bench.make_flight_software(stream.x0, stream.p0, "lstm", direct_nn=True)
+    wide = bench.make_flight_software(stream.x0, stream.p0, "feedback")
+    assert fsw.plan.maneuvers[1].n_arcs < wide.plan.maneuvers[1].n_arcs

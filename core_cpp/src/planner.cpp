@@ -750,7 +750,8 @@ Status layout_for(const Context& cx, const Candidate& cand, Layout* lay) {
       const double half = split_half_angle(
           cx, [&](const double h) { return 2.0 * tangential_pairs(dv, f, rate, h); });
       const double np = tangential_pairs(dv, f, rate, half);
-      if (2.0 * np > kPlanMaxArcsPerManeuver) return Status::kPlanTooManyArcs;
+      // Written so that a NaN count (0/0 dv) is refused too, before any cast to int.
+      if (!(2.0 * np <= kPlanMaxArcsPerManeuver)) return Status::kPlanTooManyArcs;
       lay->n_arcs[m] = 2 * static_cast<int>(np);
       lay->arc_s[m] = lay->dv[m] / (2.0 * np * f);
     } else {
@@ -764,7 +765,7 @@ Status layout_for(const Context& cx, const Candidate& cand, Layout* lay) {
         return pairs ? 2.0 * std::ceil(0.5 * n) : n;
       };
       const double na = count(split_half_angle(cx, count));
-      if (na > kPlanMaxArcsPerManeuver) return Status::kPlanTooManyArcs;
+      if (!(na <= kPlanMaxArcsPerManeuver)) return Status::kPlanTooManyArcs;
       lay->n_arcs[m] = static_cast<int>(na);
       const double s = lay->dv[m] / na * rt.u_dot / (2.0 * f);
       lay->arc_s[m] = 2.0 * std::asin(s < 1.0 ? s : 1.0) / rt.u_dot;

@@ -173,6 +173,22 @@ TEST_CASE("planner: arcs widen past arc_half_angle_rad only where the arc limit 
   for (const ManeuverSummary& man : g_plan.maneuvers) {
     CHECK(man.n_arcs <= kPlanMaxArcsPerManeuver);
   }
+  // Oblique arcs widen the same way and stay in pairs half an orbit apart.
+  PlannerConfig obl = cfg;
+  obl.oblique_arcs = true;
+  REQUIRE(run(r, obl) == Status::kOk);
+  bool obl_widened = false;
+  for (int k = 0; k < g_plan.n_arcs; ++k) {
+    const BurnArc& arc = g_plan.arcs[static_cast<std::size_t>(k)];
+    CHECK(arc.duration_s * rate < 2.0 * cfg.max_arc_half_angle_rad * 1.05);
+    if (arc.duration_s * rate > 2.0 * cfg.arc_half_angle_rad * 1.2) obl_widened = true;
+  }
+  CHECK(obl_widened);
+  for (int m = 1; m < kPlanManeuvers; m += 2) {
+    const ManeuverSummary& man = g_plan.maneuvers[static_cast<std::size_t>(m)];
+    CHECK(man.n_arcs % 2 == 0);
+    CHECK(man.n_arcs <= kPlanMaxArcsPerManeuver);
+  }
   MESSAGE("5 d, 1 deg of RAAN: " << g_plan.total_dv_mps << " m/s, arcs per manoeuvre "
                                  << g_plan.maneuvers[0].n_arcs << " / " << g_plan.maneuvers[1].n_arcs
                                  << " / " << g_plan.maneuvers[2].n_arcs << " / "
@@ -316,7 +332,8 @@ TEST_CASE("planner: infeasible requests name the cause and the shortest window")
     CHECK((s == Status::kPlanWindowTooShort || s == Status::kPlanTooManyArcs));
     REQUIRE(std::isfinite(g_plan.shortest_window_s));
     CHECK(g_plan.shortest_window_s > r.window_s);
-    CHECK(g_plan.shortest_window_s < 20.0 * kDay);  // measured 8.16 days (nodes only: 16.96)
+    MESSAGE("shortest window " << g_plan.shortest_window_s / kDay << " d");
+    CHECK(g_plan.shortest_window_s < 20.0 * kDay);  // measured 8.15 days (15 deg arcs: 8.16)
   }
   SUBCASE("transfer perigee below the minimum altitude") {
     PlanRequest r;

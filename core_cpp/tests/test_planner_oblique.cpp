@@ -50,10 +50,10 @@ TEST_CASE("oblique arcs: M1 flies inside M2 and M3 inside M4, in pairs of equal 
       prev_end = arc.t_start_s + arc.duration_s;
       CHECK(arc.duration_s * arc.accel_mps2 == doctest::Approx(arc.dv_rtn_mps.norm()));
       CHECK(arc.dv_rtn_mps(0) == 0.0);
-      // Both components carry a real share: the phasing change (~0.7 m/s an arc) and the
-      // plane change (~1.5 m/s).
-      CHECK(std::fabs(arc.dv_rtn_mps(1)) > 0.3);
-      CHECK(std::fabs(arc.dv_rtn_mps(2)) > 0.3);
+      // Both components carry a real share of the arc: the phasing change (~0.33 m/s of an
+      // 0.87 m/s arc on M2 with the default 7.5 deg arcs) and the plane change (~0.81 m/s).
+      CHECK(std::fabs(arc.dv_rtn_mps(1)) > 0.25 * arc.dv_rtn_mps.norm());
+      CHECK(std::fabs(arc.dv_rtn_mps(2)) > 0.25 * arc.dv_rtn_mps.norm());
       CHECK(std::fabs(std::remainder(arc.u_anchor_rad - man.phase_rad, kPi)) < 1e-9);
       dv += arc.dv_rtn_mps.norm();
     }

@@ -15,11 +15,12 @@ import sys
 import time
 from pathlib import Path
 
+from flight.errors import InputError
 from ground.campaign import CampaignSpec, run_campaign
 from ground.campaign_store import CampaignStore
 from ground.cli.montecarlo_cmd import _scenario_doc
 from ground.dataset import DatasetConfig, config_dict, episode_params, write_dataset
-from ground.learned import model_fingerprints
+from ground.learned import model_arc_half_angle_rad, model_fingerprints
 from ground.scenario import load_scenario
 
 
@@ -66,8 +67,17 @@ def run(args: argparse.Namespace) -> dict:
     doc = _scenario_doc(args.scenario)
     runs = [episode_params(cfg, k, doc) for k in range(cfg.episodes)]
     meta = {"command": "dataset", **config_dict(cfg)}
+    arc_deg = round(math.degrees(scenario.arc_half_angle_rad), 12)
     if cfg.policy_model_dir:  # the episodes fly that model: its content is part of the id
         meta["policy_model"] = model_fingerprints(["lstm"], cfg.policy_model_dir)["lstm"]
+        # The policy flies inside feedback's plan, which is the scenario's: a model trained
+        # on other arcs would act on arc sizes it never saw (ground/learned.py).
+        policy_deg = round(math.degrees(model_arc_half_angle_rad("lstm", cfg.policy_model_dir)),
+                           12)
+        if policy_deg != arc_deg:
+            raise InputError(f"--policy-model-dir: the model flies {policy_deg:g} deg arcs, the "
+                             f"scenario {arc_deg:g} deg; set [planner] arc_half_angle_deg = "
+                             f"{policy_deg:g} for a DAgger round of this model")
     spec = CampaignSpec("oracle_episode", runs, meta)
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -91,7 +101,7 @@ def run(args: argparse.Namespace) -> dict:
         rows = store.runs(outcome.campaign_id)
     wall = time.perf_counter() - t0
     manifest = {"campaign_id": outcome.campaign_id, "config": config_dict(cfg),
-                "scenario": doc, "arc_half_angle_deg": math.degrees(scenario.arc_half_angle_rad),
+                "scenario": doc, "arc_half_angle_deg": arc_deg,
                 "command": " ".join(["cubecorr", "dataset", *sys.argv[2:]])}
     ds = write_dataset(out, [(r.params, r.result) for r in rows], manifest)
     return {"out_dir": str(out), "db": db, "campaign_id": outcome.campaign_id,
