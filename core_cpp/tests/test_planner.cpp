@@ -155,6 +155,26 @@ double raan_beyond_drift(const ManeuverSummary& man, double* di) {
 
 }  // namespace
 
+namespace {
+
+// Every arc of g_plan within 2 x max_arc_half_angle_rad and every manoeuvre within the arc
+// limit; true when some arc is wider than arc_half_angle_rad allows (it was widened).
+bool widened_within_limits(const PlannerConfig& cfg) {
+  constexpr double kRate = 1.06e-3;  // mean-u rate at ~740 km [rad/s]
+  bool widened = false;
+  for (int k = 0; k < g_plan.n_arcs; ++k) {
+    const BurnArc& arc = g_plan.arcs[static_cast<std::size_t>(k)];
+    CHECK(arc.duration_s * kRate < 2.0 * cfg.max_arc_half_angle_rad * 1.05);
+    if (arc.duration_s * kRate > 2.0 * cfg.arc_half_angle_rad * 1.2) widened = true;
+  }
+  for (const ManeuverSummary& man : g_plan.maneuvers) {
+    CHECK(man.n_arcs <= kPlanMaxArcsPerManeuver);
+  }
+  return widened;
+}
+
+}  // namespace
+
 TEST_CASE("planner: arcs widen past arc_half_angle_rad only where the arc limit needs it") {
   // 1 deg of RAAN in 5 days: ~140 m/s, whose plane changes need more than
   // kPlanMaxArcsPerManeuver arcs of 2 x 7.5 deg; they are split to at most 2 x 15 deg instead.
@@ -162,37 +182,19 @@ TEST_CASE("planner: arcs widen past arc_half_angle_rad only where the arc limit 
   r.target = mean_elements(750.0, 98.40, 31.0, 60.0);
   const PlannerConfig cfg = config(ThrustMode::kFinite);
   REQUIRE(run(r, cfg) == Status::kOk);
-  const double rate = 1.06e-3;  // mean-u rate at ~740 km [rad/s]
-  bool widened = false;
-  for (int k = 0; k < g_plan.n_arcs; ++k) {
-    const BurnArc& arc = g_plan.arcs[static_cast<std::size_t>(k)];
-    CHECK(arc.duration_s * rate < 2.0 * cfg.max_arc_half_angle_rad * 1.05);
-    if (arc.duration_s * rate > 2.0 * cfg.arc_half_angle_rad * 1.2) widened = true;
-  }
-  CHECK(widened);
-  for (const ManeuverSummary& man : g_plan.maneuvers) {
-    CHECK(man.n_arcs <= kPlanMaxArcsPerManeuver);
-  }
-  // Oblique arcs widen the same way and stay in pairs half an orbit apart.
-  PlannerConfig obl = cfg;
-  obl.oblique_arcs = true;
-  REQUIRE(run(r, obl) == Status::kOk);
-  bool obl_widened = false;
-  for (int k = 0; k < g_plan.n_arcs; ++k) {
-    const BurnArc& arc = g_plan.arcs[static_cast<std::size_t>(k)];
-    CHECK(arc.duration_s * rate < 2.0 * cfg.max_arc_half_angle_rad * 1.05);
-    if (arc.duration_s * rate > 2.0 * cfg.arc_half_angle_rad * 1.2) obl_widened = true;
-  }
-  CHECK(obl_widened);
-  for (int m = 1; m < kPlanManeuvers; m += 2) {
-    const ManeuverSummary& man = g_plan.maneuvers[static_cast<std::size_t>(m)];
-    CHECK(man.n_arcs % 2 == 0);
-    CHECK(man.n_arcs <= kPlanMaxArcsPerManeuver);
-  }
+  CHECK(widened_within_limits(cfg));
   MESSAGE("5 d, 1 deg of RAAN: " << g_plan.total_dv_mps << " m/s, arcs per manoeuvre "
                                  << g_plan.maneuvers[0].n_arcs << " / " << g_plan.maneuvers[1].n_arcs
                                  << " / " << g_plan.maneuvers[2].n_arcs << " / "
                                  << g_plan.maneuvers[3].n_arcs);
+  // Oblique arcs widen the same way and stay in pairs half an orbit apart.
+  PlannerConfig obl = cfg;
+  obl.oblique_arcs = true;
+  REQUIRE(run(r, obl) == Status::kOk);
+  CHECK(widened_within_limits(obl));
+  for (int m = 1; m < kPlanManeuvers; m += 2) {
+    CHECK(g_plan.maneuvers[static_cast<std::size_t>(m)].n_arcs % 2 == 0);
+  }
   // With the default window nothing widens, and 15 deg arcs halve the arc count.
   REQUIRE(run(default_request(30.0), cfg) == Status::kOk);
   const int short_arcs = g_plan.maneuvers[1].n_arcs;
