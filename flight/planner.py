@@ -18,6 +18,7 @@ exists).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from flight import _core
@@ -39,6 +40,12 @@ _MODES = {"finite": _core.ThrustMode.finite, "impulsive": _core.ThrustMode.impul
 _PLANE_CHANGES = {"cheapest": _core.PlaneChange.cheapest, "nodes": _core.PlaneChange.nodes}
 _AXES = {_core.ArcAxis.transverse: "transverse", _core.ArcAxis.normal: "normal",
          _core.ArcAxis.oblique: "oblique"}
+
+
+#: The widest arc half-width the planner allows [deg] (PlannerConfig.max_arc_half_angle_rad,
+#: 15 deg), rounded so that the literal 15 compares equal: the scenario's and export.json's
+#: arc_half_angle_deg are bounded by it.
+MAX_ARC_HALF_ANGLE_DEG = round(math.degrees(_core.PlannerConfig().max_arc_half_angle_rad), 9)
 
 
 @dataclass(frozen=True)

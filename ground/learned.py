@@ -16,6 +16,7 @@ from pathlib import Path
 
 from flight import _core
 from flight.errors import InputError
+from flight.planner import MAX_ARC_HALF_ANGLE_DEG
 
 SHIPPED_MODELS = Path(__file__).parent / "data" / "models"
 BLOB_NAME = "flight.blob"
@@ -92,10 +93,6 @@ def model_feedback_base(name: str, model_dir: str | Path = "") -> dict[str, bool
         raise InputError(f"model_dir: {str(path)!r} feedback_base must map some of "
                          f"{', '.join(FEEDBACK_BASE_FIELDS)} to true/false (got {base!r})")
     return {**LEGACY_FEEDBACK_BASE, **base}
-
-
-#: The planner's widest arc half-width [deg] (PlannerConfig.max_arc_half_angle_rad).
-MAX_ARC_HALF_ANGLE_DEG = round(math.degrees(_core.PlannerConfig().max_arc_half_angle_rad), 9)
 
 
 def checked_arc_half_angle_deg(deg: object, where: str) -> float:

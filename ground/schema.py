@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from flight.planner import MAX_ARC_HALF_ANGLE_DEG
+
 
 @dataclass(frozen=True)
 class Key:
@@ -97,7 +99,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "arc_half_angle_deg": Key(float, 7.5, "half-width in argument of latitude the thrust "
                                   "arcs are split to, widened up to 15 deg only where a "
                                   "manoeuvre would need more than 48 arcs (finite mode; added "
-                                  "key)", "deg", lo=0.0, lo_open=True, hi=15.0),
+                                  "key)", "deg", lo=0.0, lo_open=True,
+                                  hi=MAX_ARC_HALF_ANGLE_DEG),
     },
     "errors": {
         "pointing_sigma_deg": Key(float, 0.0, "alpha: per-burn-arc direction error, 1 sigma",
