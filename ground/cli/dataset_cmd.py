@@ -72,9 +72,9 @@ def run(args: argparse.Namespace) -> dict:
         meta["policy_model"] = model_fingerprints(["lstm"], cfg.policy_model_dir)["lstm"]
         # The policy flies inside feedback's plan, which is the scenario's: a model trained
         # on other arcs would act on arc sizes it never saw (ground/learned.py).
-        policy_deg = round(math.degrees(model_arc_half_angle_rad("lstm", cfg.policy_model_dir)),
-                           12)
-        if policy_deg != arc_deg:
+        policy_rad = model_arc_half_angle_rad("lstm", cfg.policy_model_dir)
+        if policy_rad != scenario.arc_half_angle_rad:
+            policy_deg = round(math.degrees(policy_rad), 12)
             raise InputError(f"--policy-model-dir: the model flies {policy_deg:g} deg arcs, the "
                              f"scenario {arc_deg:g} deg; set [planner] arc_half_angle_deg = "
                              f"{policy_deg:g} for a DAgger round of this model")
