@@ -194,6 +194,9 @@ class Plan:
     target_drift: MeanElements
     initial_energy_jpkg: float
     target_energy_jpkg: float
+    #: Half-width [rad] the arcs were split to: PlannerConfig.arc_half_angle_rad, or a wider
+    #: step where the burns did not fit the window (docs/planner.md "Arc width").
+    arc_half_angle_rad: float
     core: _core.Plan = field(repr=False, compare=False)
 
 
@@ -231,6 +234,7 @@ def _from_core(p: _core.Plan) -> Plan:
         target_drift=p.target_drift,
         initial_energy_jpkg=p.initial_energy_jpkg,
         target_energy_jpkg=p.target_energy_jpkg,
+        arc_half_angle_rad=p.arc_half_angle_rad,
         core=p,
     )
 

@@ -114,3 +114,30 @@ def test_oblique_arcs_with_impulsive_burns_exit_2(capsys, tmp_path):
     assert code == 2 and out == ""
     assert len(err.strip().splitlines()) == 1
     assert "--arcs oblique needs thruster.mode = 'finite'" in err
+
+
+def test_a_window_too_short_for_the_preferred_arcs_is_planned_with_wider_ones(capsys, tmp_path):
+    """2 days do not fit the default 2 x 7.5 deg arcs (the shortest window for them is 2.96 d)
+    but fit 2 x 11.25 deg ones, the planner's first wider step: the plan says so, and it is the
+    plan asked for at 11.25 deg (docs/planner.md "Arc width")."""
+    _, out, _ = run_cli(capsys, "plan", str(DEFAULT_SCENARIO), "--json")
+    default = json.loads(out)
+    assert default["arc_half_angle_deg"] == default["preferred_arc_half_angle_deg"]
+    assert default["arc_half_angle_deg"] == pytest.approx(7.5, abs=1e-12)
+    two_days = DEFAULT_SCENARIO.read_text().replace("days = 30.0", "days = 2.0")
+    assert "days = 2.0" in two_days
+    path = tmp_path / "two_days.toml"
+    path.write_text(two_days)
+    code, out, err = run_cli(capsys, "plan", str(path), "--json")
+    assert code == 0 and err == ""
+    widened = json.loads(out)
+    assert widened["preferred_arc_half_angle_deg"] == default["preferred_arc_half_angle_deg"]
+    assert widened["arc_half_angle_deg"] == pytest.approx(11.25, abs=1e-12)
+    path.write_text(two_days + "\n[planner]\narc_half_angle_deg = 11.25\n")
+    _, out, _ = run_cli(capsys, "plan", str(path), "--json")
+    asked = json.loads(out)
+    assert asked["total_dv_mps"] == widened["total_dv_mps"]
+    assert asked["arc_half_angle_deg"] == asked["preferred_arc_half_angle_deg"]
+    path.write_text(two_days)
+    _, out, _ = run_cli(capsys, "plan", str(path))
+    assert "split to 2 x 11.25 deg (widened from 7.50 deg" in out

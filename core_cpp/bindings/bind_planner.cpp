@@ -163,7 +163,8 @@ void bind_planner(py::module_& m) {
       .def_readonly("target_drift", &Plan::target_drift)
       .def_readonly("initial_energy_jpkg", &Plan::initial_energy_jpkg)
       .def_readonly("target_energy_jpkg", &Plan::target_energy_jpkg)
-      .def_readonly("shortest_window_s", &Plan::shortest_window_s);
+      .def_readonly("shortest_window_s", &Plan::shortest_window_s)
+      .def_readonly("arc_half_angle_rad", &Plan::arc_half_angle_rad);
 
   py::class_<Planner>(m, "Planner", "The flight planner: init(config) once, then plan(request)")
       .def(py::init([](const PlannerConfig& cfg) {

@@ -515,6 +515,9 @@ struct Context {
   double lin_det{0.0};
   // PlanRequest::hybrid_phase_hint_rad (NaN: none).
   double phase_hint{kNaN};
+  // Narrowest arc width this solve may split to: step `width_step` of width_of
+  // (0: PlannerConfig::arc_half_angle_rad). Planner::plan raises it when the window is too short.
+  int width_step{0};
 };
 
 double accel_of(const Context& cx, const double mass) { return cx.cfg->thrust_n / mass; }
@@ -535,15 +538,25 @@ double tangential_pairs(const double dv, const double f, const double rate, cons
   return n < 1.0 ? 1.0 : n;
 }
 
-// The half-width a manoeuvre's arcs are split to (PlannerConfig::arc_half_angle_rad), widened
-// to max_arc_half_angle_rad where the preferred one needs more than kPlanMaxArcsPerManeuver
-// arcs (`arcs_of(half)` counts them).
+// Width step k of kPlanWidenSteps [rad]: arc_half_angle_rad at 0, max_arc_half_angle_rad
+// (exactly) at kPlanWidenSteps, evenly between.
+double width_of(const PlannerConfig& cfg, const int k) {
+  if (k >= kPlanWidenSteps) return cfg.max_arc_half_angle_rad;
+  const double span = cfg.max_arc_half_angle_rad - cfg.arc_half_angle_rad;
+  return cfg.arc_half_angle_rad + span * static_cast<double>(k) / kPlanWidenSteps;
+}
+
+// The half-width a manoeuvre's arcs are split to: width step cx.width_step
+// (PlannerConfig::arc_half_angle_rad unless Planner::plan widened the solve), or
+// max_arc_half_angle_rad where that step needs more than kPlanMaxArcsPerManeuver arcs
+// (`arcs_of(half)` counts them). Not the narrowest step that fits: at 5 days that made
+// the closed form pick a branch 4.7 % dearer (test_planner_oblique.cpp's sweep).
 template <typename ArcsOf>
 double split_half_angle(const Context& cx, const ArcsOf& arcs_of) {
-  const double pref = cx.cfg->arc_half_angle_rad;
-  return arcs_of(pref) > static_cast<double>(kPlanMaxArcsPerManeuver)
+  const double half = width_of(*cx.cfg, cx.width_step);
+  return arcs_of(half) > static_cast<double>(kPlanMaxArcsPerManeuver)
              ? cx.cfg->max_arc_half_angle_rad
-             : pref;
+             : half;
 }
 
 // Arc phases of the inclination burns for a direct RAAN share `split`: both burns get the same
@@ -1620,6 +1633,24 @@ Status solve(const Context& cx, Planner::ArcCoeffs* coeffs, Plan* out) {
   return st;
 }
 
+// Was a solve refused because its arcs do not fit (the window or the per-manoeuvre limit)?
+// Wider arcs take fewer orbits per manoeuvre, so they can fit where narrower ones do not.
+bool wider_may_fit(const Status s) {
+  return s == Status::kPlanWindowTooShort || s == Status::kPlanTooManyArcs;
+}
+
+// solve() from the narrowest width step on, then at each wider one while the arcs do not fit
+// (at most kPlanWidenSteps retries); cx->width_step is left at the step that was solved last.
+Status solve_widening(Context* cx, Planner::ArcCoeffs* coeffs, Plan* out) {
+  Status st = solve(*cx, coeffs, out);
+  const bool has_wider = cx->cfg->arc_half_angle_rad < cx->cfg->max_arc_half_angle_rad;
+  for (int k = 1; k <= kPlanWidenSteps && has_wider && wider_may_fit(st); ++k) {
+    cx->width_step = k;
+    st = solve(*cx, coeffs, out);
+  }
+  return st;
+}
+
 // Is a window feasible? The closed-form stage first (cheap), then the full solve.
 bool window_feasible(Context cx, const double tau, Planner::ArcCoeffs* coeffs, Plan* scratch) {
   cx.tau = tau;
@@ -1660,6 +1691,7 @@ Status Planner::plan(const PlanRequest& req, Plan* const out) {
   out->window_s = req.window_s;
   out->n_arcs = 0;
   out->shortest_window_s = kNaN;
+  out->arc_half_angle_rad = kNaN;
   out->residuals = PlanResiduals{};
   Context cx;
   Prepared pp;
@@ -1671,9 +1703,10 @@ Status Planner::plan(const PlanRequest& req, Plan* const out) {
     if (st != Status::kPlanPerigeeTooLow) return st;
     base.total_dv_mps = kNaN;  // no phasing orbit above the minimum perigee
   }
-  st = solve(cx, coeffs_.data(), out);
+  st = solve_widening(&cx, coeffs_.data(), out);
   if (!ok(st)) {
-    // The search reuses *out as scratch; only the status and the window are meaningful.
+    // The search reuses *out as scratch; only the status and the window are meaningful. It runs
+    // at the widest step, which fits the shortest windows.
     const double shortest =
         window_status(st) ? shortest_window(cx, coeffs_.data(), out) : kNaN;
     out->n_arcs = 0;
@@ -1681,6 +1714,10 @@ Status Planner::plan(const PlanRequest& req, Plan* const out) {
     out->window_s = req.window_s;
     return st;
   }
+  // The baseline splits its plane change like the plan it is compared with.
+  BaselinePlan widened{};
+  if (cx.width_step > 0 && ok(baseline(cx, &widened))) base = widened;
+  out->arc_half_angle_rad = width_of(cfg_, cx.width_step);
   out->baseline = base;
   out->initial_drift = pp.d0;
   out->target_drift = pp.df;

@@ -204,6 +204,58 @@ TEST_CASE("planner: arcs widen past arc_half_angle_rad only where the arc limit 
   CHECK(short_arcs >= 2 * g_plan.maneuvers[1].n_arcs - 1);
 }
 
+TEST_CASE("planner: a window too short for the preferred arcs is planned with wider ones") {
+  const PlannerConfig cfg = config(ThrustMode::kFinite);
+  const double step1 = 0.5 * (cfg.arc_half_angle_rad + cfg.max_arc_half_angle_rad);  // 11.25 deg
+  // The same config without the ladder (max = preferred) is what the plan was before.
+  PlannerConfig fixed = cfg;
+  fixed.max_arc_half_angle_rad = cfg.arc_half_angle_rad;
+  const auto fits_only_wider = [&](const double days) {
+    const Status s = run(default_request(days), fixed);
+    CHECK((s == Status::kPlanWindowTooShort || s == Status::kPlanTooManyArcs));
+    CHECK(g_plan.shortest_window_s > days * kDay);
+  };
+  // The ladder only chooses the width: the plan is the one asked for at that width.
+  const auto same_as_asked_at = [&](const double days, const double half) {
+    const double dv = g_plan.total_dv_mps;
+    const int n = g_plan.n_arcs;
+    MESSAGE(days << " d: " << dv << " m/s in " << n << " arcs of 2 x " << half / kDeg << " deg");
+    PlannerConfig at = cfg;
+    at.arc_half_angle_rad = half;
+    REQUIRE(run(default_request(days), at) == Status::kOk);
+    CHECK(g_plan.total_dv_mps == dv);
+    CHECK(g_plan.n_arcs == n);
+    CHECK(g_plan.arc_half_angle_rad == half);
+  };
+  SUBCASE("2 days: 7.5 deg arcs do not fit (shortest window 2.96 d), 11.25 deg ones do") {
+    fits_only_wider(2.0);
+    REQUIRE(run(default_request(2.0), cfg) == Status::kOk);
+    CHECK(g_plan.arc_half_angle_rad == step1);
+    same_as_asked_at(2.0, step1);
+  }
+  SUBCASE("1.5 days: only 15 deg arcs fit") {
+    fits_only_wider(1.5);
+    REQUIRE(run(default_request(1.5), cfg) == Status::kOk);
+    CHECK(g_plan.arc_half_angle_rad == cfg.max_arc_half_angle_rad);
+    same_as_asked_at(1.5, cfg.max_arc_half_angle_rad);
+  }
+  SUBCASE("1 day fits no width: the shortest window is the widest arcs' and it plans") {
+    const Status s = run(default_request(1.0), cfg);
+    CHECK((s == Status::kPlanWindowTooShort || s == Status::kPlanTooManyArcs));
+    CHECK(std::isnan(g_plan.arc_half_angle_rad));
+    const double shortest = g_plan.shortest_window_s;
+    MESSAGE("1 d: shortest window " << shortest / kDay << " d (7.5 deg arcs alone: 2.96 d)");
+    CHECK(shortest < 1.5 * kDay);
+    PlanRequest r = default_request(1.0);
+    r.window_s = shortest;
+    CHECK(run(r, cfg) == Status::kOk);
+  }
+  SUBCASE("30 days: the preferred arcs") {
+    REQUIRE(run(default_request(30.0), cfg) == Status::kOk);
+    CHECK(g_plan.arc_half_angle_rad == cfg.arc_half_angle_rad);
+  }
+}
+
 TEST_CASE("planner: the paper's sequence burns at the nodes and leaves RAAN to the drift") {
   PlannerConfig cfg = config(ThrustMode::kFinite);
   cfg.plane_change = PlaneChange::kNodes;

@@ -56,6 +56,10 @@ def run(args: argparse.Namespace) -> dict:
         "mode": p.mode,
         "sequence": "hybrid" if t.hybrid else "nodes",
         "arcs": sc.arcs,
+        # The half-width the arcs were split to, and the scenario's preferred one: they differ
+        # where the burns fit the window only with wider arcs (docs/planner.md "Arc width").
+        "arc_half_angle_deg": rad_to_deg(p.arc_half_angle_rad),
+        "preferred_arc_half_angle_deg": rad_to_deg(sc.arc_half_angle_rad),
         "window_s": p.window_s,
         "burns": [
             {
@@ -112,6 +116,13 @@ def _mps(x: float | None) -> str:
     return f"{x:.3f} m/s" if x is not None else "n/a"
 
 
+def _widened(out: dict) -> str:
+    pref = out["preferred_arc_half_angle_deg"]
+    if out["arc_half_angle_deg"] <= pref:
+        return ""
+    return f" (widened from {pref:.2f} deg: the burns do not fit the window with narrower arcs)"
+
+
 def render(out: dict) -> str:
     tr = out["transfer"]
     base = out["baseline_dv_mps"]
@@ -128,7 +139,8 @@ def render(out: dict) -> str:
         f"hybrid {_mps(est['hybrid_dv_mps'])})",
         "  arcs " + ("oblique: M1 flown inside M2's arcs, M3 inside M4's"
                      if out["arcs"] == "oblique"
-                     else "separate: M1 and M3 in tangential pairs of their own"),
+                     else "separate: M1 and M3 in tangential pairs of their own")
+        + f", split to 2 x {out['arc_half_angle_deg']:.2f} deg" + _widened(out),
         f"  transfer orbit: mean altitude {(tr['a_m'] - constants.R_EARTH) / KM:.3f} km, "
         f"i {rad_to_deg(tr['i_rad']):.5f} deg, k = {tr['k']} revolutions",
         "  manoeuvre   arcs   start [d]    end [d]   burn [s]   dv [m/s]  u mod 180 [deg]",

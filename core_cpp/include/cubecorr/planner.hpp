@@ -70,6 +70,10 @@ inline constexpr int kPlanEnergyIter = 8;            // Newton on a(E); quadrati
 inline constexpr int kPlanWindowDoublings = 12;      // shortest-window search: up to 4096 tau
 inline constexpr int kPlanWindowBisections = 40;     // then bisection to < 1e-9 relative
 inline constexpr int kPlanSplitIter = 30;            // golden section on the RAAN split
+// Arc widths past PlannerConfig::arc_half_angle_rad, evenly up to max_arc_half_angle_rad: a
+// window the burns do not fit is planned at the narrowest of them that fits (planner.cpp,
+// width_of and solve_widening).
+inline constexpr int kPlanWidenSteps = 2;
 // Closed-form candidates are screened in the order of a linearised dv; one whose linear dv
 // exceeds the best closed-form dv by this fraction is not evaluated (docs/planner.md).
 inline constexpr double kPlanScreenMargin = 0.10;
@@ -112,9 +116,11 @@ struct PlannerConfig {
   // Largest half-width of one thrust arc in argument of latitude [rad]. A normal arc of
   // half-width phi centred on a node changes i by sin(phi)/phi of its dv: 15 deg costs 1.1 %.
   double max_arc_half_angle_rad{15.0 * kPi / 180.0};
-  // Half-width the arcs are split to [rad], in (0, max_arc_half_angle_rad]; widened up to
-  // max_arc_half_angle_rad only where a manoeuvre would otherwise need more than
-  // kPlanMaxArcsPerManeuver arcs. Shorter arcs carry smaller execution errors, and the
+  // Half-width the arcs are split to [rad], in (0, max_arc_half_angle_rad]. Widened to
+  // max_arc_half_angle_rad where a manoeuvre would otherwise need more than
+  // kPlanMaxArcsPerManeuver arcs, and the whole plan to the narrowest of kPlanWidenSteps even
+  // steps up to it where the burns would not fit the window (Plan::arc_half_angle_rad says
+  // which). Shorter arcs carry smaller execution errors, and the
   // last arc of M2 and of M4 has no later arc of its manoeuvre to fold its error into: it is
   // paid by coast burns and trims at about its own size. 7.5 deg against 15 (30 paired
   // missions, docs/closed-loop.md "Session 14"): 1.103 -> 1.086 x plan at alpha = 10 deg and
@@ -255,6 +261,10 @@ struct Plan {
   // On an infeasible request: the shortest window [s] for which the closed-form stage finds a
   // feasible plan, or NaN when there is none (or the failure does not depend on the window).
   double shortest_window_s{0.0};
+  // Half-width [rad] the plan's arcs were split to: PlannerConfig::arc_half_angle_rad, or the
+  // narrowest wider step that fitted the window (a manoeuvre past kPlanMaxArcsPerManeuver arcs
+  // may still widen further on its own).
+  double arc_half_angle_rad{0.0};
 };
 
 // --- Functions -----------------------------------------------------------------------------------
