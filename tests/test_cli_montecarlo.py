@@ -101,19 +101,20 @@ def test_campaign_id_carries_the_learned_models(tmp_path):
 def test_dataset_id_carries_the_policy_model(tmp_path, capsys):
     """cubecorr dataset --policy-model-dir: the episodes fly that model, so its fingerprint is
     in the dataset campaign's id (and a directory without a model is refused, exit 2, as is a
-    model trained on other arcs than the scenario's: the shipped ones fly 15 deg arcs)."""
+    model trained on other arcs than the scenario's: the shipped ones fly the default 7.5 deg
+    arcs, so a 15 deg scenario is refused)."""
     import shutil
 
     from ground.learned import SHIPPED_MODELS, model_fingerprints
 
     scen = tmp_path / "short.toml"
-    scen.write_text(SHORT)
+    scen.write_text(SHORT + "\n[planner]\narc_half_angle_deg = 15.0\n")
     policy_dir = tmp_path / "policy"
     shutil.copytree(SHIPPED_MODELS / "lstm", policy_dir / "lstm")
     assert cli.main(["dataset", str(tmp_path / "ds0"), "--scenario", str(scen), "--episodes",
                      "1", "--policy-model-dir", str(policy_dir), "--workers", "1"]) == 2
-    assert "set [planner] arc_half_angle_deg = 15" in capsys.readouterr().err
-    scen.write_text(SHORT + "\n[planner]\narc_half_angle_deg = 15.0\n")
+    assert "set [planner] arc_half_angle_deg = 7.5" in capsys.readouterr().err
+    scen.write_text(SHORT)
     policy = policy_dir / "lstm"
     db = tmp_path / "d.sqlite"
     argv = ["dataset", str(tmp_path / "ds"), "--scenario", str(scen), "--episodes", "1",

@@ -123,8 +123,8 @@ _BLOBS = {"shipped": lambda d, cell: (d / "flight.blob").read_bytes(),
 
 
 def test_shipped_blobs_are_the_export_of_record():
-    """Both networks ship with int16 input weights (their all-int8 blobs read 2.95 % and
-    1.15 % on their own episodes): each flight.blob is exactly that re-quantisation."""
+    """Both networks ship with int16 input weights (their all-int8 blobs read 1.30 % and
+    1.47 % on their own episodes): each flight.blob is exactly that re-quantisation."""
     for cell, blob in (("lstm", "8+16"), ("gru", "8+16")):
         assert _BLOBS["shipped"](SHIPPED_MODELS / cell, cell) == _BLOBS[blob](None, cell), cell
 
@@ -161,16 +161,17 @@ def closed_loop_errors(
 
 # Issue 8's target on the episodes a network flies itself is missed by all-int8 blobs: the
 # session-4 LSTM read 1.006 % of the dv_t range, the session-11 models (the 1,000-episode
-# dataset, timing output dropped) 2.95 % (LSTM, dv_n) and 1.15 % (GRU, dv_n), no clamped input.
+# dataset, timing output dropped) 2.95 % (LSTM, dv_n) and 1.15 % (GRU, dv_n), no clamped input,
+# and session 15's (the same recipe on 7.5 deg plans) 1.30 % (LSTM, dv_r) and 1.47 % (GRU, dv_r).
 # The figure sits on the int8 rounding of layer 0's W, not on the calibration (docs/inference.md,
 # "the floor is one matrix"), so both ship with that matrix int16 (on the Cortex-M7 the step
 # costs no more than int8's).
 #: What the shipped blobs give there today, held so that the margin cannot erode unseen: max
-#: over the kept outputs, LSTM 0.395 %, GRU 0.346 %, on the sequences re-recorded in session 13
-#: (the same blobs; the closed loop now models the external drift, docs/closed-loop.md
-#: "External drift", so the episodes differ; on session 12's sequences they read 0.569 % and
-#: 0.310 %, on session 11's 0.475 % and 0.268 %).
-LEARNED_WORST = {"lstm": 0.0044, "gru": 0.0037}
+#: over the kept outputs, LSTM 0.400 %, GRU 0.507 %, for the models of session 15 (retrained
+#: on 7.5 deg plans, ground/data/models/README.md) on their own sequences re-recorded with them.
+#: The session-11 models read 0.395 % and 0.346 % on session 13's sequences (0.569 / 0.310 % on
+#: session 12's, 0.475 / 0.268 % on session 11's); the bound follows the model it guards.
+LEARNED_WORST = {"lstm": 0.0044, "gru": 0.0055}
 
 
 @pytest.mark.parametrize("cell", ["lstm", "gru"])
@@ -199,9 +200,10 @@ def test_closed_loop_learned_episodes_do_not_regress(cell):
     assert rel_max.max() <= LEARNED_WORST[cell]
 
 
-#: int16 weights (the option; measured session 11, max over the kept outputs): LSTM 0.15 % on
-#: the feedback-flown episodes and 0.28 % on its own, GRU 0.13 / 0.15 %; int8 1.31 / 2.95 % and
-#: 0.85 / 1.15 %. Held here so that the option's margin cannot erode unseen.
+#: int16 weights (the option; measured session 15, max over the kept outputs): LSTM 0.25 % on
+#: the feedback-flown episodes and 0.20 % on its own, GRU 0.13 / 0.10 %; int8 1.98 / 1.30 % and
+#: 1.03 / 1.47 % (session 11's models: int16 0.15 / 0.28 and 0.13 / 0.15 %). Held here so that
+#: the option's margin cannot erode unseen.
 INT16_WORST = 0.0035
 
 
@@ -220,8 +222,9 @@ def test_closed_loop_int16_weights_within_one_percent(cell, flown_by):
 
 
 #: int8 with layer 0's W int16 (QuantConfig(input_weight_bits=16), both shipped blobs since
-#: session 11; max over the kept outputs): LSTM 0.40 % on the feedback-flown episodes and
-#: 0.48 % on its own, GRU 0.30 / 0.27 %; int8 1.31 / 2.95 % and 0.85 / 1.15 %.
+#: session 11; max over the kept outputs, session 15's models): LSTM 0.35 % on the
+#: feedback-flown episodes and 0.40 % on its own, GRU 0.54 / 0.51 % (session 11's models: 0.40 /
+#: 0.48 and 0.30 / 0.27 %).
 INT16_INPUT_WORST = 0.0060
 
 

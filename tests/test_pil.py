@@ -253,13 +253,14 @@ def test_planner_and_tick_on_the_target(fsw):
     from ground import pil_fsw
 
     # The target flew the host's schedule: the same plan integers, the same commands at the
-    # same nanoseconds, the same counters (9 LSTM decisions, 9 arcs, 2 refused gaps)...
+    # same nanoseconds, the same counters (8 commands, 5 LSTM-decision ticks, 2 refused gaps
+    # with session 15's network, which flies 7.5 deg arcs; 9 commands with 15 deg ones)...
     assert fsw.same_decisions
     assert fsw.sizes["flight_software"] > 0 and fsw.functions["plan_solve"].reps == 2
     # ...with every tick's EKF state, the final covariance and every command (the LSTM's
     # corrections included) equal to the host module's, bit for bit...
     assert fsw.ticks_state.bit_exact and fsw.covariance.bit_exact and fsw.commands.bit_exact
-    assert fsw.commands.n == 9 * len(pil_fsw.CMD_FIELDS)
+    assert fsw.commands.n == 8 * len(pil_fsw.CMD_FIELDS)
     # ...while the plan parts in the last bits where newlib's sin, cos, atan2, hypot ... differ
     # from glibc's: the trace finds such calls, and the plan stays within the tolerance.
     assert fsw.plan.max_rel <= pil_fsw.FSW_REL_TOLERANCE and fsw.within_tolerance
@@ -271,7 +272,7 @@ def test_planner_and_tick_on_the_target(fsw):
     assert pil.regressions({pil.FSW_CASE: counts}, {pil.FSW_CASE: recorded}) == []
     summary = fsw.tick_summary()
     # Per-tick counts are each one SysTick reading: the classes are what the issue asks for.
-    assert summary["lstm_decision"]["ticks"] >= 6 and summary["fix"]["ticks"] > 1000
+    assert summary["lstm_decision"]["ticks"] >= 5 and summary["fix"]["ticks"] > 1000
     assert summary["lstm_decision"]["instructions"] > summary["fix"]["instructions"]
     # The maximal gap: 63 chunks of 256 RK4 steps, far over any budget as one call, served in
     # bounded catch-up slices (fsw_tick.hpp): hundreds of calls, the target took the host's.

@@ -352,14 +352,14 @@ def test_export_records_the_training_feedback_base(tmp_path):
 
 def test_a_model_flies_the_arcs_of_its_training_episodes(tmp_path, short):
     """export.json "arc_half_angle_deg" (ground/learned.py): the planner arc half-width of the
-    model's training episodes, which it flies; models exported before session 14 (no key, the
-    shipped ones) were trained on 15 deg arcs. Anything but a number in (0, 15] is refused,
-    naming the field."""
+    model's training episodes, which it flies; models exported before session 14 (no key) were
+    trained on 15 deg arcs, the shipped ones since session 15 on 7.5 deg. Anything but a number
+    in (0, 15] is refused, naming the field."""
     blob = (SHIPPED_MODELS / "lstm" / "flight.blob").read_bytes()
     legacy = _model_dir(tmp_path / "legacy", blob, "residual-feedback")
     assert model_arc_half_angle_rad("lstm", legacy) == math.radians(15.0)
     assert model_arc_half_angle_rad("lstm") == model_arc_half_angle_rad("gru") == \
-        math.radians(15.0)
+        math.radians(7.5)
     new = _model_dir(tmp_path / "new", blob, "residual-feedback", None, 7.5)
     assert model_arc_half_angle_rad("lstm-float", new) == math.radians(7.5)
     # The tick of a learned controller plans with them; feedback with the scenario's.
@@ -394,15 +394,19 @@ def test_export_records_the_training_arcs(tmp_path):
         arc_half_angle_of_training(tmp_path / "bad")
 
 
-def test_the_direct_network_paths_plan_with_the_models_arcs():
+def test_the_direct_network_paths_plan_with_the_models_arcs(monkeypatch):
     """The bench's and the PIL's direct-network flight software (ground/bench.py
-    make_flight_software direct_nn, ground/pil_fsw.py) plan with the shipped network's 15 deg
-    arcs, not the scenario's 7.5: the PIL compares the host with itself, so only this catches
-    a path that loses them."""
-    from ground import bench, pil_fsw
+    make_flight_software direct_nn, ground/pil_fsw.py) plan with the network's arcs
+    (ground/learned.py model_arc_half_angle_rad), not the scenario's. The shipped networks fly
+    the scenario's 7.5 deg since session 15, so a network of 15 deg arcs stands in for them
+    here: the PIL compares the host with itself, so only this catches a path that loses them."""
+    from ground import bench, learned, pil_fsw
 
-    assert pil_fsw._fsw_config().planner.arc_half_angle_rad == model_arc_half_angle_rad("lstm")
+    wide = math.radians(15.0)
+    assert model_arc_half_angle_rad("lstm") != wide  # the stand-in differs from the shipped
+    monkeypatch.setattr(learned, "model_arc_half_angle_rad", lambda name, model_dir="": wide)
+    assert pil_fsw._fsw_config().planner.arc_half_angle_rad == wide
     stream = bench.tick_stream(1, controller="lstm", direct_nn=True)
     fsw = bench.make_flight_software(stream.x0, stream.p0, "lstm", direct_nn=True)
-    wide = bench.make_flight_software(stream.x0, stream.p0, "feedback")
-    assert fsw.plan.maneuvers[1].n_arcs < wide.plan.maneuvers[1].n_arcs
+    narrow = bench.make_flight_software(stream.x0, stream.p0, "feedback")
+    assert fsw.plan.maneuvers[1].n_arcs < narrow.plan.maneuvers[1].n_arcs
