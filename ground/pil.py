@@ -100,7 +100,8 @@ SMALL = PilCaseSpec("small_lstm_2x32", "lstm", 2, 32, 20, 7)
 PAPER = PilCaseSpec("paper_lstm_3x128", "lstm", 3, 128, 8, 3)
 WIDE = PilCaseSpec("wide_input_lstm_2x32", "lstm", 2, 32, 12, 11, input_gain=100.0)
 #: Layer-0 shifts of 30-31: the fused path's short-shift form (rescale_lo32), which the shipped
-#: LSTM re-quantised all int8 exercised until session 11 (its network now has a shift of 27).
+#: LSTM re-quantised all int8 exercised until session 11 and again since session 15 (shifts
+#: 28-31; the session-11 network had a shift of 27); this case keeps it covered either way.
 MID = PilCaseSpec("mid_input_lstm_2x32", "lstm", 2, 32, 12, 11, input_gain=20.0)
 SMALL_GRU = PilCaseSpec("small_gru_2x32", "gru", 2, 32, 12, 5)
 #: int16 weights: the target runs them on the SMLALD kernel, unfused (lstm_fixed.hpp); a

@@ -98,9 +98,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                                                                 "oblique")),
         "arc_half_angle_deg": Key(float, 7.5, "half-width in argument of latitude the thrust "
                                   "arcs are split to, widened up to 15 deg only where a "
-                                  "manoeuvre would need more than 48 arcs (finite mode; added "
-                                  "key)", "deg", lo=0.0, lo_open=True,
-                                  hi=MAX_ARC_HALF_ANGLE_DEG),
+                                  "manoeuvre would need more than 48 arcs or the burns would "
+                                  "not fit the window (finite mode; added key)", "deg", lo=0.0,
+                                  lo_open=True, hi=MAX_ARC_HALF_ANGLE_DEG),
     },
     "errors": {
         "pointing_sigma_deg": Key(float, 0.0, "alpha: per-burn-arc direction error, 1 sigma",

@@ -122,8 +122,7 @@ def test_a_window_too_short_for_the_preferred_arcs_is_planned_with_wider_ones(ca
     plan asked for at 11.25 deg (docs/planner.md "Arc width")."""
     _, out, _ = run_cli(capsys, "plan", str(DEFAULT_SCENARIO), "--json")
     default = json.loads(out)
-    assert default["arc_half_angle_deg"] == default["preferred_arc_half_angle_deg"]
-    assert default["arc_half_angle_deg"] == pytest.approx(7.5, abs=1e-12)
+    assert default["arc_half_angle_deg"] == default["preferred_arc_half_angle_deg"] == 7.5
     two_days = DEFAULT_SCENARIO.read_text().replace("days = 30.0", "days = 2.0")
     assert "days = 2.0" in two_days
     path = tmp_path / "two_days.toml"
@@ -132,7 +131,7 @@ def test_a_window_too_short_for_the_preferred_arcs_is_planned_with_wider_ones(ca
     assert code == 0 and err == ""
     widened = json.loads(out)
     assert widened["preferred_arc_half_angle_deg"] == default["preferred_arc_half_angle_deg"]
-    assert widened["arc_half_angle_deg"] == pytest.approx(11.25, abs=1e-12)
+    assert widened["arc_half_angle_deg"] == 11.25
     path.write_text(two_days + "\n[planner]\narc_half_angle_deg = 11.25\n")
     _, out, _ = run_cli(capsys, "plan", str(path), "--json")
     asked = json.loads(out)

@@ -41,8 +41,8 @@ def test_the_tap_does_not_change_the_flight(episode):
 def test_the_recorded_feedback_sequence_starts_with_this_episode(episode):
     """tests/data/nn_closed_loop_feedback.npz (tools/record_nn_sequences.py --feedback) holds
     seed 3's episodes in order, flown by feedback on the shipped residual models' base and
-    arcs (ground/learned.py model_feedback_base, model_arc_half_angle_rad: 15 deg, their
-    training episodes'); its first episode is this flight's rows."""
+    arcs (ground/learned.py model_feedback_base, model_arc_half_angle_rad: 7.5 deg since session
+    15, their training episodes'); its first episode is this flight's rows."""
     rows = feedback_flown_episode(episode, model_feedback_base("lstm"),
                                   model_arc_half_angle_rad("lstm"))
     rec = np.load(ROOT / "tests" / "data" / "nn_closed_loop_feedback.npz")

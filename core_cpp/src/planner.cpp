@@ -1633,22 +1633,24 @@ Status solve(const Context& cx, Planner::ArcCoeffs* coeffs, Plan* out) {
   return st;
 }
 
-// Was a solve refused because its arcs do not fit (the window or the per-manoeuvre limit)?
-// Wider arcs take fewer orbits per manoeuvre, so they can fit where narrower ones do not.
-bool wider_may_fit(const Status s) {
-  return s == Status::kPlanWindowTooShort || s == Status::kPlanTooManyArcs;
+// Does the config leave room above its preferred width? (Impulsive arcs have none.)
+bool has_wider_steps(const Context& cx) {
+  return !cx.impulsive && cx.cfg->arc_half_angle_rad < cx.cfg->max_arc_half_angle_rad;
 }
 
-// solve() from the narrowest width step on, then at each wider one while the arcs do not fit
-// (at most kPlanWidenSteps retries); cx->width_step is left at the step that was solved last.
+// solve() at the preferred width, then at each wider step until one plans (at most
+// kPlanWidenSteps retries). Wider arcs take fewer orbits per manoeuvre, so they fit windows
+// the narrower ones do not, and move the closed form's candidates with the burns' durations.
+// cx->width_step is left at the step that planned; when none does, the preferred width's
+// status is returned, so a request that no width plans fails as it did without the ladder.
 Status solve_widening(Context* cx, Planner::ArcCoeffs* coeffs, Plan* out) {
-  Status st = solve(*cx, coeffs, out);
-  const bool has_wider = cx->cfg->arc_half_angle_rad < cx->cfg->max_arc_half_angle_rad;
-  for (int k = 1; k <= kPlanWidenSteps && has_wider && wider_may_fit(st); ++k) {
+  const Status first = solve(*cx, coeffs, out);
+  if (ok(first) || !has_wider_steps(*cx)) return first;
+  for (int k = 1; k <= kPlanWidenSteps; ++k) {
     cx->width_step = k;
-    st = solve(*cx, coeffs, out);
+    if (ok(solve(*cx, coeffs, out))) return Status::kOk;
   }
-  return st;
+  return first;
 }
 
 // Is a window feasible? The closed-form stage first (cheap), then the full solve.
@@ -1706,7 +1708,9 @@ Status Planner::plan(const PlanRequest& req, Plan* const out) {
   st = solve_widening(&cx, coeffs_.data(), out);
   if (!ok(st)) {
     // The search reuses *out as scratch; only the status and the window are meaningful. It runs
-    // at the widest step, which fits the shortest windows.
+    // at the widest step, which fits the shortest windows; a window it finds plans at that step,
+    // so Planner::plan (whose ladder ends there) accepts it.
+    cx.width_step = has_wider_steps(cx) ? kPlanWidenSteps : 0;
     const double shortest =
         window_status(st) ? shortest_window(cx, coeffs_.data(), out) : kNaN;
     out->n_arcs = 0;
@@ -1714,10 +1718,9 @@ Status Planner::plan(const PlanRequest& req, Plan* const out) {
     out->window_s = req.window_s;
     return st;
   }
-  // The baseline splits its plane change like the plan it is compared with.
-  BaselinePlan widened{};
-  if (cx.width_step > 0 && ok(baseline(cx, &widened))) base = widened;
-  out->arc_half_angle_rad = width_of(cfg_, cx.width_step);
+  // The baseline stays plan_direct_baseline's (the preferred width's split), whatever width
+  // the J2 plan needed: it is the request's reference, not a property of the plan.
+  out->arc_half_angle_rad = cx.impulsive ? kNaN : width_of(cfg_, cx.width_step);
   out->baseline = base;
   out->initial_drift = pp.d0;
   out->target_drift = pp.df;

@@ -231,6 +231,10 @@ TEST_CASE("planner: a window too short for the preferred arcs is planned with wi
     fits_only_wider(2.0);
     REQUIRE(run(default_request(2.0), cfg) == Status::kOk);
     CHECK(g_plan.arc_half_angle_rad == step1);
+    // The direct baseline is the request's reference: the preferred width's, not the plan's.
+    BaselinePlan alone{};
+    REQUIRE(plan_direct_baseline(default_request(2.0), cfg, &alone) == Status::kOk);
+    CHECK(g_plan.baseline.total_dv_mps == alone.total_dv_mps);
     same_as_asked_at(2.0, step1);
   }
   SUBCASE("1.5 days: only 15 deg arcs fit") {
@@ -250,9 +254,20 @@ TEST_CASE("planner: a window too short for the preferred arcs is planned with wi
     r.window_s = shortest;
     CHECK(run(r, cfg) == Status::kOk);
   }
-  SUBCASE("30 days: the preferred arcs") {
+  SUBCASE("0.1 day: the preferred width fails for another cause; the window is still the widest's") {
+    CHECK(run(default_request(0.1), cfg) != Status::kOk);
+    const double shortest = g_plan.shortest_window_s;
+    MESSAGE("0.1 d: shortest window " << shortest / kDay << " d");
+    CHECK(shortest < 1.5 * kDay);  // 7.5 deg arcs alone: 2.89 d
+    PlanRequest r = default_request(0.1);
+    r.window_s = shortest;
+    CHECK(run(r, cfg) == Status::kOk);
+  }
+  SUBCASE("30 days: the preferred arcs; impulsive burns have no width") {
     REQUIRE(run(default_request(30.0), cfg) == Status::kOk);
     CHECK(g_plan.arc_half_angle_rad == cfg.arc_half_angle_rad);
+    REQUIRE(run(default_request(30.0), config(ThrustMode::kImpulsive)) == Status::kOk);
+    CHECK(std::isnan(g_plan.arc_half_angle_rad));
   }
 }
 

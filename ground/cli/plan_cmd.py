@@ -58,8 +58,9 @@ def run(args: argparse.Namespace) -> dict:
         "arcs": sc.arcs,
         # The half-width the arcs were split to, and the scenario's preferred one: they differ
         # where the burns fit the window only with wider arcs (docs/planner.md "Arc width").
-        "arc_half_angle_deg": rad_to_deg(p.arc_half_angle_rad),
-        "preferred_arc_half_angle_deg": rad_to_deg(sc.arc_half_angle_rad),
+        # None for impulsive burns, which have no width. Rounded as cubecorr dataset rounds it.
+        "arc_half_angle_deg": _finite_or_none(round(rad_to_deg(p.arc_half_angle_rad), 12)),
+        "preferred_arc_half_angle_deg": round(rad_to_deg(sc.arc_half_angle_rad), 12),
         "window_s": p.window_s,
         "burns": [
             {
@@ -116,11 +117,15 @@ def _mps(x: float | None) -> str:
     return f"{x:.3f} m/s" if x is not None else "n/a"
 
 
-def _widened(out: dict) -> str:
-    pref = out["preferred_arc_half_angle_deg"]
-    if out["arc_half_angle_deg"] <= pref:
+def _split(out: dict) -> str:
+    half, pref = out["arc_half_angle_deg"], out["preferred_arc_half_angle_deg"]
+    if half is None:  # impulsive burns
         return ""
-    return f" (widened from {pref:.2f} deg: the burns do not fit the window with narrower arcs)"
+    text = f", split to 2 x {half:.2f} deg"
+    if half > pref:
+        text += (f" (widened from {pref:.2f} deg: the burns do not fit the window with "
+                 "narrower arcs)")
+    return text
 
 
 def render(out: dict) -> str:
@@ -139,8 +144,7 @@ def render(out: dict) -> str:
         f"hybrid {_mps(est['hybrid_dv_mps'])})",
         "  arcs " + ("oblique: M1 flown inside M2's arcs, M3 inside M4's"
                      if out["arcs"] == "oblique"
-                     else "separate: M1 and M3 in tangential pairs of their own")
-        + f", split to 2 x {out['arc_half_angle_deg']:.2f} deg" + _widened(out),
+                     else "separate: M1 and M3 in tangential pairs of their own") + _split(out),
         f"  transfer orbit: mean altitude {(tr['a_m'] - constants.R_EARTH) / KM:.3f} km, "
         f"i {rad_to_deg(tr['i_rad']):.5f} deg, k = {tr['k']} revolutions",
         "  manoeuvre   arcs   start [d]    end [d]   burn [s]   dv [m/s]  u mod 180 [deg]",
