@@ -516,7 +516,7 @@ struct Context {
   // PlanRequest::hybrid_phase_hint_rad (NaN: none).
   double phase_hint{kNaN};
   // Narrowest arc width this solve may split to: step `width_step` of width_of
-  // (0: PlannerConfig::arc_half_angle_rad). Planner::plan raises it when the window is too short.
+  // (0: PlannerConfig::arc_half_angle_rad). Planner::plan raises it when a solve fails.
   int width_step{0};
 };
 
@@ -1718,9 +1718,9 @@ Status Planner::plan(const PlanRequest& req, Plan* const out) {
     out->window_s = req.window_s;
     return st;
   }
+  out->arc_half_angle_rad = cx.impulsive ? kNaN : width_of(cfg_, cx.width_step);
   // The baseline stays plan_direct_baseline's (the preferred width's split), whatever width
   // the J2 plan needed: it is the request's reference, not a property of the plan.
-  out->arc_half_angle_rad = cx.impulsive ? kNaN : width_of(cfg_, cx.width_step);
   out->baseline = base;
   out->initial_drift = pp.d0;
   out->target_drift = pp.df;

@@ -71,8 +71,8 @@ inline constexpr int kPlanWindowDoublings = 12;      // shortest-window search: 
 inline constexpr int kPlanWindowBisections = 40;     // then bisection to < 1e-9 relative
 inline constexpr int kPlanSplitIter = 30;            // golden section on the RAAN split
 // Arc widths past PlannerConfig::arc_half_angle_rad, evenly up to max_arc_half_angle_rad: a
-// window the burns do not fit is planned at the narrowest of them that fits (planner.cpp,
-// width_of and solve_widening).
+// request that does not plan at the preferred width (a window its burns do not fit) is planned
+// at the narrowest of them that plans (planner.cpp, width_of and solve_widening).
 inline constexpr int kPlanWidenSteps = 2;
 // Closed-form candidates are screened in the order of a linearised dv; one whose linear dv
 // exceeds the best closed-form dv by this fraction is not evaluated (docs/planner.md).
@@ -119,8 +119,8 @@ struct PlannerConfig {
   // Half-width the arcs are split to [rad], in (0, max_arc_half_angle_rad]. Widened to
   // max_arc_half_angle_rad where a manoeuvre would otherwise need more than
   // kPlanMaxArcsPerManeuver arcs, and the whole plan to the narrowest of kPlanWidenSteps even
-  // steps up to it where the burns would not fit the window (Plan::arc_half_angle_rad says
-  // which). Shorter arcs carry smaller execution errors, and the
+  // steps up to it that plans where the preferred width does not, e.g. a window its burns do
+  // not fit (Plan::arc_half_angle_rad says which). Shorter arcs carry smaller execution errors, and the
   // last arc of M2 and of M4 has no later arc of its manoeuvre to fold its error into: it is
   // paid by coast burns and trims at about its own size. 7.5 deg against 15 (30 paired
   // missions, docs/closed-loop.md "Session 14"): 1.103 -> 1.086 x plan at alpha = 10 deg and
@@ -262,8 +262,8 @@ struct Plan {
   // feasible plan, or NaN when there is none (or the failure does not depend on the window).
   double shortest_window_s{0.0};
   // Half-width [rad] the plan's arcs were split to: PlannerConfig::arc_half_angle_rad, or the
-  // narrowest wider step that fitted the window (a manoeuvre past kPlanMaxArcsPerManeuver arcs
-  // may still widen further on its own).
+  // narrowest wider step that planned (a manoeuvre past kPlanMaxArcsPerManeuver arcs may still
+  // widen further on its own). NaN for impulsive plans and infeasible requests.
   double arc_half_angle_rad{0.0};
 };
 
