@@ -155,12 +155,12 @@ def golden_fsw(stream_ticks: int = STREAM_TICKS, outage_ticks: int = OUTAGE_TICK
     from ground import bench
     from ground.learned import model_path
 
+    cfg = _fsw_config()
     req, pcfg = bench.plan_inputs()
-    pcfg.arc_half_angle_rad = _fsw_config().planner.arc_half_angle_rad  # the network's arcs
+    pcfg.arc_half_angle_rad = cfg.planner.arc_half_angle_rad  # the network's arcs
     plan = _core.Planner(pcfg).plan(req)
     stream = bench.tick_stream(stream_ticks, controller=CONTROLLER, direct_nn=True)
     fsw = bench.make_flight_software(stream.x0, stream.p0, CONTROLLER, direct_nn=True)
-    cfg = _fsw_config()
     ts = [int(t) for t in stream.t_ns]
     zs = [z for z in stream.fixes]
     xs, cmds, classes = [], {}, []
